@@ -1,0 +1,68 @@
+"""``cartseesaw simulate``."""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+from ._common import add_command, add_scenario_args, fmt_deg, fmt_mm, print_json, scenario_from_args
+
+EXAMPLES = """  cartseesaw simulate
+  cartseesaw simulate --controller state-feedback --x0 0.08,0,0,0 --setpoint 0 --duration 10
+  cartseesaw simulate scenario.toml --setpoint-mm 50 --out runs/demo
+  cartseesaw simulate --controller constant --set force=0.2 --duration 2 --json
+"""
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add the subcommand."""
+    p = add_command(sub, "simulate", "simulate one scenario on the simulated rig", EXAMPLES)
+    add_scenario_args(p)
+    p.add_argument("--out", metavar="DIR", help="write a run folder here")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing run folder")
+    p.add_argument("--json", action="store_true", help="print the metrics as JSON (SI)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Simulate and report."""
+    from ..analysis.metrics import compute_metrics
+    from ..io.config import dump_scenario
+    from ..io.runfolder import prepare_out_dir, run_meta, write_run, write_run_folder
+    from ..scenario import run_scenario
+
+    scenario = scenario_from_args(args)
+    if args.out:
+        prepare_out_dir(args.out, args.overwrite)
+    start = time.perf_counter()
+    result = run_scenario(scenario)
+    wall = time.perf_counter() - start
+    metrics = compute_metrics(result)
+    if args.out:
+        meta = run_meta(scenario.seed, wall)
+        write_run_folder(
+            args.out,
+            lambda d: write_run(d, result, metrics, dump_scenario(scenario), meta),
+            overwrite=args.overwrite,
+        )
+    if args.json:
+        print_json(metrics)
+        return 0
+    x_end = result.states[-1]
+    print(
+        f"controller {scenario.controller} on rig '{scenario.preset}', "
+        f"{scenario.duration:g} s at dt = {scenario.timing.dt * 1e3:g} ms: {result.status}"
+    )
+    print(f"  final r     {fmt_mm(x_end[0])}   (reference {fmt_mm(result.reference[-1, 0])})")
+    print(f"  final theta {fmt_deg(x_end[2])} (reference {fmt_deg(result.reference[-1, 2])})")
+    print(
+        f"  steady-state error r {fmt_mm(metrics['steady_state_error_r'])}, "
+        f"theta {fmt_deg(metrics['steady_state_error_theta'])}"
+    )
+    print(
+        f"  settling time (2 %) r {metrics['settling_time_r']:.3f} s, "
+        f"overshoot r {metrics['overshoot_r']:.1f} %, peak force {metrics['peak_force']:.3f} N"
+    )
+    print(f"  wall time {wall * 1e3:.0f} ms")
+    print(f"  run folder: {args.out}" if args.out else "  (no --out given: nothing written)")
+    return 0

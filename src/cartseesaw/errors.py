@@ -1,0 +1,69 @@
+"""Exception hierarchy.
+
+Every error the package raises on purpose derives from :class:`CartSeesawError`, and also from the
+matching built-in, so callers can catch either. Messages say what was wrong, what was received,
+what was expected and, where it helps, a hint.
+"""
+
+from __future__ import annotations
+
+
+class CartSeesawError(Exception):
+    """Root of every error raised on purpose by cartseesaw."""
+
+
+class ParameterError(CartSeesawError, ValueError):
+    """A parameter, scenario key or argument has an invalid value."""
+
+
+class ScenarioError(ParameterError):
+    """A scenario file or dictionary is malformed."""
+
+
+class SafetyLimitError(CartSeesawError, RuntimeError):
+    """A rig left its safe operating envelope."""
+
+
+class DependencyNotInstalled(CartSeesawError, ImportError):
+    """An optional dependency is missing; the message names the install command."""
+
+
+def field_error(field: str, got: object, expected: str, hint: str = "") -> ParameterError:
+    """Build a :class:`ParameterError` in the project's one-line form.
+
+    Parameters
+    ----------
+    field : str
+        Name of the offending field, as the user wrote it.
+    got : object
+        The value received.
+    expected : str
+        What would have been accepted.
+    hint : str, optional
+        How to fix it.
+
+    Returns
+    -------
+    ParameterError
+        The error, ready to raise.
+
+    Examples
+    --------
+    >>> str(field_error("cart_mass", -1.0, "a finite number > 0 [kg]"))
+    'cart_mass: got -1.0, expected a finite number > 0 [kg]'
+    """
+    message = f"{field}: got {got!r}, expected {expected}"
+    if hint:
+        message += f" ({hint})"
+    return ParameterError(message)
+
+
+def require_extra(module: str, extra: str) -> None:
+    """Raise :class:`DependencyNotInstalled` naming the install command if ``module`` is missing."""
+    import importlib.util
+
+    if importlib.util.find_spec(module) is None:
+        raise DependencyNotInstalled(
+            f"{module} is not installed; it comes with the '{extra}' extra: "
+            f"pip install 'cartseesaw[{extra}]'"
+        )

@@ -1,0 +1,288 @@
+r"""The rigid cart-seesaw plant of Eq. (3), written once as numba-compilable scalar math.
+
+Equations of motion (MODEL.md §2, from K = ½M(ṙ² + r²θ̇²) + ½Jθ̇² and
+V = M g r sinθ + ½kθ² + W l (1 − cosθ))::
+
+    M r̈ + M g sinθ − M r θ̇²                                  = τ + F_stop(r, ṙ) + F_ext
+    (M r² + J) θ̈ + 2 M r ṙ θ̇ + M g r cosθ + k θ + W l sinθ + c θ̇ = τ_d
+
+=========  ========================  ============  =====================================
+symbol     field                     unit          meaning
+=========  ========================  ============  =====================================
+M          ``cart_mass``             kg            cart mass
+J          ``seesaw_inertia``        kg·m²         seesaw inertia about the pivot
+k          ``spring_stiffness``      N·m/rad       torsion springs
+g          ``gravity``               m/s²          gravity
+l          ``pivot_offset``          m             centre of gravity below the pivot
+W          ``seesaw_mass`` · g       N             seesaw weight
+c          ``pivot_damping``         N·m·s/rad     viscous pivot damping
+τ          actuator force            N             along the seesaw, on the cart
+τ_d        load torque               N·m           on the seesaw, counter-clockwise positive
+F_ext      external cart force       N             a push on the cart, along the seesaw
+=========  ========================  ============  =====================================
+
+Signs: r > 0 to the right of the pivot, θ > 0 counter-clockwise. A cart on the right tips the
+seesaw clockwise, so its equilibrium angle is negative. The paper's Eq. (5) drops the factor M
+from the gravity term of the last row; this module builds from Eq. (3).
+
+End stops (on by default): past |r| = ``half_stroke`` a penalty contact pushes the cart back with
+``F = −sign(r)·max(0, k_s δ + c_s δ̇)``, δ the penetration and δ̇ its rate. The clamp stops the
+damper from pulling the cart into the stop, so the contact can only dissipate energy, never add
+it. The cylinder force, friction and stops act between cart and seesaw along the beam, so they
+appear in the r equation only.
+
+The parameter vector ``p`` (see :func:`seesaw_vector`) packs the fields for the compiled code.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from .errors import field_error
+from .params import SeesawParams
+
+# Layout of the mechanical block of the parameter vector. Other blocks (actuator, friction,
+# sensors) follow at their own offsets.
+P_M = 0
+P_J = 1
+P_K = 2
+P_G = 3
+P_L = 4
+P_W = 5
+P_C_PIVOT = 6
+P_RMAX = 7
+P_STOPS = 8
+P_K_STOP = 9
+P_C_STOP = 10
+N_SEESAW_PARAMS = 11
+
+N_MECH = 4
+"""Number of mechanical states: [r, r_dot, theta, theta_dot]."""
+
+
+def seesaw_vector(params: SeesawParams) -> np.ndarray:
+    """Pack :class:`SeesawParams` into the float64 vector read by the compiled functions."""
+    p = np.zeros(N_SEESAW_PARAMS)
+    p[P_M] = params.cart_mass
+    p[P_J] = params.seesaw_inertia
+    p[P_K] = params.spring_stiffness
+    p[P_G] = params.gravity
+    p[P_L] = params.pivot_offset
+    p[P_W] = params.seesaw_weight
+    p[P_C_PIVOT] = params.pivot_damping
+    p[P_RMAX] = params.half_stroke
+    p[P_STOPS] = 1.0 if params.end_stops else 0.0
+    p[P_K_STOP] = params.end_stop_stiffness
+    p[P_C_STOP] = params.end_stop_damping
+    return p
+
+
+@njit(cache=True, inline="always")
+def end_stop_force(r, r_dot, p):
+    """Contact force of the end stops on the cart [N] (zero inside the stroke)."""
+    if p[P_STOPS] == 0.0:
+        return 0.0
+    rmax = p[P_RMAX]
+    if r > rmax:
+        push = p[P_K_STOP] * (r - rmax) + p[P_C_STOP] * r_dot
+        return -push if push > 0.0 else 0.0
+    if r < -rmax:
+        push = p[P_K_STOP] * (-rmax - r) - p[P_C_STOP] * r_dot
+        return push if push > 0.0 else 0.0
+    return 0.0
+
+
+@njit(cache=True, inline="always")
+def accelerations(r, r_dot, theta, theta_dot, force, tau_d, p):
+    """Accelerations (r̈, θ̈) of Eq. (3) for a total force on the cart along the beam.
+
+    ``force`` is everything that acts on the cart along the beam except the end stops, which are
+    added here: the actuator force, friction and any external push [N]. ``tau_d`` is the load
+    torque on the seesaw [N·m].
+    """
+    m = p[P_M]
+    f_total = force + end_stop_force(r, r_dot, p)
+    r_ddot = f_total / m - p[P_G] * math.sin(theta) + r * theta_dot * theta_dot
+    inertia = m * r * r + p[P_J]
+    torque = (
+        tau_d
+        - 2.0 * m * r * r_dot * theta_dot
+        - m * p[P_G] * r * math.cos(theta)
+        - p[P_K] * theta
+        - p[P_W] * p[P_L] * math.sin(theta)
+        - p[P_C_PIVOT] * theta_dot
+    )
+    return r_ddot, torque / inertia
+
+
+@njit(cache=True)
+def mechanical_energy(r, r_dot, theta, theta_dot, p):
+    """Total mechanical energy [J]: kinetic + gravity + springs + pendulum (+ end-stop spring)."""
+    m = p[P_M]
+    kinetic = 0.5 * m * (r_dot * r_dot + r * r * theta_dot * theta_dot)
+    kinetic += 0.5 * p[P_J] * theta_dot * theta_dot
+    potential = m * p[P_G] * r * math.sin(theta) + 0.5 * p[P_K] * theta * theta
+    potential += p[P_W] * p[P_L] * (1.0 - math.cos(theta))
+    if p[P_STOPS] != 0.0:
+        excess = abs(r) - p[P_RMAX]
+        if excess > 0.0:
+            potential += 0.5 * p[P_K_STOP] * excess * excess
+    return kinetic + potential
+
+
+@dataclass(frozen=True, slots=True)
+class Equilibrium:
+    """An equilibrium: cart at ``r`` [m], seesaw at ``theta`` [rad], held by ``tau`` [N]."""
+
+    r: float
+    theta: float
+    tau: float
+
+    def state(self) -> np.ndarray:
+        """The equilibrium state [r, 0, theta, 0]."""
+        return np.array([self.r, 0.0, self.theta, 0.0])
+
+
+class CartSeesawPlant:
+    """NumPy-facing view of the rigid plant for one parameter set.
+
+    Parameters
+    ----------
+    params : SeesawParams
+        The seesaw parameters (SI).
+
+    Examples
+    --------
+    >>> from cartseesaw.params import SeesawParams
+    >>> plant = CartSeesawPlant(SeesawParams())
+    >>> eq = plant.equilibrium(0.1)
+    >>> round(eq.theta, 6), round(eq.tau, 6)
+    (-0.040151, -0.14491)
+    >>> ev = plant.eigenvalues(0.0)
+    >>> round(float(ev.real.max()), 4)
+    1.9486
+    """
+
+    def __init__(self, params: SeesawParams) -> None:
+        self.params = params
+        self.p = seesaw_vector(params)
+
+    # -- dynamics ---------------------------------------------------------------------------
+    def rhs(self, t: float, x: np.ndarray, u: float, tau_d: float = 0.0) -> np.ndarray:
+        """State derivative for state ``x`` (shape (4,)) and actuator force ``u`` [N]."""
+        r, r_dot, theta, theta_dot = (float(v) for v in x)
+        r_ddot, theta_ddot = accelerations(r, r_dot, theta, theta_dot, float(u), tau_d, self.p)
+        return np.array([r_dot, r_ddot, theta_dot, theta_ddot])
+
+    def energy(self, x: np.ndarray) -> float:
+        """Total mechanical energy [J] at state ``x``."""
+        return float(mechanical_energy(*(float(v) for v in x), self.p))
+
+    # -- equilibria and linearisation -------------------------------------------------------
+    def equilibrium(self, r_star: float, tau_d: float = 0.0) -> Equilibrium:
+        """The equilibrium with the cart held at ``r_star`` [m].
+
+        Solves ``M g r* cosθ + kθ + W l sinθ = τ_d`` for the unique root with |θ| < π/2
+        (MODEL.md §4) and returns the holding force ``τ* = M g sinθ*``.
+        """
+        from scipy.optimize import brentq
+
+        r_star = float(r_star)
+        if not math.isfinite(r_star):
+            raise field_error("r", r_star, "a finite cart position [m]")
+        pr = self.params
+        m, g, k = pr.cart_mass, pr.gravity, pr.spring_stiffness
+        wl = pr.seesaw_weight * pr.pivot_offset
+
+        def residual(th: float) -> float:
+            return m * g * r_star * math.cos(th) + k * th + wl * math.sin(th) - tau_d
+
+        lo, hi = -math.pi / 2 + 1e-12, math.pi / 2 - 1e-12
+        if residual(lo) * residual(hi) > 0:
+            raise field_error("r", r_star, "a position with an equilibrium angle |θ| < 90°")
+        theta = brentq(residual, lo, hi, xtol=1e-15, rtol=4 * np.finfo(float).eps, maxiter=200)
+        return Equilibrium(r=r_star, theta=float(theta), tau=float(m * g * math.sin(theta)))
+
+    def jacobian(
+        self, x: np.ndarray, u: float, tau_d: float = 0.0
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Analytic Jacobians (∂f/∂x, ∂f/∂u) of the smooth dynamics inside the stroke."""
+        pr = self.params
+        m, jj, g, k = pr.cart_mass, pr.seesaw_inertia, pr.gravity, pr.spring_stiffness
+        wl = pr.seesaw_weight * pr.pivot_offset
+        c = pr.pivot_damping
+        r, rd, th, thd = (float(v) for v in x)
+        inertia = m * r * r + jj
+        torque = (
+            tau_d
+            - 2 * m * r * rd * thd
+            - m * g * r * math.cos(th)
+            - k * th
+            - wl * math.sin(th)
+            - c * thd
+        )
+        a = np.zeros((4, 4))
+        a[0, 1] = 1.0
+        a[1, 0] = thd * thd
+        a[1, 2] = -g * math.cos(th)
+        a[1, 3] = 2.0 * r * thd
+        a[2, 3] = 1.0
+        d_torque_dr = -2 * m * rd * thd - m * g * math.cos(th)
+        a[3, 0] = d_torque_dr / inertia - torque * 2 * m * r / inertia**2
+        a[3, 1] = -2 * m * r * thd / inertia
+        a[3, 2] = (m * g * r * math.sin(th) - k - wl * math.cos(th)) / inertia
+        a[3, 3] = (-2 * m * r * rd - c) / inertia
+        b = np.array([0.0, 1.0 / m, 0.0, 0.0])
+        return a, b
+
+    def linearize(self, r_star: float = 0.0, tau_d: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """A (4×4) and B (4,) of the linearisation at the equilibrium (x*, τ*) for ``r_star``.
+
+        MODEL.md §4: the paper's Eq. (7) linearises at x = 0; this linearises at the operating
+        point.
+        """
+        eq = self.equilibrium(r_star, tau_d)
+        return self.jacobian(eq.state(), eq.tau, tau_d)
+
+    def eigenvalues(self, r_star: float = 0.0) -> np.ndarray:
+        """Open-loop eigenvalues at the equilibrium for ``r_star``, sorted by real part."""
+        a, _ = self.linearize(r_star)
+        ev = np.linalg.eigvals(a)
+        return ev[np.lexsort((ev.imag, -ev.real))]
+
+
+def controllability_matrix(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """[B, AB, A²B, …] for a (n×n) and b (n,) or (n×m)."""
+    b = np.asarray(b, dtype=float).reshape(a.shape[0], -1)
+    blocks = [b]
+    for _ in range(a.shape[0] - 1):
+        blocks.append(a @ blocks[-1])
+    return np.hstack(blocks)
+
+
+def observability_matrix(a: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """[C; CA; CA²; …] for a (n×n) and c (p×n)."""
+    c = np.atleast_2d(np.asarray(c, dtype=float))
+    blocks = [c]
+    for _ in range(a.shape[0] - 1):
+        blocks.append(blocks[-1] @ a)
+    return np.vstack(blocks)
+
+
+def is_controllable(a: np.ndarray, b: np.ndarray, rtol: float = 1e-9) -> bool:
+    """Whether (A, B) is controllable, by the rank of the scaled controllability matrix."""
+    return _full_rank(controllability_matrix(a, b), a.shape[0], rtol)
+
+
+def is_observable(a: np.ndarray, c: np.ndarray, rtol: float = 1e-9) -> bool:
+    """Whether (A, C) is observable, by the rank of the scaled observability matrix."""
+    return _full_rank(observability_matrix(a, c), a.shape[0], rtol)
+
+
+def _full_rank(m: np.ndarray, n: int, rtol: float) -> bool:
+    s = np.linalg.svd(m, compute_uv=False)
+    return bool(s.size >= n and s[n - 1] > rtol * s[0])

@@ -1,0 +1,307 @@
+"""Scenarios: everything that defines a run, as validated data.
+
+A scenario fully reproduces a run: the rig preset and its overrides, the plant model, the initial
+state, the controller and its settings, the estimator, the reference, the disturbances and the
+timing and seed. :func:`scenario_from_dict` validates the nested dictionary form used by TOML
+files (see ``docs/scenarios.md``); :meth:`Scenario.to_dict` gives it back, resolved, in SI units.
+
+Keys are SI; a key may instead carry a unit suffix (``r_mm``, ``theta_deg``, ``dt_ms``), which is
+converted here. Unknown keys are errors, never ignored.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .controllers.registry import controller_spec, make_controller
+from .disturbances import Disturbance, Pulse
+from .errors import ScenarioError, field_error
+from .estimators import estimator_names, make_estimator
+from .params import RigParams, preset, with_overrides
+from .signals import STATE_NAMES
+from .sim.model import PLANT_KINDS, build_model
+from .sim.result import SimResult
+from .sim.sampled_data import Timing, check_initial_state, sample_count, simulate
+from .trajectories import SetPoint, SetPointSequence
+from .units import split_suffix
+
+TOP_KEYS = (
+    "description",
+    "preset",
+    "plant",
+    "linearize_at",
+    "params",
+    "initial",
+    "controller",
+    "estimator",
+    "reference",
+    "disturbance",
+    "sim",
+)
+SIM_KEYS = ("duration", "dt", "n_sub", "delay_steps", "seed")
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A fully specified run (SI units)."""
+
+    description: str = ""
+    preset: str = "paper"
+    params: Mapping[str, Any] = field(default_factory=dict)
+    plant: str = "nonlinear"
+    linearize_at: float = 0.0
+    x0: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    controller: str = "none"
+    controller_settings: Mapping[str, Any] = field(default_factory=dict)
+    estimator: str = "ideal"
+    reference: SetPoint | SetPointSequence = SetPoint(0.0)
+    disturbance: Disturbance = Disturbance()
+    duration: float = 10.0
+    timing: Timing = Timing()
+    seed: int = 0
+
+    def rig(self) -> RigParams:
+        """The rig: the preset with the overrides applied."""
+        return with_overrides(preset(self.preset), self.params)
+
+    def replace(self, **changes: Any) -> Scenario:
+        """A copy with fields replaced, validated again."""
+        return validate(dataclasses.replace(self, **changes))
+
+    def to_dict(self) -> dict[str, Any]:
+        """The resolved scenario as nested SI data (the ``scenario.toml`` of a run folder)."""
+        settings = {**controller_spec(self.controller).settings, **self.controller_settings}
+        controller = {"name": self.controller, **_plain(settings)}
+        out: dict[str, Any] = {
+            "description": self.description,
+            "preset": self.preset,
+            "plant": self.plant,
+            "linearize_at": self.linearize_at,
+            "params": _plain(dict(self.params)),
+            "initial": dict(zip(STATE_NAMES, map(float, self.x0), strict=True)),
+            "controller": controller,
+            "estimator": {"name": self.estimator},
+            "reference": self.reference.describe(),
+            "disturbance": [
+                {"channel": e.channel, "start": e.start, "value": e.value, "duration": e.duration}
+                for e in self.disturbance.events
+            ],
+            "sim": {
+                "duration": self.duration,
+                "dt": self.timing.dt,
+                "n_sub": self.timing.n_sub,
+                "delay_steps": self.timing.delay_steps,
+                "seed": self.seed,
+            },
+        }
+        return out
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    return value
+
+
+def _table(data: Any, name: str) -> dict[str, Any]:
+    if not isinstance(data, Mapping):
+        raise field_error(name, data, "a table")
+    return dict(data)
+
+
+def _si_items(
+    table: Mapping[str, Any], section: str, allowed: tuple[str, ...] | None
+) -> dict[str, Any]:
+    """Convert suffixed keys of a table to SI; reject unknown keys and duplicates."""
+    out: dict[str, Any] = {}
+    for key, value in table.items():
+        name, factor = split_suffix(key)
+        if allowed is not None and key in allowed:
+            name, factor = key, 1.0
+        if allowed is not None and name not in allowed:
+            raise field_error(
+                f"{section}.{key}" if section else key,
+                value,
+                f"one of the keys {', '.join(allowed)}",
+            )
+        if name in out:
+            raise field_error(f"{section}.{key}", value, f"'{name}' given once")
+        if factor != 1.0:
+            value = _number(f"{section}.{key}", value) * factor
+        out[name] = value
+    return out
+
+
+def _number(name: str, value: Any, *, integer: bool = False) -> Any:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise field_error(name, value, "an integer" if integer else "a number")
+    if integer:
+        if not isinstance(value, int):
+            raise field_error(name, value, "an integer")
+        return value
+    if not math.isfinite(value):
+        raise field_error(name, value, "a finite number")
+    return float(value)
+
+
+def scenario_from_dict(data: Mapping[str, Any]) -> Scenario:
+    """Validate nested scenario data (the TOML form) into a :class:`Scenario`.
+
+    Raises
+    ------
+    ScenarioError
+        Naming the key, the value and what was expected.
+    """
+    try:
+        return _from_dict(data)
+    except ScenarioError:
+        raise
+    except ValueError as exc:  # ParameterError and friends: keep the message, mark as scenario
+        raise ScenarioError(str(exc)) from None
+
+
+def _from_dict(data: Mapping[str, Any]) -> Scenario:
+    data = _table(data, "scenario")
+    for key in data:
+        if key not in TOP_KEYS:
+            raise field_error(key, data[key], f"a scenario key: {', '.join(TOP_KEYS)}")
+    kw: dict[str, Any] = {}
+    if "description" in data:
+        if not isinstance(data["description"], str):
+            raise field_error("description", data["description"], "a string")
+        kw["description"] = data["description"]
+    if "preset" in data:
+        kw["preset"] = str(preset(data["preset"]).name)
+    if "plant" in data:
+        kw["plant"] = data["plant"]
+    if "linearize_at" in data or "linearize_at_mm" in data:
+        lin = _si_items(
+            {k: v for k, v in data.items() if k.startswith("linearize_at")}, "", ("linearize_at",)
+        )
+        kw["linearize_at"] = _number("linearize_at", lin["linearize_at"])
+    if "params" in data:
+        kw["params"] = _table(data["params"], "params")
+    if "initial" in data:
+        init = _si_items(_table(data["initial"], "initial"), "initial", STATE_NAMES)
+        kw["x0"] = tuple(_number(f"initial.{n}", init.get(n, 0.0)) for n in STATE_NAMES)
+    if "controller" in data:
+        ctl = _table(data["controller"], "controller")
+        name = ctl.pop("name", None)
+        if not isinstance(name, str):
+            raise field_error("controller.name", name, "a controller name")
+        spec = controller_spec(name)
+        kw["controller"] = name
+        kw["controller_settings"] = _si_items(ctl, "controller", tuple(spec.settings))
+    if "estimator" in data:
+        est = _table(data["estimator"], "estimator")
+        name = est.get("name", "ideal")
+        if set(est) - {"name"}:
+            extra = sorted(set(est) - {"name"})[0]
+            raise field_error(f"estimator.{extra}", est[extra], "only the key 'name'")
+        if name not in estimator_names():
+            raise field_error("estimator.name", name, f"one of {', '.join(estimator_names())}")
+        kw["estimator"] = name
+    if "reference" in data:
+        kw["reference"] = _reference(_table(data["reference"], "reference"))
+    if "disturbance" in data:
+        events = data["disturbance"]
+        if isinstance(events, Mapping):
+            events = [events]
+        if not isinstance(events, list):
+            raise field_error("disturbance", events, "a list of tables ([[disturbance]])")
+        pulses = []
+        for i, ev in enumerate(events):
+            ev = _si_items(
+                _table(ev, f"disturbance[{i}]"),
+                f"disturbance[{i}]",
+                ("channel", "start", "value", "duration"),
+            )
+            if "channel" not in ev or "start" not in ev or "value" not in ev:
+                raise field_error(
+                    f"disturbance[{i}]", ev, "keys channel, start, value (duration optional)"
+                )
+            pulses.append(Pulse(**ev))
+        kw["disturbance"] = Disturbance(tuple(pulses))
+    if "sim" in data:
+        sim = _si_items(_table(data["sim"], "sim"), "sim", SIM_KEYS)
+        timing = {}
+        if "duration" in sim:
+            kw["duration"] = _number("sim.duration", sim["duration"])
+        if "dt" in sim:
+            timing["dt"] = _number("sim.dt", sim["dt"])
+        for key in ("n_sub", "delay_steps"):
+            if key in sim:
+                timing[key] = _number(f"sim.{key}", sim[key], integer=True)
+        if "seed" in sim:
+            kw["seed"] = _number("sim.seed", sim["seed"], integer=True)
+        kw["timing"] = Timing(**timing)
+    return validate(Scenario(**kw))
+
+
+def _reference(ref: dict[str, Any]) -> SetPoint | SetPointSequence:
+    items = _si_items(ref, "reference", ("setpoint", "sequence"))
+    if "setpoint" in items and "sequence" in items:
+        raise field_error("reference", ref, "either setpoint or sequence, not both")
+    if "sequence" in items:
+        seq = items["sequence"]
+        factor = split_suffix(next(k for k in ref if k.startswith("sequence")))[1]
+        if not isinstance(seq, list):
+            raise field_error("reference.sequence", seq, "a list of [t, r] pairs")
+        pts = []
+        for i, pt in enumerate(seq):
+            if not isinstance(pt, list) or len(pt) != 2:
+                raise field_error(f"reference.sequence[{i}]", pt, "a pair [t, r]")
+            pts.append(
+                (
+                    _number(f"reference.sequence[{i}].t", pt[0]),
+                    _number(f"reference.sequence[{i}].r", pt[1]) * factor,
+                )
+            )
+        return SetPointSequence(tuple(pts))
+    return SetPoint(_number("reference.setpoint", items.get("setpoint", 0.0)))
+
+
+def validate(s: Scenario) -> Scenario:
+    """Check a scenario as a whole: the rig builds, the state and reference fit the stroke."""
+    if s.plant not in PLANT_KINDS:
+        raise field_error("plant", s.plant, f"one of {', '.join(PLANT_KINDS)}")
+    if not isinstance(s.seed, int) or isinstance(s.seed, bool) or s.seed < 0:
+        raise field_error("sim.seed", s.seed, "an integer >= 0")
+    rig = s.rig()
+    check_initial_state(s.x0, rig.seesaw.half_stroke)
+    sample_count(s.duration, s.timing.dt)
+    from .plant import CartSeesawPlant
+
+    s.reference.evaluate(np.zeros(1), CartSeesawPlant(rig.seesaw))
+    make_controller(s.controller, rig, s.controller_settings)
+    return s
+
+
+def run_scenario(s: Scenario) -> SimResult:
+    """Simulate a scenario."""
+    rig = s.rig()
+    model = build_model(rig, s.plant, s.linearize_at)
+    controller = make_controller(s.controller, rig, s.controller_settings)
+    estimator = make_estimator(s.estimator, model, s.timing.dt)
+    return simulate(
+        model,
+        controller,
+        x0=s.x0,
+        reference=s.reference,
+        duration=s.duration,
+        timing=s.timing,
+        disturbance=s.disturbance,
+        estimator=estimator,
+        seed=s.seed,
+        info={"description": s.description},
+    )

@@ -1,0 +1,181 @@
+"""The simulated rig: the rigid plant plus its actuator, as one continuous-time model.
+
+This is where the physics modules are composed; it holds no equation of its own beyond the
+composition. The full state is ``[r, r_dot, theta, theta_dot, actuator states...]``. The model is
+described to the compiled code by three parameter vectors:
+
+- ``pp``, the plant: the seesaw block of :func:`cartseesaw.plant.seesaw_vector`, then a flag and
+  the matrices of the linearised plant (``plant = "linear"``);
+- ``pa``, the actuator: its kind and its parameters;
+- ``ps``, the sensors (:func:`cartseesaw.sensors.sensor_vector`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from ..errors import field_error
+from ..params import RigParams
+from ..plant import N_MECH, N_SEESAW_PARAMS, CartSeesawPlant, accelerations, seesaw_vector
+from ..sensors import sensor_vector
+
+# Plant block, after the seesaw parameters.
+P_LINEAR = N_SEESAW_PARAMS
+P_LIN_A = P_LINEAR + 1
+P_LIN_B = P_LIN_A + 16
+P_LIN_BD = P_LIN_B + 4
+P_LIN_X = P_LIN_BD + 4
+P_LIN_U = P_LIN_X + 4
+N_PLANT_PARAMS = P_LIN_U + 1
+
+# Actuator block.
+A_KIND = 0
+A_FORCE_LIMIT = 1
+N_ACTUATOR_PARAMS = 2
+ACTUATOR_IDEAL = 0.0
+
+PLANT_KINDS = ("nonlinear", "linear")
+
+
+@njit(cache=True)
+def piecewise(t, times, values, col):
+    """Value of column ``col`` of a piecewise-constant schedule at time ``t``."""
+    i = np.searchsorted(times, t, side="right") - 1
+    if i < 0:
+        return 0.0
+    return values[i, col]
+
+
+@njit(cache=True)
+def cart_force(x, u, pa):
+    """Actuator force on the cart [N] for state ``x`` and actuator input ``u``."""
+    return u[0]
+
+
+@njit(cache=True)
+def derivative(t, x, u, pp, pa, dist_times, dist_values, dx):
+    """Write dx/dt of the full rig state into ``dx``."""
+    tau_d = piecewise(t, dist_times, dist_values, 0)
+    push = piecewise(t, dist_times, dist_values, 1)
+    force = cart_force(x, u, pa)
+    if pp[P_LINEAR] != 0.0:
+        for i in range(N_MECH):
+            acc = pp[P_LIN_B + i] * (force + push - pp[P_LIN_U]) + pp[P_LIN_BD + i] * tau_d
+            for j in range(N_MECH):
+                acc += pp[P_LIN_A + 4 * i + j] * (x[j] - pp[P_LIN_X + j])
+            dx[i] = acc
+        return
+    r_ddot, theta_ddot = accelerations(x[0], x[1], x[2], x[3], force + push, tau_d, pp)
+    dx[0] = x[1]
+    dx[1] = r_ddot
+    dx[2] = x[3]
+    dx[3] = theta_ddot
+
+
+@njit(cache=True)
+def advance(x, u, t0, dt, n_sub, pp, pa, dist_times, dist_values):
+    """Advance the rig over one sample [t0, t0 + dt) with the input held, by n_sub RK4 steps."""
+    n = x.size
+    h = dt / n_sub
+    k1 = np.empty(n)
+    k2 = np.empty(n)
+    k3 = np.empty(n)
+    k4 = np.empty(n)
+    xs = np.empty(n)
+    y = x.copy()
+    for s in range(n_sub):
+        t = t0 + s * h
+        derivative(t, y, u, pp, pa, dist_times, dist_values, k1)
+        for i in range(n):
+            xs[i] = y[i] + 0.5 * h * k1[i]
+        derivative(t + 0.5 * h, xs, u, pp, pa, dist_times, dist_values, k2)
+        for i in range(n):
+            xs[i] = y[i] + 0.5 * h * k2[i]
+        derivative(t + 0.5 * h, xs, u, pp, pa, dist_times, dist_values, k3)
+        for i in range(n):
+            xs[i] = y[i] + h * k3[i]
+        derivative(t + h, xs, u, pp, pa, dist_times, dist_values, k4)
+        for i in range(n):
+            y[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+    return y
+
+
+@dataclass(frozen=True)
+class RigModel:
+    """A rig ready to simulate: parameter vectors, state layout and input layout."""
+
+    rig: RigParams
+    plant_kind: str
+    pp: np.ndarray
+    pa: np.ndarray
+    ps: np.ndarray
+    actuator_state_names: tuple[str, ...]
+    input_names: tuple[str, ...]
+
+    @property
+    def nx(self) -> int:
+        """Length of the full state."""
+        return N_MECH + len(self.actuator_state_names)
+
+    @property
+    def nu(self) -> int:
+        """Length of the actuator input."""
+        return max(1, len(self.input_names))
+
+    @property
+    def plant(self) -> CartSeesawPlant:
+        """The rigid plant view of this rig."""
+        return CartSeesawPlant(self.rig.seesaw)
+
+    def initial_state(self, x0: np.ndarray) -> np.ndarray:
+        """The full initial state for a mechanical initial state ``x0``."""
+        return np.asarray(x0, dtype=float).copy()
+
+    def force_from(self, x: np.ndarray, u: np.ndarray) -> float:
+        """The actuator force on the cart [N]."""
+        return float(cart_force(x, u, self.pa))
+
+
+def build_model(rig: RigParams, plant: str = "nonlinear", linearize_at: float = 0.0) -> RigModel:
+    """Compose the simulated rig for ``rig``.
+
+    Parameters
+    ----------
+    rig : RigParams
+        The rig configuration.
+    plant : {"nonlinear", "linear"}
+        ``linear`` replaces Eq. (3) by its linearisation at the equilibrium for ``linearize_at``.
+    linearize_at : float
+        Operating point r* [m] of the linear plant.
+    """
+    if plant not in PLANT_KINDS:
+        raise field_error("plant", plant, f"one of {', '.join(PLANT_KINDS)}")
+    if rig.actuator.kind != "ideal":
+        raise field_error("actuator", rig.actuator.kind, "ideal (the only actuator built so far)")
+    pp = np.zeros(N_PLANT_PARAMS)
+    pp[:N_SEESAW_PARAMS] = seesaw_vector(rig.seesaw)
+    if plant == "linear":
+        view = CartSeesawPlant(rig.seesaw)
+        eq = view.equilibrium(linearize_at)
+        a, b = view.jacobian(eq.state(), eq.tau)
+        pp[P_LINEAR] = 1.0
+        pp[P_LIN_A : P_LIN_A + 16] = a.ravel()
+        pp[P_LIN_B : P_LIN_B + 4] = b
+        pp[P_LIN_BD + 3] = 1.0 / (rig.seesaw.seesaw_inertia + rig.seesaw.cart_mass * eq.r**2)
+        pp[P_LIN_X : P_LIN_X + 4] = eq.state()
+        pp[P_LIN_U] = eq.tau
+    pa = np.zeros(N_ACTUATOR_PARAMS)
+    pa[A_KIND] = ACTUATOR_IDEAL
+    pa[A_FORCE_LIMIT] = rig.actuator.force_limit
+    return RigModel(
+        rig=rig,
+        plant_kind=plant,
+        pp=pp,
+        pa=pa,
+        ps=sensor_vector(rig.sensors),
+        actuator_state_names=(),
+        input_names=(),
+    )

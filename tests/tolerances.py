@@ -1,0 +1,31 @@
+"""Named tolerances for the test suite, each with the reason for its size."""
+
+SYMBOLIC_RTOL = 1e-12
+"""Compiled Eq. (3) against the sympy Lagrangian: both are a few dozen flops in double precision."""
+SYMBOLIC_ATOL = 1e-12
+"""Absolute floor for accelerations that vanish at symmetric states [SI]."""
+
+FD_STEP = 1e-6
+"""Central-difference step for Jacobian checks: balances truncation (h²) and round-off (eps/h)."""
+FD_RTOL = 1e-6
+"""Central differences at h = 1e-6 are good to about 1e-8 relative; 1e-6 leaves margin."""
+FD_ATOL = 1e-7
+"""Absolute floor for Jacobian entries that are zero."""
+
+EQUILIBRIUM_RESIDUAL = 1e-12
+"""Torque residual [N·m] at a computed equilibrium: brentq solves to a few ulps of θ."""
+
+ROUNDOFF_RTOL = 1e-10
+"""Sampled-data vs exact ZOH discretisation: RK4 at 0.1 ms on a 10 rad/s plant errs ~1e-15 per
+step; over 2000 steps round-off accumulates to ~1e-12, so 1e-10 is round-off level with margin."""
+ROUNDOFF_ATOL = 1e-13
+"""Absolute floor for states near zero [SI]."""
+
+RK4_ORDER_MIN = 3.8
+"""Fitted convergence order of RK4 must be close to its theoretical 4."""
+RK4_ORDER_MAX = 4.3
+"""... and not suspiciously above it (that would mean the test is not measuring truncation)."""
+
+ENERGY_DRIFT_REL = 1e-9
+"""Relative energy drift of the free rigid plant over 10 s at the default 0.1 ms sub-step (RK4
+error per step ~ (ωh)^5 with ωh ~ 1e-3)."""
