@@ -53,8 +53,14 @@ def parse_assignment(text: str, field: str) -> tuple[str, Any]:
     return key.strip(), value
 
 
-def add_scenario_args(p: argparse.ArgumentParser, *, duration: bool = True) -> None:
-    """The flags every simulating command shares; they override the scenario file."""
+def add_scenario_args(
+    p: argparse.ArgumentParser, *, duration: bool = True, preset_flags: tuple[str, ...] = ("--rig",)
+) -> None:
+    """The flags every simulating command shares; they override the scenario file.
+
+    ``preset_flags`` names the rig-preset flag: ``--rig`` for ``simulate``; ``run`` uses
+    ``--preset``, because there ``--rig`` picks the runtime rig (virtual, nidaq, ...).
+    """
     p.add_argument(
         "scenario",
         nargs="?",
@@ -75,7 +81,7 @@ def add_scenario_args(p: argparse.ArgumentParser, *, duration: bool = True) -> N
     )
     p.add_argument("--setpoint", type=float, metavar="R", help="cart set point [m]")
     p.add_argument("--setpoint-mm", type=float, metavar="R_MM", help="cart set point [mm]")
-    p.add_argument("--rig", metavar="PRESET", help="rig preset (e.g. paper)")
+    p.add_argument(*preset_flags, dest="preset", metavar="PRESET", help="rig preset (e.g. paper)")
     p.add_argument(
         "--param",
         action="append",
@@ -99,8 +105,8 @@ def scenario_from_args(args: argparse.Namespace) -> Any:
 
     data: dict[str, Any] = read_toml(args.scenario) if args.scenario else {}
     prefix = f"{args.scenario}: " if args.scenario else ""
-    if args.rig:
-        data["preset"] = args.rig
+    if args.preset:
+        data["preset"] = args.preset
     if args.plant:
         data["plant"] = args.plant
     for text in args.param:

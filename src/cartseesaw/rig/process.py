@@ -1,0 +1,326 @@
+"""The virtual rig in its own process, reached over a local socket as if over a wire.
+
+:class:`ProcessRig` starts ``python -m cartseesaw.rig.process`` with one end of a Unix socket
+pair and speaks a small binary protocol to it, so the runner's loop crosses a process boundary
+every sample, as it would cross a bus to a real rig.
+
+Protocol (little-endian, fixed size):
+
+- request: one byte op code and four float64 arguments (33 bytes);
+- ``READ`` is answered by :data:`N_REPLY` float64 values; every other request is one-way, and the
+  socket keeps them in order, so a write is in place before the next read.
+
+The server has its own watchdog, like NI's: if no request arrives for ``watchdog_timeout`` seconds
+after start, it puts the plant in the safe state. When its peer goes away it exits.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import socket
+import struct
+import subprocess
+import sys
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .base import AbstractRig, Reading, RigDisconnected, RigError
+from .virtual import Fault
+
+OP_START, OP_READ, OP_WRITE, OP_SAFE, OP_DIST, OP_CLOSE, OP_STATUS, OP_INJECT = range(8)
+REQUEST = struct.Struct("<B4d")
+N_STATE_MAX = 8
+N_REPLY = 9 + N_STATE_MAX
+REPLY = struct.Struct(f"<{N_REPLY}d")
+LENGTH = struct.Struct("<I")
+REPLY_TIMEOUT = 0.5
+"""Seconds the client waits for a reply before it declares the rig lost."""
+START_TIMEOUT = 60.0
+"""Seconds the rig process may take to start (numba loads its cache)."""
+WATCHDOG_TIMEOUT = 0.1
+"""Seconds without a request after which the rig process enters the safe state by itself."""
+FAULT_CODES = {
+    "sensor_stuck": 0,
+    "sensor_nan": 1,
+    "valve_stuck": 2,
+    "supply_lost": 3,
+    "latency": 4,
+    "rig_died": 5,
+}
+
+
+def _recv_exact(sock: socket.socket, n: int) -> bytes:
+    buf = bytearray()
+    while len(buf) < n:
+        chunk = sock.recv(n - len(buf))
+        if not chunk:
+            raise EOFError
+        buf += chunk
+    return bytes(buf)
+
+
+class ProcessRig(AbstractRig):
+    """A :class:`~cartseesaw.rig.virtual.VirtualRig` running in a child process.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario whose rig, plant, initial state, seed and disturbances the child simulates.
+    faults : iterable of Fault
+        Faults scheduled in the child.
+    lockstep : bool
+        Advance one sample per read (deterministic replay).
+    watchdog_timeout : float
+        Silence [s] after which the child enters the safe state by itself.
+    """
+
+    name = "virtual-process"
+    has_truth = True
+    has_supply_pressure = True
+
+    def __init__(
+        self,
+        scenario: Any,
+        *,
+        faults: Iterable[Fault] = (),
+        lockstep: bool = False,
+        watchdog_timeout: float = WATCHDOG_TIMEOUT,
+    ) -> None:
+        from ..sim.model import build_model
+
+        self.lockstep = bool(lockstep)
+        model = build_model(scenario.rig(), scenario.plant, scenario.linearize_at)
+        self._n_state = model.nx
+        if self._n_state > N_STATE_MAX:
+            raise RigError(f"a {self._n_state}-state rig does not fit the wire format")
+        self.force_limit = float(model.rig.actuator.force_limit)
+        sensors = model.rig.sensors
+        self.channels_flicker = sensors.position_noise_std > 0 and sensors.angle_noise_std > 0
+        self._faults = list(faults)
+        self._closed = False
+        self._last_status: dict[str, Any] = {}
+        config = {
+            "scenario": scenario.to_dict(),
+            "faults": [f.to_dict() for f in self._faults],
+            "lockstep": self.lockstep,
+            "watchdog_timeout": float(watchdog_timeout),
+        }
+        parent, child = socket.socketpair(socket.AF_UNIX, socket.SOCK_STREAM)
+        src = str(Path(__file__).resolve().parents[2])
+        env = dict(os.environ)
+        env["PYTHONPATH"] = src + os.pathsep + env.get("PYTHONPATH", "")
+        try:
+            self._proc = subprocess.Popen(
+                [sys.executable, "-m", "cartseesaw.rig.process", str(child.fileno())],
+                pass_fds=(child.fileno(),),
+                env=env,
+            )
+        except OSError as exc:
+            parent.close()
+            child.close()
+            raise RigError(f"cannot start the virtual rig process: {exc}") from None
+        child.close()
+        self._sock = parent
+        try:
+            payload = json.dumps(config).encode()
+            parent.sendall(LENGTH.pack(len(payload)) + payload)
+            parent.settimeout(START_TIMEOUT)
+            ready = _recv_exact(parent, LENGTH.size)
+            if LENGTH.unpack(ready)[0] != 0:
+                n = LENGTH.unpack(ready)[0]
+                message = _recv_exact(parent, n).decode()
+                raise RigError(f"the virtual rig process refused its configuration: {message}")
+            parent.settimeout(REPLY_TIMEOUT)
+        except BaseException as exc:
+            self._kill()
+            if isinstance(exc, (EOFError, OSError)):
+                raise RigError(
+                    f"the virtual rig process did not start (exit code {self._proc.poll()})"
+                ) from None
+            raise
+
+    # -- the interface ---------------------------------------------------------------------
+
+    def start(self, t0: float) -> None:
+        """Send the time origin to the child."""
+        self._send(OP_START, t0)
+
+    def read(self) -> Reading:
+        """One round trip: the child advances its plant to now and measures it."""
+        self._send(OP_READ)
+        try:
+            data = _recv_exact(self._sock, REPLY.size)
+        except (EOFError, ConnectionError):
+            raise RigDisconnected(self._lost("closed the connection")) from None
+        except TimeoutError:
+            raise RigDisconnected(
+                self._lost(f"did not reply within {REPLY_TIMEOUT * 1e3:.0f} ms")
+            ) from None
+        v = REPLY.unpack(data)
+        return Reading(
+            y=np.array(v[0:2]),
+            raw=np.array(v[0:2]),
+            supply_pressure=v[2],
+            force=v[3],
+            disturbance=np.array(v[4:6]),
+            step=int(v[6]),
+            safe=bool(v[7]),
+            truth=np.array(v[9 : 9 + self._n_state]),
+        )
+
+    def write(self, force: float) -> None:
+        """Send the force command (one-way)."""
+        self._send(OP_WRITE, force)
+
+    def set_disturbance(self, load_torque: float, cart_force: float) -> None:
+        """Send an operator disturbance (one-way)."""
+        self._send(OP_DIST, load_torque, cart_force)
+
+    def inject(self, fault: Fault) -> None:
+        """Activate ``fault`` in the child now."""
+        value = math.nan if fault.value is None else fault.value
+        channel = 0.0 if fault.channel == "r" else 1.0
+        self._send(OP_INJECT, FAULT_CODES[fault.kind], channel, value)
+
+    def safe_state(self) -> None:
+        """Ask the child for the safe state (its own watchdog backs this up)."""
+        try:
+            self._send(OP_SAFE)
+        except RigDisconnected:
+            pass
+
+    def status(self) -> dict[str, Any]:
+        """The child's plant step, safe-state entry and active faults (last known if it died)."""
+        if self._closed or self._proc.poll() is not None:
+            return {**self._last_status, "exit_code": self._proc.poll()}
+        try:
+            self._send(OP_STATUS)
+            n = LENGTH.unpack(_recv_exact(self._sock, LENGTH.size))[0]
+            self._last_status = json.loads(_recv_exact(self._sock, n))
+        except (RigDisconnected, EOFError, OSError):
+            pass
+        return dict(self._last_status)
+
+    def close(self) -> None:
+        """Put the child in the safe state, let it exit, and reap it."""
+        if self._closed:
+            return
+        self.status()
+        self._closed = True
+        try:
+            self._send(OP_CLOSE)
+        except RigDisconnected:
+            pass
+        try:
+            self._proc.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            self._proc.kill()
+            self._proc.wait()
+        self._sock.close()
+
+    def describe(self) -> dict[str, Any]:
+        """Rig settings for the run metadata."""
+        return {
+            "rig": self.name,
+            "lockstep": self.lockstep,
+            "pid": self._proc.pid,
+            "faults": [f.to_dict() for f in self._faults],
+        }
+
+    # -- internals ---------------------------------------------------------------------------
+
+    def _send(self, op: int, a: float = 0.0, b: float = 0.0, c: float = 0.0) -> None:
+        try:
+            self._sock.sendall(REQUEST.pack(op, a, b, c, 0.0))
+        except OSError:
+            raise RigDisconnected(self._lost("closed the connection")) from None
+
+    def _lost(self, what: str) -> str:
+        code = self._proc.poll()
+        died = f", and exited with code {code}" if code is not None else ""
+        return f"the virtual rig process (pid {self._proc.pid}) {what}{died}"
+
+    def _kill(self) -> None:
+        if self._proc.poll() is None:
+            self._proc.kill()
+        self._proc.wait()
+        self._sock.close()
+        self._closed = True
+
+
+def serve(fd: int) -> int:
+    """The child's main loop: answer requests until the peer closes or asks to close."""
+    from ..errors import CartSeesawError
+    from ..scenario import scenario_from_dict
+    from .virtual import VirtualRig
+
+    sock = socket.socket(fileno=fd)
+    n = LENGTH.unpack(_recv_exact(sock, LENGTH.size))[0]
+    config = json.loads(_recv_exact(sock, n))
+    try:
+        scenario = scenario_from_dict(config["scenario"])
+        faults = [Fault(**f) for f in config["faults"]]
+        rig = VirtualRig.from_scenario(scenario, faults=faults, lockstep=config["lockstep"])
+    except CartSeesawError as exc:
+        message = str(exc).encode()
+        sock.sendall(LENGTH.pack(len(message)) + message)
+        return 2
+    nx = rig.model.nx
+    sock.sendall(LENGTH.pack(0))
+    watchdog = float(config["watchdog_timeout"])
+    started = False
+    reply = [0.0] * N_REPLY
+    kinds = {code: kind for kind, code in FAULT_CODES.items()}
+    while True:
+        try:
+            data = _recv_exact(sock, REQUEST.size)
+        except TimeoutError:
+            rig.safe_state()  # the runner went quiet: our own watchdog
+            sock.settimeout(None)
+            continue
+        except (EOFError, ConnectionError):
+            rig.close()
+            return 0
+        op, a, b, c, _ = REQUEST.unpack(data)
+        if op == OP_READ:
+            try:
+                r = rig.read()
+            except RigDisconnected:
+                os._exit(3)  # the injected death: no goodbye, no flush
+            reply[0], reply[1] = r.y
+            reply[2], reply[3] = r.supply_pressure, r.force
+            reply[4], reply[5] = r.disturbance
+            reply[6], reply[7] = float(r.step), float(r.safe)
+            reply[9 : 9 + nx] = r.truth.tolist()
+            sock.sendall(REPLY.pack(*reply))
+        elif op == OP_WRITE:
+            rig.write(a)
+        elif op == OP_START:
+            rig.start(a)
+            started = True
+            sock.settimeout(watchdog)
+        elif op == OP_SAFE:
+            rig.safe_state()
+        elif op == OP_DIST:
+            rig.set_disturbance(a, b)
+        elif op == OP_INJECT:
+            channel = "r" if b == 0.0 else "theta"
+            value = None if math.isnan(c) else c
+            rig.inject(Fault(kind=kinds[int(a)], channel=channel, value=value))
+        elif op == OP_STATUS:
+            payload = json.dumps(rig.status()).encode()
+            sock.sendall(LENGTH.pack(len(payload)) + payload)
+        elif op == OP_CLOSE:
+            rig.close()
+            return 0
+        if not started:
+            sock.settimeout(None)
+
+
+if __name__ == "__main__":
+    sys.exit(serve(int(sys.argv[1])))
