@@ -29,3 +29,11 @@ RK4_ORDER_MAX = 4.3
 ENERGY_DRIFT_REL = 1e-9
 """Relative energy drift of the free rigid plant over 10 s at the default 0.1 ms sub-step (RK4
 error per step ~ (ωh)^5 with ωh ~ 1e-3)."""
+
+SAFE_STATE_PERIODS = 2
+"""Acceptance (issue 6): a fault ends in the safe state within 2 periods of its detection."""
+KILL_LOSS_S = 1.0
+"""Acceptance (issue 6): after kill -9 everything up to the last second of the run is on disk."""
+TEST_MAX_LATENESS_S = 0.25
+"""Watchdog limit in functional tests: generous, so a busy shared machine cannot trip it; the
+latency-spike test uses a spike well above it."""

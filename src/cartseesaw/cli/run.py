@@ -52,6 +52,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         action="store_true",
         help="virtual rig: advance one sample per read, whatever the clock (replay)",
     )
+    p.add_argument(
+        "--realtime-priority",
+        type=int,
+        metavar="N",
+        help="run the loop under SCHED_FIFO priority N (Linux, needs the privilege)",
+    )
     p.add_argument("--out", metavar="DIR", help="run folder (default runs/live-<time>)")
     p.add_argument("--no-record", action="store_true", help="write no run folder")
     p.add_argument("--overwrite", action="store_true", help="replace an existing run folder")
@@ -101,6 +107,10 @@ def prepare(args: argparse.Namespace) -> dict[str, Any]:
         import dataclasses
 
         settings = dataclasses.replace(config.runner, dt=scenario.timing.dt)
+    if args.realtime_priority is not None:
+        import dataclasses
+
+        settings = dataclasses.replace(settings, realtime_priority=args.realtime_priority)
     faults = [parse_fault(text) for text in args.fault]
     if args.rig_kind == "nidaq" and (faults or args.lockstep):
         flag = "--fault" if faults else "--lockstep"
@@ -151,7 +161,12 @@ def run(args: argparse.Namespace) -> int:
     scenario = p["scenario"]
     start = time.perf_counter()
     with open_rig(
-        args.rig_kind, scenario, config=p["config"], faults=p["faults"], lockstep=args.lockstep
+        args.rig_kind,
+        scenario,
+        config=p["config"],
+        faults=p["faults"],
+        lockstep=args.lockstep,
+        realtime_priority=p["settings"].realtime_priority,
     ) as rig:
         runner = Runner(
             rig,
@@ -177,6 +192,7 @@ def run(args: argparse.Namespace) -> int:
                 dump_scenario(scenario),
                 meta,
                 overwrite=args.overwrite,
+                realtime_priority=p["settings"].realtime_priority,
             )
             runner.recorder = recorder
         if sys.stdout.isatty() and not (args.no_status or args.json):

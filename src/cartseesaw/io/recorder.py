@@ -72,6 +72,8 @@ class LiveRecorder:
         Provenance for ``meta.json``.
     overwrite : bool
         Replace a previous cartseesaw run folder.
+    realtime_priority : int
+        The loop's ``SCHED_FIFO`` priority, if any: the sync thread runs just below it.
     """
 
     def __init__(
@@ -83,6 +85,7 @@ class LiveRecorder:
         meta: Mapping[str, Any],
         *,
         overwrite: bool = False,
+        realtime_priority: int = 0,
     ) -> None:
         from .runfolder import prepare_out_dir
 
@@ -118,6 +121,7 @@ class LiveRecorder:
         self._flush_rows = max(1, int(round(FLUSH_EVERY / self.dt)))
         self._since_flush = 0
         self._last_sync = time.monotonic()
+        self._priority = int(realtime_priority)
         self._sync_wanted = threading.Event()
         self._stop = threading.Event()
         self._syncer = threading.Thread(target=self._sync_loop, name="recorder-fsync", daemon=True)
@@ -181,6 +185,9 @@ class LiveRecorder:
         self._events.close()
 
     def _sync_loop(self) -> None:
+        from ..rig.runner import share_priority
+
+        share_priority(self._priority)
         while not self._stop.is_set():
             self._sync_wanted.wait()
             self._sync_wanted.clear()

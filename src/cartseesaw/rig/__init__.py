@@ -31,6 +31,7 @@ def open_rig(
     config: Any = None,
     faults: Iterable[Fault] = (),
     lockstep: bool = False,
+    realtime_priority: int = 0,
 ) -> AbstractRig:
     """Open the rig ``kind`` for ``scenario``.
 
@@ -46,6 +47,8 @@ def open_rig(
         Faults to inject (virtual rigs).
     lockstep : bool
         Advance the virtual plant one sample per read (deterministic replay).
+    realtime_priority : int
+        ``SCHED_FIFO`` priority for the virtual rig's process (0: none).
     """
     faults = list(faults)
     if kind not in RIG_KINDS:
@@ -59,7 +62,9 @@ def open_rig(
     if kind == "virtual-process":
         from .process import ProcessRig
 
-        return ProcessRig(scenario, faults=faults, lockstep=lockstep)
+        return ProcessRig(
+            scenario, faults=faults, lockstep=lockstep, realtime_priority=realtime_priority
+        )
     from .nidaq import NidaqRig
 
     if config is None or config.nidaq is None:

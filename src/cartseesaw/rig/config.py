@@ -43,6 +43,8 @@ RUNNER_KEYS = {
     "telemetry_hz": "telemetry_hz",
     "telemetry_decimation": "telemetry_decimation",
     "start_delay": "start_delay",
+    "realtime_priority": "realtime_priority",
+    "timer_slack": "timer_slack",
 }
 LIMIT_KEYS = ("stroke", "angle", "min_supply_pressure", "max_supply_pressure")
 

@@ -19,10 +19,12 @@ from __future__ import annotations
 import json
 import math
 import os
+import select
 import socket
 import struct
 import subprocess
 import sys
+import time
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
@@ -77,6 +79,12 @@ class ProcessRig(AbstractRig):
         Advance one sample per read (deterministic replay).
     watchdog_timeout : float
         Silence [s] after which the child enters the safe state by itself.
+    realtime_priority : int
+        If > 0, the child asks for ``SCHED_FIFO`` at this priority (as the runner's loop may), so
+        it answers promptly on a busy machine; refused quietly without the privilege.
+    spin : float
+        If > 0, the child sleeps between samples only until ``spin`` seconds before the next
+        read is due, then polls the socket, so it is awake when the read comes (costs CPU).
     """
 
     name = "virtual-process"
@@ -90,6 +98,8 @@ class ProcessRig(AbstractRig):
         faults: Iterable[Fault] = (),
         lockstep: bool = False,
         watchdog_timeout: float = WATCHDOG_TIMEOUT,
+        realtime_priority: int = 0,
+        spin: float = 0.0,
     ) -> None:
         from ..sim.model import build_model
 
@@ -109,6 +119,8 @@ class ProcessRig(AbstractRig):
             "faults": [f.to_dict() for f in self._faults],
             "lockstep": self.lockstep,
             "watchdog_timeout": float(watchdog_timeout),
+            "realtime_priority": int(realtime_priority),
+            "spin": float(spin),
         }
         parent, child = socket.socketpair(socket.AF_UNIX, socket.SOCK_STREAM)
         src = str(Path(__file__).resolve().parents[2])
@@ -253,6 +265,25 @@ class ProcessRig(AbstractRig):
         self._closed = True
 
 
+POLL_GRACE = 0.002
+"""Seconds past the due time the child keeps polling before it blocks on the socket again."""
+
+
+def _wait_readable(poller: Any, due: float, spin: float) -> None:
+    """Sleep until ``spin`` before ``due``, then poll without blocking until a request is there.
+
+    The child is then already running when the runner's read arrives, so it does not pay the
+    wake-up latency of a sleeping process (hundreds of µs on a busy virtual machine).
+    """
+    now = time.monotonic()
+    if due - spin > now:
+        time.sleep(due - spin - now)
+    limit = due + POLL_GRACE
+    while time.monotonic() < limit:
+        if poller.poll(0):
+            return
+
+
 def serve(fd: int) -> int:
     """The child's main loop: answer requests until the peer closes or asks to close."""
     from ..errors import CartSeesawError
@@ -271,12 +302,25 @@ def serve(fd: int) -> int:
         sock.sendall(LENGTH.pack(len(message)) + message)
         return 2
     nx = rig.model.nx
+    priority = int(config.get("realtime_priority", 0))
+    if priority > 0:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        except (OSError, AttributeError):
+            pass
     sock.sendall(LENGTH.pack(0))
     watchdog = float(config["watchdog_timeout"])
+    spin = float(config.get("spin", 0.0))
+    poller = select.poll()
+    poller.register(sock, select.POLLIN)
+    due: float | None = None
     started = False
     reply = [0.0] * N_REPLY
     kinds = {code: kind for kind, code in FAULT_CODES.items()}
     while True:
+        if due is not None:
+            _wait_readable(poller, due, spin)
+            due = None
         try:
             data = _recv_exact(sock, REQUEST.size)
         except TimeoutError:
@@ -300,6 +344,8 @@ def serve(fd: int) -> int:
             sock.sendall(REPLY.pack(*reply))
         elif op == OP_WRITE:
             rig.write(a)
+            if spin > 0 and started and not rig.lockstep:
+                due = rig._t0 + (rig._k + 1) * rig.dt
         elif op == OP_START:
             rig.start(a)
             started = True

@@ -123,10 +123,16 @@ class RunnerSettings:
         Every n-th sample goes into the telemetry.
     start_delay : float
         Time from start to the first deadline [s].
+    realtime_priority : int
+        If > 0, run the loop thread under ``SCHED_FIFO`` at this priority (Linux; needs the
+        privilege; refused quietly otherwise, and the metadata says so). 0 leaves it as it is.
+    timer_slack : float
+        The loop thread's timer slack while it runs [s] (Linux ``PR_SET_TIMERSLACK``; the
+        default 50 µs of the kernel makes every sleep overshoot that much).
     """
 
     dt: float = 1e-3
-    spin: float = 2e-4
+    spin: float = 3e-4
     late_fraction: float = 0.5
     max_late_periods: int = 50
     max_lateness: float = 0.02
@@ -134,6 +140,8 @@ class RunnerSettings:
     telemetry_hz: float = 50.0
     telemetry_decimation: int = 5
     start_delay: float = 0.02
+    realtime_priority: int = 0
+    timer_slack: float = 1e-6
 
     def __post_init__(self) -> None:
         dt = self.dt
@@ -151,7 +159,13 @@ class RunnerSettings:
         _positive("runner.max_lateness", self.max_lateness, "s")
         _positive("runner.telemetry_hz", self.telemetry_hz, "Hz")
         _positive("runner.start_delay", self.start_delay, "s", minimum=-1e-300)
-        for name in ("max_late_periods", "stuck_samples", "telemetry_decimation"):
+        _positive("runner.timer_slack", self.timer_slack, "s", minimum=-1e-300)
+        for name in (
+            "max_late_periods",
+            "stuck_samples",
+            "telemetry_decimation",
+            "realtime_priority",
+        ):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 0:
                 raise field_error(f"runner.{name}", v, "an integer >= 0")
@@ -422,6 +436,8 @@ class Runner:
         try:
             self._state = "running"
             tele.start()
+            restore_os = _tune_thread(self.settings)
+            self._event({"event": "os", **restore_os["applied"]})
             sys.setswitchinterval(min(switch, self.dt / 5))
             gc.collect()
             gc.freeze()
@@ -431,6 +447,8 @@ class Runner:
             gc.enable()
             gc.unfreeze()
             sys.setswitchinterval(switch)
+            if "restore_os" in locals():
+                restore_os["restore"]()
             try:
                 self.rig.safe_state()
             except RigError:
@@ -493,6 +511,7 @@ class Runner:
         i_rig = i_log + n_log
         i_lat = i_rig + 1
         first_estimate = True
+        overran = 0.0
 
         t0 = clock() + st.start_delay
         self._t0 = t0
@@ -539,6 +558,12 @@ class Runner:
                     fault = (
                         "watchdog",
                         f"sample {k} was {lateness * 1e3:.3g} ms late "
+                        f"(limit {st.max_lateness * 1e3:g} ms)",
+                    )
+                elif overran > st.max_lateness:
+                    fault = (
+                        "watchdog",
+                        f"the sample before {k} overran its period by {overran * 1e3:.3g} ms "
                         f"(limit {st.max_lateness * 1e3:g} ms)",
                     )
                 elif consecutive > st.max_late_periods:
@@ -642,12 +667,17 @@ class Runner:
                 return i
             done = clock()
             exec_time[i - 1] = done - wake
-            if done > deadline + dt:
+            overran = done - (deadline + dt)
+            if overran > 0:
                 self._overruns += 1
             next_k = k + 1
             if not lockstep and not paces:
                 next_k = max(k + 1, int((done - t0) / dt))
-            self._missed += next_k - k - 1
+            skipped = next_k - k - 1
+            if skipped:
+                self._missed += skipped
+                self._late_count += skipped
+                consecutive += skipped
             k = next_k
         return i
 
@@ -746,6 +776,7 @@ class Runner:
     # -- threads and signals -------------------------------------------------------------------
 
     def _telemetry_loop(self) -> None:
+        share_priority(self.settings.realtime_priority)
         period = 1.0 / self.settings.telemetry_hz
         names = self.columns
         while True:
@@ -785,6 +816,63 @@ class Runner:
     def _restore_signal_handlers(self, old: dict[int, Any]) -> None:
         for sig, h in old.items():
             signal.signal(sig, h)
+
+
+def share_priority(priority: int) -> None:
+    """Give a helper thread of the loop ``SCHED_FIFO`` just below the loop's ``priority``.
+
+    A helper thread that holds the GIL must not be preempted by other processes while the loop
+    waits for it (priority inversion), so it runs real-time too, one level lower.
+    """
+    import os
+
+    if priority > 0 and hasattr(os, "sched_setscheduler"):
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(max(1, priority - 1)))
+        except OSError:
+            pass
+
+
+PR_SET_TIMERSLACK = 29
+PR_GET_TIMERSLACK = 30
+
+
+def _tune_thread(settings: RunnerSettings) -> dict[str, Any]:
+    """Best-effort OS tuning of the calling thread; returns what was applied and an undo."""
+    import os
+
+    applied: dict[str, Any] = {"timer_slack_s": None, "realtime_priority": 0}
+    undo: list[Callable[[], None]] = []
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            old = libc.prctl(PR_GET_TIMERSLACK, 0, 0, 0, 0)
+            ns = max(1, int(settings.timer_slack * 1e9))
+            if old >= 0 and libc.prctl(PR_SET_TIMERSLACK, ns, 0, 0, 0) == 0:
+                applied["timer_slack_s"] = ns * 1e-9
+                undo.append(lambda: libc.prctl(PR_SET_TIMERSLACK, old, 0, 0, 0))
+        except (OSError, AttributeError):
+            pass
+        if settings.realtime_priority > 0:
+            try:
+                old_policy = os.sched_getscheduler(0)
+                old_param = os.sched_getparam(0)
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(settings.realtime_priority))
+                applied["realtime_priority"] = settings.realtime_priority
+                undo.append(lambda: os.sched_setscheduler(0, old_policy, old_param))
+            except (OSError, AttributeError) as exc:
+                applied["realtime_priority_refused"] = str(exc)
+
+    def restore() -> None:
+        for fn in reversed(undo):
+            try:
+                fn()
+            except OSError:
+                pass
+
+    return {"applied": applied, "restore": restore}
 
 
 def timing_statistics(
