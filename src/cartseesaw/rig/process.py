@@ -40,7 +40,7 @@ N_STATE_MAX = 8
 N_REPLY = 9 + N_STATE_MAX
 REPLY = struct.Struct(f"<{N_REPLY}d")
 LENGTH = struct.Struct("<I")
-REPLY_TIMEOUT = 0.5
+REPLY_TIMEOUT = 1.0
 """Seconds the client waits for a reply before it declares the rig lost."""
 START_TIMEOUT = 60.0
 """Seconds the rig process may take to start (numba loads its cache)."""
