@@ -33,6 +33,8 @@ SCENARIO = {
     "disturbance": [{"channel": "load_torque", "start": 0.3, "value": 0.02}],
     "sim": {"duration": 0.8, "seed": 11},
 }
+WALL_CLOCK_ATTEMPTS = 3
+MIN_KEPT_ROWS = 20
 RIG_TOML = f"""
 [runner]
 max_lateness_ms = {TEST_MAX_LATENESS_S * 1e3:g}
@@ -99,19 +101,26 @@ def test_lockstep_run_equals_the_offline_simulation_bit_for_bit(kind, delay):
 def test_wall_clock_run_equals_the_offline_simulation_while_deadlines_are_kept():
     sc = scenario_from_dict(SCENARIO)
     offline = run_scenario(sc)
-    with ProcessRig(sc) as rig:
-        outcome = make_runner(rig, sc).run()
-    assert outcome.ok, outcome.status
-    steps = outcome.result.info["rig_step"]
-    row_k = np.round(outcome.result.time / sc.timing.dt)
-    kept = np.flatnonzero((steps != np.arange(steps.size)) | (row_k != np.arange(steps.size)))
-    prefix = int(kept[0]) if kept.size else steps.size
-    assert prefix >= 1
     _, expected = trace_table(offline)
-    _, live = trace_table(outcome.result)
-    np.testing.assert_array_equal(live[:prefix], expected[:prefix])
-    # Past a missed deadline the plant moved on with the input held; it is never behind the loop.
-    assert np.all(steps >= row_k)
+    prefixes = []
+    for _attempt in range(WALL_CLOCK_ATTEMPTS):  # a busy machine may make the first sample late
+        with ProcessRig(sc) as rig:
+            outcome = make_runner(rig, sc).run()
+        assert outcome.ok, outcome.status
+        steps = outcome.result.info["rig_step"]
+        row_k = np.round(outcome.result.time / sc.timing.dt)
+        index = np.arange(steps.size)
+        kept = np.flatnonzero((steps != index) | (row_k != index))
+        prefix = int(kept[0]) if kept.size else steps.size
+        _, live = trace_table(outcome.result)
+        # Every row up to the first missed deadline is the offline row, bit for bit.
+        np.testing.assert_array_equal(live[:prefix], expected[:prefix])
+        # Past it the plant moved on with the input held; it is never behind the loop.
+        assert np.all(steps >= row_k)
+        prefixes.append(prefix)
+        if prefix >= MIN_KEPT_ROWS:
+            break
+    assert max(prefixes) >= MIN_KEPT_ROWS, prefixes
 
 
 # -- faults end in the safe state within two periods ----------------------------------------------
@@ -429,8 +438,19 @@ def test_nidaq_without_the_driver_is_a_clear_error_and_opens_nothing(tmp_path, c
 
 def test_simulate_still_takes_rig_as_the_preset_and_run_takes_preset(tmp_path, capsys):
     assert main(["simulate", "--rig", "paper", "--duration", "0.05"]) == 0
+    (tmp_path / "rig.toml").write_text(RIG_TOML)
     code = main(
-        ["run", "--preset", "paper", "--rig", "virtual", "--duration", "0.05", "--no-record"]
+        [
+            "run",
+            "--preset",
+            "paper",
+            "--rig",
+            "virtual",
+            "--rig-config",
+            str(tmp_path / "rig.toml"),
+            "--duration",
+            "0.05",
+            "--no-record",
+        ]
     )
-    assert code == 0, capsys.readouterr().err
-    assert math.isfinite(1.0)
+    assert code == 0, capsys.readouterr()

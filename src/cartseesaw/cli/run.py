@@ -79,163 +79,45 @@ def register(sub: argparse._SubParsersAction) -> None:
     rec.set_defaults(func=lambda args: rec.print_help() or 2)
 
 
-def prepare(args: argparse.Namespace) -> dict[str, Any]:
+def make_session(args: argparse.Namespace) -> Any:
     """Validate everything (scenario, rig kind, rig config, faults) before anything is opened."""
-    from ..controllers.registry import make_controller
     from ..errors import field_error
-    from ..estimators import make_estimator
     from ..rig import RIG_KINDS
-    from ..rig.config import RigConfig, load_rig_config, rig_config_from_dict
+    from ..rig.config import load_rig_config
+    from ..rig.session import LiveSession
     from ..rig.virtual import parse_fault
-    from ..sim.model import build_model
-    from ..sim.sampled_data import Timing
 
     if args.rig_kind not in RIG_KINDS:
         raise field_error("--rig", args.rig_kind, f"one of {', '.join(RIG_KINDS)}")
     scenario = scenario_from_args(args)
-    if args.rig_config:
-        config = load_rig_config(args.rig_config)
-    else:
-        config = RigConfig()
-    if config.period_given:
-        t = scenario.timing
-        scenario = scenario.replace(
-            timing=Timing(dt=config.runner.dt, n_sub=t.n_sub, delay_steps=t.delay_steps)
-        )
-    settings = rig_config_from_dict({}, dt=scenario.timing.dt).runner
-    if args.rig_config:
-        import dataclasses
-
-        settings = dataclasses.replace(config.runner, dt=scenario.timing.dt)
-    if args.realtime_priority is not None:
-        import dataclasses
-
-        settings = dataclasses.replace(settings, realtime_priority=args.realtime_priority)
-    faults = [parse_fault(text) for text in args.fault]
-    if args.rig_kind == "nidaq" and (faults or args.lockstep):
-        flag = "--fault" if faults else "--lockstep"
-        raise field_error(flag, args.fault or True, "a virtual rig (--rig virtual...)")
-    if args.rig_kind == "nidaq" and config.nidaq is None:
+    config = load_rig_config(args.rig_config) if args.rig_config else None
+    if args.rig_kind == "nidaq" and (config is None or config.nidaq is None):
         raise field_error("--rig-config", args.rig_config, "a rig TOML with a [nidaq] table")
+    faults = [parse_fault(text) for text in args.fault]
     if args.rig_kind == "virtual" and any(f.kind == "rig_died" for f in faults):
         raise field_error("--fault", "rig_died", "--rig virtual-process (a rig process to kill)")
-    rig_params = scenario.rig()
-    model = build_model(rig_params, scenario.plant, scenario.linearize_at)
-    controller = make_controller(scenario.controller, rig_params, scenario.controller_settings)
-    estimator = make_estimator(scenario.estimator, model, scenario.timing.dt)
-    if estimator is None and args.rig_kind == "nidaq":
-        raise field_error(
-            "estimator",
-            "ideal",
-            "a real estimator for --rig nidaq (the real rig has no true state to give)",
-        )
     out = None
     if not args.no_record:
-        from pathlib import Path
-
-        from ..io.runfolder import prepare_out_dir
-
-        out = Path(args.out or f"runs/live-{time.strftime('%Y%m%d-%H%M%S')}")
-        prepare_out_dir(out, args.overwrite)
-    return {
-        "scenario": scenario,
-        "config": config,
-        "settings": settings,
-        "faults": faults,
-        "controller": controller,
-        "estimator": estimator,
-        "rig_params": rig_params,
-        "out": out,
-    }
+        out = args.out or f"runs/live-{time.strftime('%Y%m%d-%H%M%S')}"
+    return LiveSession(
+        scenario,
+        rig=args.rig_kind,
+        config=config,
+        faults=faults,
+        out=out,
+        overwrite=args.overwrite,
+        lockstep=args.lockstep,
+        realtime_priority=args.realtime_priority,
+    )
 
 
 def run(args: argparse.Namespace) -> int:
     """Run live and report."""
-    from ..analysis.metrics import compute_metrics
-    from ..io.config import dump_scenario
-    from ..io.recorder import LiveRecorder
-    from ..io.runfolder import run_meta
-    from ..rig import Runner, open_rig
-
-    p = prepare(args)
-    scenario = p["scenario"]
-    start = time.perf_counter()
-    with open_rig(
-        args.rig_kind,
-        scenario,
-        config=p["config"],
-        faults=p["faults"],
-        lockstep=args.lockstep,
-        realtime_priority=p["settings"].realtime_priority,
-    ) as rig:
-        runner = Runner(
-            rig,
-            p["controller"],
-            rig_params=p["rig_params"],
-            controller_name=scenario.controller,
-            controller_settings=scenario.controller_settings,
-            reference=scenario.reference,
-            duration=scenario.duration,
-            settings=p["settings"],
-            limits=p["config"].limits,
-            estimator=p["estimator"],
-            delay_steps=scenario.timing.delay_steps,
-            initial_estimate=scenario.x0 if rig.has_truth else None,
-        )
-        recorder = None
-        if p["out"] is not None:
-            meta = run_meta(scenario.seed, 0.0, {"rig": rig.describe()})
-            recorder = LiveRecorder(
-                p["out"],
-                runner.columns,
-                runner.dt,
-                dump_scenario(scenario),
-                meta,
-                overwrite=args.overwrite,
-                realtime_priority=p["settings"].realtime_priority,
-            )
-            runner.recorder = recorder
-        if sys.stdout.isatty() and not (args.no_status or args.json):
-            runner.subscribe(StatusLine(sys.stdout))
-        try:
-            outcome = runner.run()
-        except BaseException as exc:
-            if recorder is not None:
-                recorder.close({"status": f"error: {type(exc).__name__}: {exc}"}, {})
-            raise
-        wall = time.perf_counter() - start
-        if recorder is not None:
-            metrics = live_metrics(outcome.result, compute_metrics)
-            recorder.close(
-                {
-                    "status": outcome.status,
-                    "wall_time_s": wall,
-                    "timing": outcome.timing,
-                    "commands": outcome.commands,
-                    "fault": outcome.fault,
-                    "rig_status": outcome.rig_status,
-                    "runner": _settings_dict(p["settings"]),
-                    "limits": _settings_dict(p["config"].limits),
-                },
-                {"metrics.json": metrics, "timing.json": outcome.timing},
-            )
-    return report(args, scenario, outcome, p["out"])
-
-
-def live_metrics(result: Any, compute: Any) -> dict[str, Any]:
-    """The simulator's metrics of a live trace (only the status if it is too short for them)."""
-    if result.time.size < 2:
-        return {"status": result.status}
-    try:
-        return compute(result)
-    except (ValueError, IndexError) as exc:
-        return {"status": result.status, "metrics_error": str(exc)}
-
-
-def _settings_dict(obj: Any) -> dict[str, Any]:
-    import dataclasses
-
-    return dataclasses.asdict(obj)
+    session = make_session(args)
+    if sys.stdout.isatty() and not (args.no_status or args.json):
+        session.subscribe(StatusLine(sys.stdout))
+    outcome = session.run()
+    return report(args, session.scenario, outcome, session.out)
 
 
 def report(args: argparse.Namespace, scenario: Any, outcome: Any, out: Any) -> int:

@@ -306,6 +306,9 @@ class VirtualRig(AbstractRig):
             self._dist_values,
         )
         measure(self._x, np.zeros(N_NOISE), self.model.ps, np.zeros(N_MEAS))
+        self.model.force_from(self._x, self._u)
+        self._noise_row(0)
+        self._reading()
 
     # -- fault injection ---------------------------------------------------------------------
 
