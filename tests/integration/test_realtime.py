@@ -454,3 +454,41 @@ def test_simulate_still_takes_rig_as_the_preset_and_run_takes_preset(tmp_path, c
         ]
     )
     assert code == 0, capsys.readouterr()
+
+
+def test_live_session_in_the_background_for_a_server(tmp_path):
+    from cartseesaw.rig.config import rig_config_from_dict
+    from cartseesaw.rig.session import LiveSession
+
+    sc = scenario_from_dict({**SCENARIO, "sim": {**SCENARIO["sim"], "duration": 30.0}})
+    config = rig_config_from_dict(
+        {"runner": {"max_lateness": TEST_MAX_LATENESS_S, "max_late_periods": 10**6}}
+    )
+    session = LiveSession(sc, rig="virtual", config=config, out=tmp_path / "run")
+    batches = []
+    session.subscribe(batches.append)
+    session.post_command({"type": "setpoint", "r": 0.01})  # kept until the run starts
+    assert session.status() == {"state": "idle"}
+    session.start()
+    limit = time.monotonic() + 20
+    while session.status()["t"] < 0.2 and time.monotonic() < limit:
+        time.sleep(0.01)
+    session.stop("lab closed")
+    outcome = session.wait(timeout=20)
+    assert outcome.status == "stopped by the operator: lab closed"
+    assert outcome.commands[0]["type"] == "setpoint" and outcome.commands[0]["applied_k"] == 0
+    assert batches and verify_recording(tmp_path / "run").closed
+    meta = json.loads((tmp_path / "run" / "meta.json").read_text())
+    assert [c["type"] for c in meta["commands"]] == ["setpoint", "stop"]
+    assert all("applied_wall" in c and "posted_wall" in c for c in meta["commands"])
+
+
+def test_live_session_validates_before_opening_anything(tmp_path):
+    from cartseesaw.rig.session import LiveSession
+
+    sc = scenario_from_dict(SCENARIO)
+    with pytest.raises(ParameterError, match="rig: got 'vr'"):
+        LiveSession(sc, rig="vr", out=tmp_path / "x")
+    with pytest.raises(ParameterError, match="rig config"):
+        LiveSession(sc, rig="nidaq", out=tmp_path / "x")
+    assert not (tmp_path / "x").exists() and not child_processes()

@@ -312,6 +312,7 @@ class Runner:
         self._next_id = 1
         self._estop: str | None = None
         self._stop_requested = False
+        self._stop_reason = ""
         self._subscribers: list[Callable[[TelemetryBatch], None]] = []
         self._telemetry: collections.deque[list[float]] = collections.deque()
         self._state = "idle"
@@ -459,10 +460,10 @@ class Runner:
         timing = timing_statistics(lat[:rows], exec_time[:rows], self.dt, self.settings)
         timing.update(overruns=self._overruns, missed_periods=self._missed)
         status = "ok"
-        if self._fault is not None:
+        if self._fault is not None and self._fault["kind"] == "stop":
+            status = f"stopped by the operator: {self._fault['detail']}"
+        elif self._fault is not None:
             status = f"safe state: {self._fault['kind']}: {self._fault['detail']}"
-        elif self._stop_requested:
-            status = "stopped by the operator"
         result = self._result(table[:rows], status)
         self._event({"event": "end", "status": status, "rows": rows})
         return RunOutcome(
@@ -553,7 +554,7 @@ class Runner:
                 if self._estop is not None:
                     fault = ("e-stop", self._estop)
                 elif self._stop_requested:
-                    fault = ("stop", "operator")
+                    fault = ("stop", self._stop_reason)
                 elif lateness > st.max_lateness:
                     fault = (
                         "watchdog",
@@ -702,6 +703,7 @@ class Runner:
         elif kind == "estop":
             self._estop = f"command: {cmd['reason']}"
         elif kind == "stop":
+            self._stop_reason = cmd["reason"]
             self._stop_requested = True
         elif kind == "fault":
             self.rig.inject(cmd["_fault"])

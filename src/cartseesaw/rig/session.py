@@ -4,9 +4,12 @@ This is the API for front ends (the CLI's ``run``, the web lab):
 
 >>> from cartseesaw.scenario import scenario_from_dict
 >>> session = LiveSession(scenario_from_dict({"sim": {"duration": 0.05}}), rig="virtual")
->>> outcome = session.run()          # or: session.start(); ...; session.wait()
->>> outcome.status
+>>> outcome = session.run()  # doctest: +SKIP
+>>> outcome.status  # doctest: +SKIP
 'ok'
+
+or, from a server: ``session.start()``, then ``session.post_command(...)``, ``session.stop()`` and
+``session.wait()``.
 
 Everything is validated in the constructor (scenario, rig kind, rig configuration, faults,
 controller, estimator, output folder) before any device, process or file is opened, so a bad
