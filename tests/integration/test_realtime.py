@@ -492,3 +492,47 @@ def test_live_session_validates_before_opening_anything(tmp_path):
     with pytest.raises(ParameterError, match="rig config"):
         LiveSession(sc, rig="nidaq", out=tmp_path / "x")
     assert not (tmp_path / "x").exists() and not child_processes()
+
+
+def test_mode_switches_the_controller_at_a_sample_boundary():
+    sc = scenario_from_dict(SCENARIO)
+    with VirtualRig.from_scenario(sc, lockstep=True) as rig:
+        runner = make_runner(rig, sc)
+        runner.post_command({"type": "mode", "controller": "constant", "settings": {"force": 0.1}})
+        outcome = runner.run()
+    # A constant push runs the cart into the soft stroke limit: physics, and the limit works.
+    assert outcome.status.startswith("safe state: limit: r = ")
+    assert outcome.commands[0]["applied_k"] == 0
+    assert np.all(outcome.result.force_cmd[:-1] == 0.1)
+    assert outcome.result.info["controller"]["name"] == "constant"
+
+
+def test_the_rig_edge_imports_no_driver_until_the_nidaq_rig_is_opened():
+    code = (
+        "import sys, cartseesaw.rig, cartseesaw.rig.session, cartseesaw.cli.run, "
+        "cartseesaw.rig.nidaq; print('nidaqmx' in sys.modules)"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        check=True,
+        timeout=120,
+        env={**os.environ, "PYTHONPATH": SRC},
+    )
+    assert out.stdout.strip() == "False"
+
+
+def test_status_line_prints_the_newest_sample():
+    import io
+
+    from cartseesaw.cli.run import StatusLine
+    from cartseesaw.rig import TelemetryBatch
+
+    stream = io.StringIO()
+    line = StatusLine(stream)
+    names = ("t", "r_meas", "theta_meas", "force")
+    status = {"state": "running", "duration": 5.0, "late_periods": 2, "max_lateness": 1e-4}
+    line(TelemetryBatch(names, np.array([[1.0, 0.01, 0.0, 0.2], [1.005, 0.02, 0.0, 0.1]]), status))
+    assert stream.getvalue().startswith("\r  t   1.005/5 s  r +20.00 mm")
+    assert "late 2  max 100 us  [running]" in stream.getvalue()
