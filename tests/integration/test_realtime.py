@@ -1,5 +1,6 @@
 """The real-time runner against the virtual rig, in process and in its own process."""
 
+import dataclasses
 import json
 import math
 import os
@@ -34,11 +35,13 @@ SCENARIO = {
     "sim": {"duration": 0.8, "seed": 11},
 }
 WALL_CLOCK_ATTEMPTS = 3
+REALTIME_PRIORITY = 10
 MIN_KEPT_ROWS = 20
 RIG_TOML = f"""
 [runner]
 max_lateness_ms = {TEST_MAX_LATENESS_S * 1e3:g}
 max_late_periods = 100000
+realtime_priority = {REALTIME_PRIORITY}  # where permitted: a busy shared machine is slow to wake
 """
 
 
@@ -104,8 +107,10 @@ def test_wall_clock_run_equals_the_offline_simulation_while_deadlines_are_kept()
     _, expected = trace_table(offline)
     prefixes = []
     for _attempt in range(WALL_CLOCK_ATTEMPTS):  # a busy machine may make the first sample late
-        with ProcessRig(sc) as rig:
-            outcome = make_runner(rig, sc).run()
+        # SCHED_FIFO where permitted (ignored elsewhere): a shared CI machine keeps few deadlines.
+        with ProcessRig(sc, realtime_priority=REALTIME_PRIORITY) as rig:
+            fifo = dataclasses.replace(settings(), realtime_priority=REALTIME_PRIORITY)
+            outcome = make_runner(rig, sc, settings=fifo).run()
         assert outcome.ok, outcome.status
         steps = outcome.result.info["rig_step"]
         row_k = np.round(outcome.result.time / sc.timing.dt)

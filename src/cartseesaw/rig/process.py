@@ -7,8 +7,9 @@ every sample, as it would cross a bus to a real rig.
 Protocol (little-endian, fixed size):
 
 - request: one byte op code and four float64 arguments (33 bytes);
-- ``READ`` is answered by :data:`N_REPLY` float64 values; every other request is one-way, and the
-  socket keeps them in order, so a write is in place before the next read.
+- ``READ`` is answered by :data:`N_REPLY` float64 values, ``SAFE`` by a 4-byte acknowledgement,
+  ``STATUS`` by length-prefixed JSON; every other request is one-way, and the socket keeps them in
+  order, so a write is in place before the next read.
 
 The server has its own watchdog, like NI's: if no request arrives for ``watchdog_timeout`` seconds
 after start, it puts the plant in the safe state. When its peer goes away it exits.
@@ -113,6 +114,7 @@ class ProcessRig(AbstractRig):
         self.channels_flicker = sensors.position_noise_std > 0 and sensors.angle_noise_std > 0
         self._faults = list(faults)
         self._closed = False
+        self._broken = False
         self._last_status: dict[str, Any] = {}
         config = {
             "scenario": scenario.to_dict(),
@@ -170,6 +172,7 @@ class ProcessRig(AbstractRig):
         except (EOFError, ConnectionError):
             raise RigDisconnected(self._lost("closed the connection")) from None
         except TimeoutError:
+            self._broken = True  # a late reply may still come: never read it as another answer
             raise RigDisconnected(
                 self._lost(f"did not reply within {REPLY_TIMEOUT * 1e3:.0f} ms")
             ) from None
@@ -200,15 +203,21 @@ class ProcessRig(AbstractRig):
         self._send(OP_INJECT, FAULT_CODES[fault.kind], channel, value)
 
     def safe_state(self) -> None:
-        """Ask the child for the safe state (its own watchdog backs this up)."""
+        """Put the child in the safe state and wait for its acknowledgement.
+
+        The child's own watchdog backs this up. A child that is gone or does not answer within
+        :data:`REPLY_TIMEOUT` is left to it.
+        """
         try:
             self._send(OP_SAFE)
-        except RigDisconnected:
-            pass
+            if not self._broken:
+                _recv_exact(self._sock, LENGTH.size)
+        except (RigDisconnected, EOFError, OSError):
+            self._broken = True
 
     def status(self) -> dict[str, Any]:
         """The child's plant step, safe-state entry and active faults (last known if it died)."""
-        if self._closed or self._proc.poll() is not None:
+        if self._closed or self._broken or self._proc.poll() is not None:
             return {**self._last_status, "exit_code": self._proc.poll()}
         try:
             self._send(OP_STATUS)
@@ -352,6 +361,7 @@ def serve(fd: int) -> int:
             sock.settimeout(watchdog)
         elif op == OP_SAFE:
             rig.safe_state()
+            sock.sendall(LENGTH.pack(0))
         elif op == OP_DIST:
             rig.set_disturbance(a, b)
         elif op == OP_INJECT:
