@@ -184,7 +184,7 @@ def test_each_fault_ends_in_the_safe_state_and_the_recording_is_intact(
     assert report.t_end == pytest.approx(f["t"])
     trace = read_trace(out / "trace.csv")
     before = trace["t"] < 0.3
-    assert np.all(np.isfinite(trace["r_meas"][before])) and np.all(np.isfinite(trace["r"]))
+    assert np.all(np.isfinite(trace["r_meas"][before])) and np.all(np.isfinite(trace["r"][:-1]))
     assert (out / "metrics.json").is_file() and (out / "timing.json").is_file()
     assert not child_processes()
 

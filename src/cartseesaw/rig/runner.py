@@ -539,6 +539,9 @@ class Runner:
                 fault = ("rig lost", str(exc))
             if paces:
                 wake = clock()
+                if i == 0:  # the hardware's first tick defines the time origin
+                    t0 = deadline = wake
+                    self._t0 = t0
             lateness = wake - deadline
             lat[i] = lateness
             if lateness > self._max_lateness:
@@ -631,16 +634,26 @@ class Runner:
                         rig.write(u_now)
                     except RigError as exc:
                         fault = ("rig lost", str(exc))
+            if fault is not None:
+                self._trip(fault[0], fault[1], k, t)  # first the rig, then the bookkeeping
             # The record of this sample, also when it tripped the safe state.
             row[0] = t
-            if reading is not None:
+            if reading is None:
+                row[1:5] = math.nan
+                row[i_meas : i_meas + 2] = math.nan
+                row[i_rig] = math.nan
+                row[i_dist : i_dist + 2] = math.nan
+                row[-1] = -1
+            else:
                 if has_truth:
                     tr = reading.truth
                     row[1], row[2], row[3], row[4] = tr[0], tr[1], tr[2], tr[3]
                     if n_act:
                         row[i_act : i_act + n_act] = tr[4 : 4 + n_act]
-                else:
+                elif fault is None:
                     row[1], row[2], row[3], row[4] = y0, x_hat[1], y1, x_hat[3]
+                else:
+                    row[1], row[2], row[3], row[4] = y0, math.nan, y1, math.nan
                 row[i_rig] = reading.force
                 row[i_dist], row[i_dist + 1] = reading.disturbance
                 row[i_meas], row[i_meas + 1] = y0, y1
@@ -664,7 +677,6 @@ class Runner:
                 self._telemetry.append(values)
             i += 1
             if fault is not None:
-                self._trip(fault[0], fault[1], k, t)
                 return i
             done = clock()
             exec_time[i - 1] = done - wake
