@@ -179,3 +179,65 @@ def test_a_config_without_a_channel_never_reaches_the_driver():
     channels = {k: v for k, v in CHANNELS.items() if k != "valve"}
     with pytest.raises(ParameterError, match="nidaq.channels.valve"):
         rig_config_from_dict({"nidaq": {"device": "Dev1", "channels": channels}})
+
+
+class TickingIO(LoopbackIO):
+    """A hardware-timed boundary: each read returns at the next tick of a 1 ms clock."""
+
+    def __init__(self, cfg):
+        super().__init__(cfg, hardware_timed=True)
+        self.next_tick = None
+
+    def read(self):
+        import time
+
+        now = time.monotonic()
+        if self.next_tick is None:
+            self.next_tick = now
+        while time.monotonic() < self.next_tick:
+            pass
+        self.next_tick += 1e-3
+        return list(self.volts)
+
+
+class MeasuredPositions:
+    name = "measured"
+
+    def initial_state(self, x0):
+        return None
+
+    def step(self, state, y, u_prev, t):
+        return np.array([y[0], 0.0, y[1], 0.0]), state
+
+
+def test_runner_on_a_hardware_paced_nidaq_rig():
+    from cartseesaw.controllers.registry import make_controller
+    from cartseesaw.params import preset
+    from cartseesaw.rig import Runner, RunnerSettings
+
+    holder = {}
+
+    def factory(c):
+        holder["io"] = TickingIO(c)
+        return holder["io"]
+
+    rig_params = preset("paper")
+    with NidaqRig(config(), io_factory=factory) as rig:
+        with pytest.raises(ParameterError, match="estimator: got 'ideal'"):
+            Runner(rig, make_controller("none", rig_params), rig_params=rig_params)
+        runner = Runner(
+            rig,
+            make_controller("constant", rig_params, {"force": 1.0}),
+            rig_params=rig_params,
+            duration=0.1,
+            estimator=MeasuredPositions(),
+            settings=RunnerSettings(max_lateness=1.0, max_late_periods=10**6),
+        )
+        outcome = runner.run()
+    io = holder["io"]
+    assert outcome.ok, outcome.status
+    assert outcome.result.time.size == 101
+    assert np.all(outcome.result.info["rig_step"] == -1)
+    assert io.kicks == 101 and io.writes[0] == [5.5, 6.0]
+    assert io.writes[-1] == [5.0, 0.0] and io.closed  # the run ends safe
+    np.testing.assert_allclose(outcome.result.states[:, 0], 0.0, atol=1e-15)
