@@ -168,6 +168,9 @@ class StatusLine:
         now = time.monotonic()
         st = batch.status
         done = st["state"] != "running"
+        if getattr(self, "_finished", False):
+            return
+        self._finished = done
         if not len(batch.rows) and not done:
             return
         if now - self._last < 1.0 / STATUS_HZ and not done:

@@ -118,8 +118,7 @@ class LiveRecorder:
         self._trace.flush()
         os.fsync(self._trace.fileno())
         self._events = (out / "events.jsonl").open("w", buffering=1)
-        self._flush_rows = max(1, int(round(FLUSH_EVERY / self.dt)))
-        self._since_flush = 0
+        self._next_flush_t = FLUSH_EVERY
         self._last_sync = time.monotonic()
         self._priority = int(realtime_priority)
         self._sync_wanted = threading.Event()
@@ -129,13 +128,12 @@ class LiveRecorder:
         self._closed = False
 
     def append(self, row: Sequence[float]) -> None:
-        """Append one sample (one value per column)."""
+        """Append one sample (one value per column, sample time first)."""
         self._trace.write(self._fmt % tuple(row))
         self.rows += 1
-        self._since_flush += 1
-        if self._since_flush >= self._flush_rows:
+        if row[0] >= self._next_flush_t:  # by sample time: missed periods do not delay it
             self._trace.flush()
-            self._since_flush = 0
+            self._next_flush_t = row[0] + FLUSH_EVERY
             now = time.monotonic()
             if now - self._last_sync >= FSYNC_EVERY:
                 self._last_sync = now
