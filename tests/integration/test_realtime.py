@@ -19,7 +19,7 @@ from cartseesaw.controllers.registry import make_controller
 from cartseesaw.errors import ParameterError
 from cartseesaw.io.recorder import LiveRecorder, verify_recording
 from cartseesaw.io.runfolder import read_trace, trace_table
-from cartseesaw.rig import Limits, Runner, RunnerSettings, VirtualRig
+from cartseesaw.rig import Limits, Runner, RunnerSettings, TelemetryQueue, VirtualRig
 from cartseesaw.rig.process import ProcessRig
 from cartseesaw.scenario import run_scenario, scenario_from_dict
 from tests.tolerances import KILL_LOSS_S, SAFE_STATE_PERIODS, TEST_MAX_LATENESS_S
@@ -472,14 +472,19 @@ def test_live_session_in_the_background_for_a_server(tmp_path):
     session = LiveSession(sc, rig="virtual", config=config, out=tmp_path / "run")
     batches = []
     session.subscribe(batches.append)
+    queue = TelemetryQueue(maxsize=3)
+    session.subscribe(queue)
     session.post_command({"type": "setpoint", "r": 0.01})  # kept until the run starts
     assert session.status() == {"state": "idle"}
     session.start()
     limit = time.monotonic() + 20
     while session.status()["t"] < 0.2 and time.monotonic() < limit:
         time.sleep(0.01)
+    first = queue.get(timeout=5)
+    assert first is not None and first.names[0] == "t"
     session.stop("lab closed")
     outcome = session.wait(timeout=20)
+    assert queue.dropped > 0  # nobody read it after the first batch: the oldest went
     assert outcome.status == "stopped by the operator: lab closed"
     assert outcome.commands[0]["type"] == "setpoint" and outcome.commands[0]["applied_k"] == 0
     assert batches and verify_recording(tmp_path / "run").closed

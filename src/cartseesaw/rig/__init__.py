@@ -17,6 +17,7 @@ from .runner import Limits as Limits
 from .runner import Runner as Runner
 from .runner import RunnerSettings as RunnerSettings
 from .runner import TelemetryBatch as TelemetryBatch
+from .runner import TelemetryQueue as TelemetryQueue
 from .virtual import Fault as Fault
 from .virtual import VirtualRig as VirtualRig
 

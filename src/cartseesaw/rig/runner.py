@@ -182,6 +182,35 @@ class TelemetryBatch:
     status: dict[str, Any]
 
 
+class TelemetryQueue:
+    """A subscriber that keeps the newest ``maxsize`` batches for a consumer in another thread.
+
+    ``runner.subscribe(q)`` (or ``session.subscribe(q)``), then ``q.get(timeout)`` from the
+    consumer. When the consumer falls behind, the oldest batch is dropped, never the loop's time,
+    and :attr:`dropped` counts them.
+    """
+
+    def __init__(self, maxsize: int = 100) -> None:
+        self._items: collections.deque[TelemetryBatch] = collections.deque(maxlen=maxsize)
+        self._ready = threading.Condition()
+        self.dropped = 0
+
+    def __call__(self, batch: TelemetryBatch) -> None:
+        """Accept a batch (called from the telemetry thread)."""
+        with self._ready:
+            if len(self._items) == self._items.maxlen:
+                self.dropped += 1
+            self._items.append(batch)
+            self._ready.notify()
+
+    def get(self, timeout: float | None = None) -> TelemetryBatch | None:
+        """The oldest kept batch, waiting up to ``timeout`` s; None if none came."""
+        with self._ready:
+            if not self._items:
+                self._ready.wait(timeout)
+            return self._items.popleft() if self._items else None
+
+
 @dataclass
 class RunOutcome:
     """How a live run went."""
