@@ -546,3 +546,15 @@ def test_status_line_prints_the_newest_sample():
     line(TelemetryBatch(names, np.array([[1.0, 0.01, 0.0, 0.2], [1.005, 0.02, 0.0, 0.1]]), status))
     assert stream.getvalue().startswith("\r  t   1.005/5 s  r +20.00 mm")
     assert "late 2  max 100 us  [running]" in stream.getvalue()
+
+
+def test_the_rig_config_period_replaces_the_scenario_dt():
+    from cartseesaw.rig.config import rig_config_from_dict
+    from cartseesaw.rig.session import LiveSession
+
+    sc = scenario_from_dict(SCENARIO)
+    config = rig_config_from_dict({"runner": {"period_ms": 2.0}})
+    session = LiveSession(sc, rig="virtual", config=config)
+    assert session.scenario.timing.dt == pytest.approx(2e-3)
+    assert session.settings.dt == pytest.approx(2e-3)
+    assert LiveSession(sc, rig="virtual").settings.dt == sc.timing.dt

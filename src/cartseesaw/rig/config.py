@@ -161,7 +161,7 @@ def rig_config_from_dict(
     if "nidaq" in data:
         nidaq = _nidaq(_table(data["nidaq"], "nidaq"), runner.dt)
     return RigConfig(
-        runner=runner, limits=limits, nidaq=nidaq, source=source, period_given="dt" in runner_kw
+        runner=runner, limits=limits, nidaq=nidaq, source=source, period_given="period" in runner_kw
     )
 
 

@@ -1,4 +1,5 @@
 import math
+from pathlib import Path
 
 import pytest
 
@@ -131,3 +132,12 @@ def test_period_below_a_tenth_of_a_millisecond_is_rejected():
     with pytest.raises(ParameterError, match=r"period: got '0.05 ms', expected a period >= 0.1"):
         rig_config_from_dict({"runner": {"period_ms": 0.05}})
     assert math.isclose(rig_config_from_dict({"runner": {"period_ms": 0.1}}).runner.dt, 1e-4)
+
+
+def test_the_example_rig_config_in_the_docs_is_valid():
+    root = Path(__file__).resolve().parents[3]
+    cfg = load_rig_config(root / "examples" / "rig.toml")
+    assert cfg.period_given and cfg.nidaq.device == "Dev1"
+    assert cfg.nidaq.channels["theta"].calibration.to_si(5.0) == pytest.approx(0.0)
+    docs = (root / "docs" / "realtime.md").read_text()
+    assert (root / "examples" / "rig.toml").read_text().split("\n", 1)[1] in docs
