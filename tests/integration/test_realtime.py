@@ -558,3 +558,22 @@ def test_the_rig_config_period_replaces_the_scenario_dt():
     assert session.scenario.timing.dt == pytest.approx(2e-3)
     assert session.settings.dt == pytest.approx(2e-3)
     assert LiveSession(sc, rig="virtual").settings.dt == sc.timing.dt
+
+
+def test_a_rig_that_went_safe_by_itself_stops_the_run():
+    sc = scenario_from_dict(SCENARIO)
+    with ProcessRig(sc, lockstep=True, watchdog_timeout=0.05) as rig:
+        runner = make_runner(rig, sc)
+        original = rig.read
+        calls = []
+
+        def slow_read():
+            calls.append(1)
+            if len(calls) == 10:
+                time.sleep(0.3)  # the loop goes quiet: the rig process's own watchdog fires
+            return original()
+
+        rig.read = slow_read
+        outcome = runner.run()
+    assert outcome.status.startswith("safe state: rig: the rig entered its safe state by itself")
+    assert outcome.fault["k"] == 9

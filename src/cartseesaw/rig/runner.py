@@ -601,6 +601,8 @@ class Runner:
                     )
                 elif consecutive > st.max_late_periods:
                     fault = ("watchdog", f"{consecutive} late periods in a row at sample {k}")
+                elif reading.safe:
+                    fault = ("rig", "the rig entered its safe state by itself (its own watchdog)")
                 elif not (isfinite(y0) and isfinite(y1)):
                     fault = ("limit", f"non-finite measurement r = {y0!r}, theta = {y1!r}")
                 elif abs(y0) > lim.stroke:
