@@ -407,9 +407,13 @@ def test_bad_run_input_is_one_line_and_opens_nothing(tmp_path, capsys, argv, mes
     assert not out.exists() and not child_processes()
 
 
-def test_nidaq_without_the_driver_is_a_clear_error_and_opens_nothing(tmp_path, capsys):
+def test_nidaq_without_the_driver_is_a_clear_error_and_opens_nothing(tmp_path, capsys, monkeypatch):
     pytest.importorskip("nidaqmx")
-    from tests.unit.rig.test_nidaq import CHANNELS
+    from cartseesaw import estimators
+    from tests.unit.rig.test_nidaq import CHANNELS, MeasuredPositions
+
+    monkeypatch.setitem(estimators._ESTIMATORS, "measured-test", lambda m, dt: MeasuredPositions())
+    (tmp_path / "sc.toml").write_text('[estimator]\nname = "measured-test"\n')
 
     lines = ['[nidaq]\ndevice = "Dev1"\n']
     for role, ch in CHANNELS.items():
@@ -422,22 +426,14 @@ def test_nidaq_without_the_driver_is_a_clear_error_and_opens_nothing(tmp_path, c
             lines.append(f"{key} = {value}")
     (tmp_path / "rig.toml").write_text("\n".join(lines) + "\n")
     out = tmp_path / "never"
-    code = main(
-        [
-            "run",
-            "--rig",
-            "nidaq",
-            "--rig-config",
-            str(tmp_path / "rig.toml"),
-            "--duration",
-            "1",
-            "--out",
-            str(out),
-        ]
-    )
+    argv = ["run", "--rig", "nidaq", "--rig-config", str(tmp_path / "rig.toml")]
+    argv += ["--duration", "1", "--out", str(out)]
+    assert main(["run", str(tmp_path / "sc.toml"), *argv[1:]]) == 2
     err = capsys.readouterr().err
-    assert code == 2
-    assert ("NI-DAQmx driver not found" in err) or ("estimator" in err), err
+    assert err.startswith("cartseesaw: error: NI-DAQmx driver not found") and err.count("\n") == 1
+    assert not out.exists() and not child_processes()
+    assert main(argv) == 2  # the real rig has no true state: 'ideal' is refused before opening
+    assert "estimator: got 'ideal', expected a real estimator" in capsys.readouterr().err
     assert not out.exists()
 
 

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import collections
 import gc
+import itertools
 import math
 import signal
 import sys
@@ -338,7 +339,7 @@ class Runner:
         self._commands: collections.deque[dict[str, Any]] = collections.deque()
         self._command_log: list[dict[str, Any]] = []
         self._events: list[dict[str, Any]] = []
-        self._next_id = 1
+        self._ids = itertools.count(1)
         self._estop: str | None = None
         self._stop_requested = False
         self._stop_reason = ""
@@ -387,8 +388,7 @@ class Runner:
         caller's thread, and never reaches the loop.
         """
         cmd = self._validate(dict(command))
-        cmd["id"] = self._next_id
-        self._next_id += 1
+        cmd["id"] = next(self._ids)  # atomic under the GIL: any thread may post
         cmd["posted_wall"] = time.time()
         self._commands.append(cmd)
         return int(cmd["id"])
