@@ -126,7 +126,7 @@ def report(args: argparse.Namespace, scenario: Any, outcome: Any, out: Any) -> i
     code = 0
     if outcome.fault is not None and outcome.fault["kind"] != "stop":
         reason = outcome.fault["detail"]
-        code = EXIT_SIGNAL if outcome.fault["kind"] == "e-stop" and "SIG" in reason else 0
+        code = EXIT_SIGNAL if outcome.fault["kind"] == "e-stop" and reason.startswith("SIG") else 0
         code = code or EXIT_SAFE_STATE
     if args.json:
         print_json(
