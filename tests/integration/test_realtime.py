@@ -101,6 +101,7 @@ def test_lockstep_run_equals_the_offline_simulation_bit_for_bit(kind, delay):
     np.testing.assert_array_equal(live, expected)
 
 
+@pytest.mark.slow
 def test_wall_clock_run_equals_the_offline_simulation_while_deadlines_are_kept():
     sc = scenario_from_dict(SCENARIO)
     offline = run_scenario(sc)
@@ -334,6 +335,7 @@ def wait_for_rows(out, seconds, proc, timeout=60.0):
     raise AssertionError("the run never got going")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_a_signal_is_an_estop_and_closes_the_run_folder(tmp_path, sig):
     proc, out = start_cli(tmp_path)
