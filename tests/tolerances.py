@@ -29,3 +29,17 @@ RK4_ORDER_MAX = 4.3
 ENERGY_DRIFT_REL = 1e-9
 """Relative energy drift of the free rigid plant over 10 s at the default 0.1 ms sub-step (RK4
 error per step ~ (ωh)^5 with ωh ~ 1e-3)."""
+
+# --- controllers (issue 3) ---
+RICCATI_RESIDUAL = 1e-8
+"""Largest entry of the CARE/DARE residual: scipy's Schur solvers reach ~1e-10 on entries of
+size ~1e3 (P scales with Q = diag(100, ...)), so 1e-8 is round-off with margin."""
+GAIN_RTOL = 1e-9
+"""Our LQR gain against the scipy.linalg oracle computed the textbook way: same solver, so only
+the K = R⁻¹BᵀP product can differ, by a few ulps."""
+POLE_ATOL = 1e-6
+"""Placed poles against the targets [1/s]: Ackermann on a 4-state plant with a condition number
+~1e4 loses about 8 digits of 15."""
+PAPER_GAIN_RTOL = 0.01
+"""The paper prints its gains to three significant digits and its Q not at all; MODEL.md's
+Q ≈ diag(27.1, 0.108, 0, 0) (itself rounded) reproduces them to about 0.4 %."""

@@ -73,7 +73,12 @@ def make_controller(
     return spec.factory(rig, **merged)
 
 
-_BUILTIN_MODULES: list[str] = []
+_BUILTIN_MODULES: list[str] = [
+    "cartseesaw.controllers.lqr",
+    "cartseesaw.controllers.placement",
+    "cartseesaw.controllers.supervisory",
+    "cartseesaw.controllers.pid",
+]
 """Modules that register more controllers when first needed (filled by later layers)."""
 
 
