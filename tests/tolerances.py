@@ -43,3 +43,10 @@ POLE_ATOL = 1e-6
 PAPER_GAIN_RTOL = 0.01
 """The paper prints its gains to three significant digits and its Q not at all; MODEL.md's
 Q ≈ diag(27.1, 0.108, 0, 0) (itself rounded) reproduces them to about 0.4 %."""
+EQ6_RESIDUAL = 1e-6
+"""Eq. (6) residual [N·m] of the nominal transfer, by central differences of the dense DOP853
+solution at rtol 1e-10 on a 1 ms grid: the difference quotient errs ~h²·θ⁗ ~ 1e-7."""
+TRANSFER_END = 1e-9
+"""How close [rad, rad/s] the shooting puts θ*, θ̇* on the final equilibrium (root xtol 1e-12)."""
+OFFSET_REMOVED = 1e-6
+"""A steady-state error [m] below 1 µm counts as removed (the acceptance threshold of findings)."""

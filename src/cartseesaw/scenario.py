@@ -28,7 +28,7 @@ from .signals import STATE_NAMES
 from .sim.model import PLANT_KINDS, build_model
 from .sim.result import SimResult
 from .sim.sampled_data import Timing, check_initial_state, sample_count, simulate
-from .trajectories import SetPoint, SetPointSequence
+from .trajectories import SetPoint, SetPointSequence, Transfer, TransferSequence
 from .units import split_suffix
 
 TOP_KEYS = (
@@ -60,7 +60,7 @@ class Scenario:
     controller: str = "none"
     controller_settings: Mapping[str, Any] = field(default_factory=dict)
     estimator: str = "ideal"
-    reference: SetPoint | SetPointSequence = SetPoint(0.0)
+    reference: SetPoint | SetPointSequence | TransferSequence = SetPoint(0.0)
     disturbance: Disturbance = Disturbance()
     duration: float = 10.0
     timing: Timing = Timing()
@@ -248,13 +248,40 @@ def _from_dict(data: Mapping[str, Any]) -> Scenario:
     return validate(Scenario(**kw))
 
 
-def _reference(ref: dict[str, Any]) -> SetPoint | SetPointSequence:
-    items = _si_items(ref, "reference", ("setpoint", "sequence"))
-    if "setpoint" in items and "sequence" in items:
-        raise field_error("reference", ref, "either setpoint or sequence, not both")
+def _reference(ref: dict[str, Any]) -> SetPoint | SetPointSequence | TransferSequence:
+    """The [reference] table: ``setpoint``, ``sequence`` (+ ``transition``) or ``transfer``."""
+    seq_keys = [k for k in ref if split_suffix(k)[0] == "sequence"]
+    plain = {k: v for k, v in ref.items() if k not in seq_keys}
+    items = _si_items(plain, "reference", ("setpoint", "transition", "transfer"))
+    if len(seq_keys) > 1:
+        raise field_error(f"reference.{seq_keys[1]}", ref[seq_keys[1]], "'sequence' given once")
+    if seq_keys:
+        items["sequence"] = ref[seq_keys[0]]
+    given = [k for k in ("setpoint", "sequence", "transfer") if k in items]
+    if len(given) > 1:
+        raise field_error("reference", ref, "one of setpoint, sequence or transfer")
+    if "transition" in items and "sequence" not in items:
+        raise field_error("reference.transition", items["transition"], "a key used with sequence")
+    if "transfer" in items:
+        tr = _si_items(
+            _table(items["transfer"], "reference.transfer"),
+            "reference.transfer",
+            ("from", "to", "t_i", "t_f"),
+        )
+        missing = [k for k in ("from", "to", "t_i", "t_f") if k not in tr]
+        if missing:
+            raise field_error(
+                "reference.transfer", items["transfer"], "keys from, to, t_i, t_f (SI or _mm)"
+            )
+        return Transfer(
+            _number("reference.transfer.from", tr["from"]),
+            _number("reference.transfer.to", tr["to"]),
+            _number("reference.transfer.t_i", tr["t_i"]),
+            _number("reference.transfer.t_f", tr["t_f"]),
+        )
     if "sequence" in items:
         seq = items["sequence"]
-        factor = split_suffix(next(k for k in ref if k.startswith("sequence")))[1]
+        factor = split_suffix(seq_keys[0])[1]
         if not isinstance(seq, list):
             raise field_error("reference.sequence", seq, "a list of [t, r] pairs")
         pts = []
@@ -267,6 +294,12 @@ def _reference(ref: dict[str, Any]) -> SetPoint | SetPointSequence:
                     _number(f"reference.sequence[{i}].r", pt[1]) * factor,
                 )
             )
+        transition = items.get("transition", 0.0)
+        transition = _number("reference.transition", transition)
+        if transition > 0:
+            return TransferSequence(tuple(pts), transition)
+        if transition < 0:
+            raise field_error("reference.transition", transition, "a duration >= 0 [s]")
         return SetPointSequence(tuple(pts))
     return SetPoint(_number("reference.setpoint", items.get("setpoint", 0.0)))
 

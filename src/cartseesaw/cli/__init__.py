@@ -15,10 +15,15 @@ from collections.abc import Sequence
 SUBCOMMAND_MODULES = [
     "cartseesaw.cli.simulate",
     "cartseesaw.cli.model",
+    "cartseesaw.cli.experiments",
+    "cartseesaw.cli.design",
 ]
 """Modules that each add one or more subcommands."""
 
 EPILOG = """examples:
+  cartseesaw reproduce --out runs/paper
+  cartseesaw experiment run fig10
+  cartseesaw design lqr --q 100,1,10,100 --r 1 --json
   cartseesaw simulate --controller state-feedback --x0 0.08,0,0,0 --setpoint 0
   cartseesaw equilibrium --r 0.1
   cartseesaw linearize --r 0 --json

@@ -71,6 +71,10 @@ def add_scenario_args(p: argparse.ArgumentParser, *, duration: bool = True) -> N
         help="a controller setting, SI (repeatable), e.g. --set force=0.5",
     )
     p.add_argument(
+        "--q", metavar="Q1,Q2,Q3,Q4", help="LQR state weights diag(Q) (LQR-based controllers)"
+    )
+    p.add_argument("--r", metavar="R", help="LQR input weight R > 0 (LQR-based controllers)")
+    p.add_argument(
         "--x0", metavar="R,RDOT,THETA,THETADOT", help="initial state [m, m/s, rad, rad/s]"
     )
     p.add_argument("--setpoint", type=float, metavar="R", help="cart set point [m]")
@@ -106,7 +110,9 @@ def scenario_from_args(args: argparse.Namespace) -> Any:
     for text in args.param:
         key, value = parse_assignment(text, "--param")
         data.setdefault("params", {})[key] = value
-    if args.controller or args.settings:
+    q = getattr(args, "q", None)
+    r = getattr(args, "r", None)
+    if args.controller or args.settings or q is not None or r is not None:
         ctl = dict(data.get("controller", {}))
         if args.controller and args.controller != ctl.get("name"):
             ctl = {"name": args.controller}
@@ -114,6 +120,20 @@ def scenario_from_args(args: argparse.Namespace) -> Any:
         for text in args.settings:
             key, value = parse_assignment(text, "--set")
             ctl[key] = value
+        if q is not None or r is not None:
+            from ..controllers.registry import controller_names, controller_spec
+
+            if "q" not in controller_spec(ctl["name"]).settings:
+                lqr_based = [n for n in controller_names() if "q" in controller_spec(n).settings]
+                raise field_error(
+                    "--q" if q is not None else "--r",
+                    q if q is not None else r,
+                    f"a controller with LQR weights ({', '.join(lqr_based)}), not '{ctl['name']}'",
+                )
+        if q is not None:
+            ctl["q"] = parse_floats(q, "--q", 4)
+        if r is not None:
+            ctl["r"] = parse_floats(r, "--r", 1)[0]
         data["controller"] = ctl
     if args.x0:
         x0 = parse_floats(args.x0, "--x0", 4)

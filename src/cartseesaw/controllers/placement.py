@@ -162,7 +162,7 @@ def design_place(
         field_name = "gamma"
     else:
         target = _parse_poles(poles, "poles")
-        shown = [[p.real, p.imag] if p.imag else p.real for p in target]
+        shown = [[float(p.real), float(p.imag)] if p.imag else float(p.real) for p in target]
         field_name = "poles"
         bad = target[target.real >= -STABILITY_MARGIN]
         if bad.size:

@@ -1,0 +1,320 @@
+"""``cartseesaw reproduce`` and ``cartseesaw experiment list|run``: the paper's experiments."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from ._common import add_command
+
+REPRODUCE_EXAMPLES = """  cartseesaw reproduce --out runs/paper
+  cartseesaw reproduce --out runs/paper --overwrite --trace-step 1
+  cartseesaw reproduce --only fig10 --out runs/fig10
+"""
+EXPERIMENT_EXAMPLES = """  cartseesaw experiment list
+  cartseesaw experiment run fig9
+  cartseesaw experiment run fig10 --controller paper-supervisory --controller supervisory-smooth
+  cartseesaw experiment run fig11 --out runs/fig11 --json
+"""
+TRACE_STEP = 5
+"""Default: write every 5th sample (200 Hz) to trace.csv; metrics always use every sample."""
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``reproduce`` and ``experiment``."""
+    p = add_command(
+        sub,
+        "reproduce",
+        "run the paper's experiments (fig9, fig10, fig11, transfer) with every controller; "
+        "write run folders, figures and report.html",
+        REPRODUCE_EXAMPLES,
+    )
+    p.add_argument("--out", metavar="DIR", help="output folder (new or empty)")
+    p.add_argument("--overwrite", action="store_true", help="replace a previous reproduce folder")
+    p.add_argument(
+        "--only",
+        action="append",
+        default=[],
+        metavar="NAME",
+        help="run only this experiment (repeatable)",
+    )
+    _trace_arg(p)
+    p.add_argument("--json", action="store_true", help="print the metrics and findings as JSON")
+    p.set_defaults(func=run_reproduce)
+
+    p = add_command(sub, "experiment", "list or run one named experiment", EXPERIMENT_EXAMPLES)
+    esub = p.add_subparsers(dest="experiment_command", metavar="ACTION")
+    lp = esub.add_parser("list", help="the shipped experiments")
+    lp.add_argument("--json", action="store_true", help="print as JSON")
+    lp.set_defaults(func=run_list)
+    rp = esub.add_parser(
+        "run",
+        help="run one experiment",
+        epilog="examples:\n" + EXPERIMENT_EXAMPLES,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    rp.add_argument("name", metavar="NAME", help="experiment name (see 'experiment list')")
+    rp.add_argument(
+        "--controller",
+        action="append",
+        default=[],
+        metavar="LABEL",
+        help="run only this controller of the experiment (repeatable)",
+    )
+    rp.add_argument("--out", metavar="DIR", help="write run folders and the figure here")
+    rp.add_argument("--overwrite", action="store_true", help="replace a previous run folder")
+    _trace_arg(rp)
+    rp.add_argument("--json", action="store_true", help="print the metrics as JSON (SI)")
+    rp.set_defaults(func=run_one)
+    p.set_defaults(func=lambda args: _experiment_help(p))
+
+
+def _trace_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--trace-step",
+        type=int,
+        default=TRACE_STEP,
+        metavar="N",
+        help="write every Nth sample to each trace.csv (1: all; metrics use every sample)",
+    )
+
+
+def _experiment_help(p: argparse.ArgumentParser) -> int:
+    p.print_help()
+    return 2
+
+
+def _check_step(n: int) -> int:
+    from ..errors import field_error
+
+    if n < 1:
+        raise field_error("--trace-step", n, "an integer >= 1")
+    return n
+
+
+def run_list(args: argparse.Namespace) -> int:
+    """Print the experiments."""
+    from ..experiments import experiment_names, load_experiment
+
+    specs = [load_experiment(n) for n in experiment_names()]
+    if args.json:
+        from ._common import print_json
+
+        print_json(
+            [
+                {
+                    "name": s.name,
+                    "title": s.title,
+                    "paper_figure": s.paper_figure,
+                    "summary": s.summary,
+                    "controllers": s.labels(),
+                    "duration": s.scenario.duration,
+                }
+                for s in specs
+            ]
+        )
+        return 0
+    for s in specs:
+        fig = f" [{s.paper_figure}]" if s.paper_figure else ""
+        print(f"{s.name:<9} {s.title}{fig}")
+        print(f"{'':<9} {s.summary}; {s.scenario.duration:g} s")
+        print(f"{'':<9} controllers: {', '.join(s.labels())}")
+    return 0
+
+
+def _decimate(result: Any, step: int) -> Any:
+    """A copy of a SimResult with every ``step``-th row (for a lighter trace.csv)."""
+    import dataclasses
+
+    if step == 1:
+        return result
+    sl = slice(None, None, step)
+    return dataclasses.replace(
+        result,
+        time=result.time[sl],
+        states=result.states[sl],
+        actuator_states=result.actuator_states[sl],
+        force=result.force[sl],
+        force_cmd=result.force_cmd[sl],
+        inputs=result.inputs[sl],
+        reference=result.reference[sl],
+        disturbance=result.disturbance[sl],
+        measurements=result.measurements[sl],
+        estimates=result.estimates[sl],
+        controller_log={k: v[sl] for k, v in result.controller_log.items()},
+    )
+
+
+def _run_spec(spec: Any, labels: list[str] | None = None) -> tuple[Any, dict[str, float]]:
+    """Run an experiment one controller at a time, timing each (the core has no clock)."""
+    from ..experiments import ExperimentResult, run_experiment
+
+    runs, walls = [], {}
+    for label in labels or spec.labels():
+        start = time.perf_counter()
+        res = run_experiment(spec, [label])
+        walls[label] = time.perf_counter() - start
+        runs.extend(res.runs)
+    return ExperimentResult(spec, tuple(runs)), walls
+
+
+def _write_experiment(folder: Path, res: Any, walls: dict[str, float], step: int) -> bytes:
+    """Write one experiment's run folders and figure under ``folder``; return the PNG."""
+    from ..analysis.plots import figure_png, plot_experiment
+    from ..io.config import dump_scenario
+    from ..io.runfolder import run_meta, write_run
+
+    folder.mkdir(parents=True, exist_ok=True)
+    for run in res.runs:
+        d = folder / run.entry.label
+        d.mkdir()
+        meta = run_meta(
+            run.scenario.seed,
+            walls.get(run.entry.label, math.nan),
+            {"experiment": res.spec.name, "controller_label": run.entry.label, "trace_step": step},
+        )
+        write_run(d, _decimate(run.result, step), run.metrics, dump_scenario(run.scenario), meta)
+    png = figure_png(plot_experiment(res))
+    (folder / "figure.png").write_bytes(png)
+    (folder / "experiment.toml").write_text(res.spec.source)
+    return png
+
+
+def _print_table(res: Any) -> None:
+    from ..units import DEG, MM
+
+    print(
+        f"\n{res.spec.name}: {res.spec.title}"
+        + (f" ({res.spec.paper_figure})" if res.spec.paper_figure else "")
+    )
+    head = (
+        f"  {'controller':<26}{'overshoot':>10}{'settling':>10}{'sse r':>11}{'sse θ':>11}"
+        f"{'IAE r':>10}{'peak τ':>8}{'switch':>8}{'t_int':>7}"
+    )
+    print(head)
+    units = ("[%]", "[s]", "[mm]", "[deg]", "[mm·s]", "[N]", "", "[s]")
+    widths = (10, 10, 11, 11, 10, 8, 8, 7)
+    print(f"  {'':<26}" + "".join(f"{u:>{w}}" for u, w in zip(units, widths, strict=True)))
+    for run in res.runs:
+        m = run.metrics
+
+        def num(key: str, factor: float = 1.0, fmt: str = "{:.2f}", m: dict = m) -> str:
+            v = m.get(key)
+            if v is None or (isinstance(v, float) and math.isnan(v)):
+                return "-"
+            if isinstance(v, float) and math.isinf(v):
+                return "inf"
+            return fmt.format(v * factor)
+
+        flag = "" if m.get("status") == "ok" else f"  ({m.get('status')})"
+        print(
+            f"  {run.entry.label:<26}{num('overshoot_r_worst'):>10}"
+            f"{num('settling_time_r_worst'):>10}"
+            f"{num('steady_state_error_r_worst', 1 / MM, '{:+.3f}'):>11}"
+            f"{num('steady_state_error_theta_worst', 1 / DEG, '{:+.4f}'):>11}"
+            f"{num('iae_r', 1 / MM, '{:.1f}'):>10}{num('peak_force', 1, '{:.3f}'):>8}"
+            f"{num('switch_count', 1, '{:.0f}'):>8}{num('time_in_integral_mode', 1, '{:.1f}'):>7}"
+            f"{flag}"
+        )
+
+
+def run_one(args: argparse.Namespace) -> int:
+    """``experiment run NAME``."""
+    from ..analysis.metrics import json_safe
+    from ..experiments import load_experiment
+    from ..io.runfolder import prepare_out_dir, run_meta, write_run_folder
+
+    step = _check_step(args.trace_step)
+    spec = load_experiment(args.name)
+    labels = [spec.entry(c).label for c in args.controller] or None
+    if args.out:
+        prepare_out_dir(args.out, args.overwrite)
+    start = time.perf_counter()
+    res, walls = _run_spec(spec, labels)
+    if args.out:
+
+        def writer(tmp: Path) -> None:
+            _write_experiment(tmp, res, walls, step)
+            meta = run_meta(None, time.perf_counter() - start, {"experiment": spec.name})
+            (tmp / "meta.json").write_text(json.dumps(json_safe(meta), indent=2) + "\n")
+
+        write_run_folder(args.out, writer, overwrite=args.overwrite)
+    if args.json:
+        from ._common import print_json
+
+        print_json({"experiment": spec.name, "metrics": res.metrics_table()})
+        return 0
+    _print_table(res)
+    print(f"\n  wall time {time.perf_counter() - start:.1f} s")
+    print(f"  written to {args.out}/" if args.out else "  (no --out given: nothing written)")
+    return 0
+
+
+def run_reproduce(args: argparse.Namespace) -> int:
+    """``reproduce``: every experiment, run folders, figures, report."""
+    from ..analysis.findings import compute_findings
+    from ..analysis.metrics import json_safe
+    from ..analysis.report import build_report
+    from ..experiments import experiment_names, load_experiment
+    from ..io.runfolder import prepare_out_dir, run_meta, write_run_folder
+
+    step = _check_step(args.trace_step)
+    names = experiment_names()
+    if args.only:
+        for n in args.only:
+            load_experiment(n)  # validates the name
+        names = [n for n in names if n in args.only]
+    if args.out:
+        prepare_out_dir(args.out, args.overwrite)
+    start = time.perf_counter()
+    results, walls = {}, {}
+    for name in names:
+        results[name], walls[name] = _run_spec(load_experiment(name))
+        if not args.json:
+            _print_table(results[name])
+    rig = next(iter(results.values())).spec.scenario.rig()
+    findings = compute_findings(results, rig)
+    if not args.json:
+        print("\nfindings:")
+        for f in findings:
+            print(f"  [{'holds' if f.passed else 'FAILS'}] {f.title}")
+    summary = {
+        "experiments": {n: r.metrics_table() for n, r in results.items()},
+        "findings": [
+            {
+                "key": f.key,
+                "title": f.title,
+                "passed": f.passed,
+                "text": f.text,
+                "numbers": f.numbers,
+            }
+            for f in findings
+        ],
+    }
+    if args.out:
+
+        def writer(tmp: Path) -> None:
+            figures = {n: _write_experiment(tmp / n, r, walls[n], step) for n, r in results.items()}
+            meta = run_meta(None, time.perf_counter() - start, {"experiments": names})
+            (tmp / "meta.json").write_text(json.dumps(json_safe(meta), indent=2) + "\n")
+            (tmp / "summary.json").write_text(json.dumps(json_safe(summary), indent=2) + "\n")
+            (tmp / "report.html").write_text(build_report(results, figures, findings, rig, meta))
+
+        write_run_folder(args.out, writer, overwrite=args.overwrite)
+    if args.json:
+        from ._common import print_json
+
+        print_json(summary)
+        return 0
+    print(f"\nwall time {time.perf_counter() - start:.1f} s")
+    if args.out:
+        print(f"report: {Path(args.out) / 'report.html'}")
+        print(f"figures: {', '.join(str(Path(args.out) / n / 'figure.png') for n in names)}")
+    else:
+        print("(no --out given: nothing written)", file=sys.stderr)
+    return 0 if all(f.passed for f in findings) else 1
