@@ -131,9 +131,26 @@ def gravity_offset(results: Mapping[str, Any], rig: RigParams) -> Finding:
     )
 
 
-def literal_supervisor(results: Mapping[str, Any]) -> Finding:
+def integral_sign_poles(rig: RigParams, k_i: float = 1.0) -> tuple[float, float]:
+    """Largest real part [1/s] of the paper loop with the integral of r − r* always on.
+
+    Returns (stabilising sign u_s = −k_I ∫e, printed sign u_s = +k_I ∫e).
+    """
+    d = analyze_gains(rig, PAPER_GAINS)
+    out = []
+    for sign in (-1.0, 1.0):
+        a5 = np.zeros((5, 5))
+        a5[:4, :4] = d.a - d.b @ d.K.reshape(1, 4)
+        a5[:4, 4] = d.b[:, 0] * sign * k_i  # u gains sign·k_I·z
+        a5[4, 0] = 1.0  # ż = r − r*
+        out.append(float(np.max(np.linalg.eigvals(a5).real)))
+    return out[0], out[1]
+
+
+def literal_supervisor(results: Mapping[str, Any], rig: RigParams) -> Finding:
     """Chattering, band-limited error and wind-up of paper-supervisory, and the smooth fix."""
     run = results["fig9"].run("paper-supervisory")
+    stable_re, printed_re = integral_sign_poles(rig, float(run.result.info["controller"]["k_i"]))
     m = run.metrics
     band = float(run.result.info["controller"]["band"])
     duration = float(run.result.time[-1])
@@ -146,6 +163,9 @@ def literal_supervisor(results: Mapping[str, Any]) -> Finding:
         f"{m['force_rate_rms']:.2f} N/s, single-sample jumps up to {m['force_jump_max']:.4f} N; "
         f"its integral keeps winding up, to {m['integral_force_max']:.3f} N by the end "
         f"(the gravity load it should cancel is {abs(run.result.reference[-1, 4]):.3f} N). "
+        f"(The sign matters: with the integral always on, the stabilising u_s = −k_I ∫(r − r*) "
+        f"dt leaves the slowest pole at {stable_re:+.3f} 1/s, the printed '+' puts one at "
+        f"{printed_re:+.3f} 1/s.) "
         f"supervisory-smooth switches {s['switch_count']} time(s), settles in "
         f"{_s(s['settling_time_r'])} to {_mm(s['steady_state_error_r'])}, with a force rate "
         f"of {s['force_rate_rms']:.2g} N/s."
@@ -156,6 +176,7 @@ def literal_supervisor(results: Mapping[str, Any]) -> Finding:
         and s["switch_count"] <= 2
         and abs(s["steady_state_error_r"]) < OFFSET_REMOVED
         and s["force_rate_rms"] < 1e-3 * m["force_rate_rms"]
+        and stable_re < 0 < printed_re
     )
     return Finding(
         "literal_supervisor",
@@ -173,6 +194,8 @@ def literal_supervisor(results: Mapping[str, Any]) -> Finding:
             "smooth_switch_count": s["switch_count"],
             "smooth_steady_state_error_r": s["steady_state_error_r"],
             "smooth_force_rate_rms": s["force_rate_rms"],
+            "stabilising_sign_max_real": stable_re,
+            "printed_sign_max_real": printed_re,
         },
     )
 
@@ -322,7 +345,7 @@ def compute_findings(results: Mapping[str, Any], rig: RigParams) -> list[Finding
     """Every finding the report states, from the experiment results (by experiment name)."""
     out = [paper_gains_stability(rig)]
     if "fig9" in results:
-        out += [gravity_offset(results, rig), literal_supervisor(results)]
+        out += [gravity_offset(results, rig), literal_supervisor(results, rig)]
     if "fig10" in results:
         out.append(load_torque(results, rig))
     if all(e in results for e in MAIN_EXPERIMENTS):

@@ -75,6 +75,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _trace_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--dpi", type=int, default=100, metavar="DPI", help="resolution of figure.png")
     p.add_argument(
         "--trace-step",
         type=int,
@@ -163,7 +164,9 @@ def _run_spec(spec: Any, labels: list[str] | None = None) -> tuple[Any, dict[str
     return ExperimentResult(spec, tuple(runs)), walls
 
 
-def _write_experiment(folder: Path, res: Any, walls: dict[str, float], step: int) -> bytes:
+def _write_experiment(
+    folder: Path, res: Any, walls: dict[str, float], step: int, dpi: int = 100
+) -> bytes:
     """Write one experiment's run folders and figure under ``folder``; return the PNG."""
     from ..analysis.plots import figure_png, plot_experiment
     from ..io.config import dump_scenario
@@ -179,7 +182,7 @@ def _write_experiment(folder: Path, res: Any, walls: dict[str, float], step: int
             {"experiment": res.spec.name, "controller_label": run.entry.label, "trace_step": step},
         )
         write_run(d, _decimate(run.result, step), run.metrics, dump_scenario(run.scenario), meta)
-    png = figure_png(plot_experiment(res))
+    png = figure_png(plot_experiment(res), dpi=dpi)
     (folder / "figure.png").write_bytes(png)
     (folder / "experiment.toml").write_text(res.spec.source)
     return png
@@ -239,7 +242,7 @@ def run_one(args: argparse.Namespace) -> int:
     if args.out:
 
         def writer(tmp: Path) -> None:
-            _write_experiment(tmp, res, walls, step)
+            _write_experiment(tmp, res, walls, step, args.dpi)
             meta = run_meta(None, time.perf_counter() - start, {"experiment": spec.name})
             (tmp / "meta.json").write_text(json.dumps(json_safe(meta), indent=2) + "\n")
 
