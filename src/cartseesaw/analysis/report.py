@@ -21,11 +21,11 @@ METRIC_COLUMNS: tuple[tuple[str, str, float, str], ...] = (
     ("overshoot_r_worst", "overshoot r [%]", 1.0, "{:.2f}"),
     ("settling_time_r_worst", "settling r (2 %) [s]", 1.0, "{:.2f}"),
     ("steady_state_error_r_worst", "steady-state error r [mm]", 1 / MM, "{:+.3f}"),
-    ("iae_r", "IAE r [mm·s]", 1 / MM, "{:.1f}"),
+    ("iae_r", "IAE r [mm·s]", 1 / MM, "{:.4g}"),
     ("overshoot_theta_worst", "overshoot θ [%]", 1.0, "{:.1f}"),
     ("settling_time_theta_worst", "settling θ [s]", 1.0, "{:.2f}"),
     ("steady_state_error_theta_worst", "steady-state error θ [deg]", 1 / DEG, "{:+.4f}"),
-    ("iae_theta", "IAE θ [deg·s]", 1 / DEG, "{:.2f}"),
+    ("iae_theta", "IAE θ [deg·s]", 1 / DEG, "{:.3g}"),
     ("peak_force", "peak force [N]", 1.0, "{:.3f}"),
     ("force_rate_rms", "force rate RMS, steady [N/s]", 1.0, "{:.3g}"),
     ("switch_count", "switches", 1.0, "{:.0f}"),
@@ -97,7 +97,8 @@ def metrics_table_html(
         cells = "".join(f"<td>{_fmt(m.get(k), f, p)}</td>" for k, _, f, p in cols)
         status = "" if m.get("status", "ok") == "ok" else f" ({html.escape(str(m['status']))})"
         rows.append(f'<tr class="{cls}"><td>{html.escape(label)}{status}</td>{cells}</tr>')
-    return f"<table><tr><th>controller</th>{head}</tr>{''.join(rows)}</table>"
+    table = f"<table><tr><th>controller</th>{head}</tr>{''.join(rows)}</table>"
+    return f"<div style='overflow-x:auto'>{table}</div>"
 
 
 def _design_rows(runs: Sequence[Any]) -> str:
@@ -139,13 +140,14 @@ def _params_html(rig: RigParams) -> str:
     for row in parameter_table(rig):
         v = row["value"]
         text = f"{v:.6g}" if isinstance(v, float) else html.escape(str(v))
-        mark = " (assumed)" if row["assumed"] else ""
+        mark = " (assumed)" if row["assumed"] and "assumed" not in row["source"] else ""
         rows.append(
             f"<tr><td>{row['group']}.{row['name']}</td><td>{text}</td><td>{row['unit']}</td>"
             f"<td style='text-align:left'>{html.escape(row['source'])}{mark}</td></tr>"
         )
     return (
-        "<table><tr><th>parameter</th><th>value</th><th>unit</th><th>source</th></tr>"
+        "<table><tr><th>parameter</th><th>value</th><th>unit</th>"
+        "<th style='text-align:left'>source</th></tr>"
         f"{''.join(rows)}</table>"
     )
 

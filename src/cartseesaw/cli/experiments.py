@@ -303,7 +303,13 @@ def run_reproduce(args: argparse.Namespace) -> int:
 
         def writer(tmp: Path) -> None:
             figures = {n: _write_experiment(tmp / n, r, walls[n], step) for n, r in results.items()}
-            meta = run_meta(None, time.perf_counter() - start, {"experiments": names})
+            import matplotlib
+
+            meta = run_meta(
+                None,
+                time.perf_counter() - start,
+                {"experiments": names, "matplotlib": matplotlib.__version__},
+            )
             (tmp / "meta.json").write_text(json.dumps(json_safe(meta), indent=2) + "\n")
             (tmp / "summary.json").write_text(json.dumps(json_safe(summary), indent=2) + "\n")
             (tmp / "report.html").write_text(build_report(results, figures, findings, rig, meta))
