@@ -317,6 +317,11 @@ def validate(s: Scenario) -> Scenario:
 
     s.reference.evaluate(np.zeros(1), CartSeesawPlant(rig.seesaw))
     make_controller(s.controller, rig, s.controller_settings)
+    # Store the settings resolved against the controller's defaults, so a scenario equals its
+    # own round trip through to_dict() (which writes every setting) whichever subset was given.
+    merged = {**controller_spec(s.controller).settings, **s.controller_settings}
+    if dict(s.controller_settings) != merged:
+        s = dataclasses.replace(s, controller_settings=merged)
     return s
 
 
