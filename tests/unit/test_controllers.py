@@ -193,27 +193,54 @@ def test_smooth_supervisory_anti_windup_under_saturation():
     rig = with_overrides(PAPER, {"force_limit": 0.1})
     ctrl = make_controller("supervisory-smooth", rig, {"hold_time": 0.0, "blend_time": 1e-3})
     assert ctrl.force_max == 0.1
-    # a persistent error that saturates the command: the integral must not wind up
+    # a persistent error whose feedback alone saturates the command: the integral must not wind
+    # up (conditional integration) and must not absorb the feedback's excess either
     n = 2000
     out = _run(ctrl, [[-0.015, 0, 0, 0]] * n, [[0.0, 0, 0, 0, 0]] * n)
-    assert all(abs(u) <= 0.1 for u, _ in out)
-    v = np.array([s[0] for _, s in out])
-    # integration that would push further into the limit is stopped, and back-calculation
-    # brings the unsaturated command back to the limit: the excess decays to zero
-    assert np.all(v <= 0.0)
-    assert abs(out[-1][1][3]) < 1e-6
+    assert all(u == 0.1 for u, _ in out)
+    assert all(s[0] == 0.0 for _, s in out)
     free = make_controller("supervisory-smooth", PAPER, {"hold_time": 0.0, "blend_time": 1e-3})
     v_free = _run(free, [[-0.015, 0, 0, 0]] * n, [[0.0, 0, 0, 0, 0]] * n)[-1][1][0]
     assert v_free > 0.25  # without a limit the same error winds the integral up
+    # an integral that pushes into the limit is bled back (back-calculation), not past zero
+    k0 = ctrl.k[0]
+    x = [-0.08 / k0, 0, 0, 0]  # feedback alone asks +0.08 N; with v = 0.1 the sum is 0.18 N
+    state = (0.1, 0.0, 1.0, -0.08, 0.0, -10.0)
+    vs = []
+    for k in range(1, 1500):
+        u, state = ctrl.step(state, np.array(x), np.zeros(5), k * 1e-3)
+        vs.append(state[0])
+        assert u <= 0.1
+    assert vs[-1] == pytest.approx(0.02, abs=1e-3)  # u_unsat -> the limit: 0.08 + v = 0.1
+    assert min(vs) > 0.0
+
+
+def test_smooth_supervisory_survives_a_tight_force_limit():
+    from cartseesaw.sim import simulate
+    from cartseesaw.trajectories import SetPoint
+
+    rig = with_overrides(PAPER, {"force_limit": 0.3})
+    res = simulate(
+        rig,
+        make_controller("supervisory-smooth", rig),
+        x0=(0.05, 0, 0, 0),
+        reference=SetPoint(-0.04),
+        duration=8.0,
+    )
+    assert res.ok
+    assert np.max(np.abs(res.force)) <= 0.3
+    assert res.states[-1, 0] == pytest.approx(-0.04, abs=1e-4)
 
 
 def test_pid_back_calculation():
     rig = with_overrides(PAPER, {"force_limit": 0.2})
     ctrl = make_controller("pid", rig)
     out = _run(ctrl, [[-0.05, 0, 0, 0]] * 3000, [[0.0, 0, 0, 0, 0]] * 3000)
-    assert all(abs(u) <= 0.2 for u, _ in out)
-    assert out[-1][1][0] <= 0.0  # not wound up in the direction of the error
-    assert abs(out[-1][1][2]) < 1e-6  # unsaturated command tracks the limit
+    assert all(u == 0.2 for u, _ in out)
+    assert all(s[0] == 0.0 for _, s in out)  # no wind-up, no absorbed proportional excess
+    # a wound-up integral is clamped to the actuator range at once
+    u, s = ctrl.step((5.0, 0.0, 0.0), np.zeros(4), np.zeros(5), 1e-3)
+    assert s[0] == 0.2 and u == 0.2
 
 
 @pytest.mark.parametrize("name", NEW)

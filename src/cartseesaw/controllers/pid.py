@@ -35,7 +35,11 @@ class PositionPID(AbstractController):
         h = 0.0 if isnan(t_prev) else t - t_prev
         rate = -k_i * e
         if excess * rate < 0.0: rate = 0.0
-        v = v + h * (rate + excess / tracking_time)
+        bleed = excess / tracking_time
+        if bleed * v >= 0.0: bleed = 0.0
+        v_new = v + h * (rate + bleed)
+        if bleed != 0.0 and v_new * v < 0.0: v_new = 0.0
+        v = min(max(v_new, -u_max), u_max)
         u = -(k_p * e + k_d * (x1 - ref1))
         if feedforward: u = u + ref4
         u = u + v
@@ -81,12 +85,18 @@ class PositionPID(AbstractController):
         rate = -self.ki * e
         if excess * rate < 0.0:
             rate = 0.0
-        v = v + h * (rate + excess / self.tracking_time)
+        bleed = excess / self.tracking_time
+        if bleed * v >= 0.0:
+            bleed = 0.0
+        v_new = v + h * (rate + bleed)
+        if bleed != 0.0 and v_new * v < 0.0:
+            v_new = 0.0
+        u_max = self.force_max
+        v = min(max(v_new, -u_max), u_max)
         u = -(self.kp * e + self.kd * (measurement[1] - reference[1]))
         if self.feedforward:
             u = u + reference[4]
         u = u + v
-        u_max = self.force_max
         u_sat = min(max(u, -u_max), u_max)
         return float(u_sat), (float(v), float(t), float(u_sat - u))
 

@@ -176,7 +176,11 @@ class SmoothSupervisory(AbstractController):
         h = 0.0 if isnan(t_prev) else t - t_prev
         rate = s * k_i * sigma * e
         if excess * rate < 0.0: rate = 0.0        # conditional integration at the limit
-        v = v + h * (rate + excess / tracking_time) # back-calculation
+        bleed = excess / tracking_time             # back-calculation ...
+        if bleed * v >= 0.0: bleed = 0.0           # ... only of an integral pushing into the limit
+        v_new = v + h * (rate + bleed)
+        if bleed != 0.0 and v_new * v < 0.0: v_new = 0.0   # ... and never past zero
+        v = min(max(v_new, -u_max), u_max)         # the integral alone stays within the limit
         u = -(k0*(x0 - ref0) + k1*(x1 - ref1) + k2*(x2 - ref2) + k3*(x3 - ref3))
         if feedforward: u = u + ref4
         u = u + v
@@ -260,7 +264,14 @@ class SmoothSupervisory(AbstractController):
         rate = self.sign * self.k_i * sigma * e
         if excess * rate < 0.0:
             rate = 0.0
-        v = v + h * (rate + excess / self.tracking_time)
+        bleed = excess / self.tracking_time
+        if bleed * v >= 0.0:
+            bleed = 0.0
+        v_new = v + h * (rate + bleed)
+        if bleed != 0.0 and v_new * v < 0.0:
+            v_new = 0.0
+        u_max = self.force_max
+        v = min(max(v_new, -u_max), u_max)
         u = -(
             k0 * (measurement[0] - reference[0])
             + k1 * (measurement[1] - reference[1])
@@ -270,7 +281,6 @@ class SmoothSupervisory(AbstractController):
         if self.feedforward:
             u = u + reference[4]
         u = u + v
-        u_max = self.force_max
         u_sat = min(max(u, -u_max), u_max)
         new_state = (
             float(v),
