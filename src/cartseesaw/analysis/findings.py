@@ -341,6 +341,46 @@ def best_improved(results: Mapping[str, Any]) -> Finding:
     )
 
 
+def saturation(results: Mapping[str, Any]) -> Finding:
+    """What a weak actuator does to the paper's loops and to the improved one."""
+    res = results["saturation"]
+    limit = float(res.runs[0].result.params.actuator.force_limit)
+    half = float(res.runs[0].result.params.seesaw.half_stroke)
+    pl = res.run("paper-lqr").metrics
+    ps = res.run("paper-supervisory").metrics
+    sm = res.run("supervisory-smooth").metrics
+    text = (
+        f"With the force saturated at {limit:g} N (saturation experiment, the fig11 sequence), "
+        f"paper-lqr reaches |r| = {pl['max_abs_r'] / MM:.1f} mm"
+        + (" and rests on the end stop" if pl["max_abs_r"] >= half else "")
+        + f" (worst steady-state error {_mm(pl['steady_state_error_r_worst'])}); "
+        f"paper-supervisory, with no anti-windup, reaches {ps['max_abs_r'] / MM:.1f} mm"
+        + (" (it hits the end stop)" if ps["max_abs_r"] >= half else "")
+        + f" and overshoots up to {ps['overshoot_r_worst']:.0f} %. supervisory-smooth stays within "
+        f"{sm['max_abs_r'] / MM:.1f} mm, overshoots at most {sm['overshoot_r_worst']:.2f} %, "
+        f"settles every step within {_s(sm['settling_time_r_worst'])} and ends each one "
+        f"{_mm(sm['steady_state_error_r_worst'])} off at worst."
+    )
+    passed = (
+        sm["max_abs_r"] < half
+        and math.isfinite(sm["settling_time_r_worst"])
+        and abs(sm["steady_state_error_r_worst"]) < OFFSET_REMOVED
+    )
+    return Finding(
+        "saturation",
+        "Under a force limit the improved loop keeps control",
+        bool(passed),
+        text,
+        {
+            "force_limit": limit,
+            "paper_lqr_max_abs_r": pl["max_abs_r"],
+            "paper_supervisory_max_abs_r": ps["max_abs_r"],
+            "smooth_max_abs_r": sm["max_abs_r"],
+            "smooth_settling_worst": sm["settling_time_r_worst"],
+        },
+    )
+
+
 def compute_findings(results: Mapping[str, Any], rig: RigParams) -> list[Finding]:
     """Every finding the report states, from the experiment results (by experiment name)."""
     out = [paper_gains_stability(rig)]
@@ -350,4 +390,6 @@ def compute_findings(results: Mapping[str, Any], rig: RigParams) -> list[Finding
         out.append(load_torque(results, rig))
     if all(e in results for e in MAIN_EXPERIMENTS):
         out.append(best_improved(results))
+    if "saturation" in results:
+        out.append(saturation(results))
     return out

@@ -40,7 +40,8 @@ def figure_data(result: Any) -> dict[str, Any]:
         ``time`` [s]; ``reference`` with ``r`` [mm] and ``theta`` [deg]; ``series``: per
         controller label, ``r`` and ``r_error`` (r − r*) [mm], ``theta`` [deg] and ``force`` [N]
         (NaN after a failed run); ``disturbance_onset`` [s] or None; ``band_mm``, the literal
-        supervisor's M_x [mm] or None; ``error_zoom_mm``, the error panel's half-height; ``title``.
+        supervisor's M_x [mm] or None; ``force_limit`` [N] (inf if none); ``error_zoom_mm``, the
+        error panel's half-height; ``title``.
     """
     runs = result.runs
     time = runs[0].result.time
@@ -77,6 +78,7 @@ def figure_data(result: Any) -> dict[str, Any]:
         "series": series,
         "disturbance_onset": float(time[onset[0]]) if onset.size else None,
         "band_mm": band,
+        "force_limit": float(runs[0].result.params.actuator.force_limit),
         "error_zoom_mm": zoom,
         "title": f"{spec.name}: {spec.title}"
         + (f" (paper {spec.paper_figure})" if spec.paper_figure else ""),
@@ -132,6 +134,19 @@ def plot_experiment(result: Any) -> Any:
             ax.plot(t, s[key], label=lab, **styles[lab])
         if key in data["reference"]:
             ax.plot(t, data["reference"][key], color="black", ls=":", lw=1.2, label="reference")
+        if key == "force" and np.isfinite(data["force_limit"]):
+            for sign in (-1.0, 1.0):
+                ax.axhline(sign * data["force_limit"], color="0.3", ls="--", lw=0.9)
+            ax.text(
+                0.995,
+                0.96,
+                f"force limit ±{data['force_limit']:g} N",
+                transform=ax.transAxes,
+                ha="right",
+                va="top",
+                fontsize=8,
+                color="0.3",
+            )
         if key == "r_error":
             ax.axhline(0.0, color="black", ls=":", lw=1.0)
             ax.set_ylim(-data["error_zoom_mm"], data["error_zoom_mm"])
@@ -167,6 +182,8 @@ def _limit_force_axis(ax: Any, data: dict[str, Any]) -> None:
     if values.size == 0:
         return
     lo, hi = np.percentile(values, [0.5, 99.5])
+    if np.isfinite(data["force_limit"]):
+        lo, hi = min(lo, -data["force_limit"]), max(hi, data["force_limit"])
     pad = 0.15 * max(hi - lo, 1e-3)
     ax.set_ylim(lo - pad, hi + pad)
 

@@ -30,7 +30,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = add_command(
         sub,
         "reproduce",
-        "run the paper's experiments (fig9, fig10, fig11, transfer) with every controller; "
+        "run the paper's experiments (fig9, fig10, fig11) and the transfer and saturation ones "
+        "with every controller; "
         "write run folders, figures and report.html",
         REPRODUCE_EXAMPLES,
     )
