@@ -179,3 +179,19 @@ def test_findings_all_hold_and_carry_their_numbers(results):
     assert findings["best_improved"].numbers["best"] == "supervisory-smooth"
     assert "16.0" in findings["gravity_offset"].text
     assert np.isfinite(findings["literal_supervisor"].numbers["force_rate_rms"])
+
+
+def test_experiments_and_findings_import_no_plotting():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, cartseesaw.experiments, cartseesaw.analysis.findings, "
+        "cartseesaw.controllers, cartseesaw.cli; "
+        "cartseesaw.experiments.load_experiment('fig9'); "
+        "print('matplotlib' in sys.modules)"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=120
+    )
+    assert out.stdout.strip() == "False"

@@ -184,8 +184,11 @@ def build_report(
         "<p class='note'>Chen et al.'s pneumatic cart-seesaw, simulated on the corrected rigid "
         "model of Eq. (3) (MODEL.md) with an ideal force actuator and ideal sensors, sampled "
         "at 1 ms with a zero-order hold. Every number on this page was computed from the runs "
-        "it describes.</p>",
-        f"<h2>Findings ({n_pass} of {len(findings)} hold)</h2>",
+        "it describes. Regenerate it with <code>cartseesaw reproduce --out DIR</code>.</p>",
+        "<p>Contents: <a href='#findings'>findings</a> · <a href='#controllers'>controllers</a> · "
+        + " · ".join(f"<a href='#{html.escape(n)}'>{html.escape(n)}</a>" for n in results)
+        + " · <a href='#parameters'>parameters</a> · <a href='#versions'>versions</a></p>",
+        f"<h2 id='findings'>Findings ({n_pass} of {len(findings)} hold)</h2>",
     ]
     for f in findings:
         badge = "<span class='pass'>holds</span>" if f.passed else "<span class='fail'>FAILS</span>"
@@ -194,7 +197,7 @@ def build_report(
             f"<br>{html.escape(f.text)}</div>"
         )
     parts.append(
-        "<h2>Controllers</h2><p>paper-lqr and paper-supervisory are the paper's controllers as "
+        "<h2 id='controllers'>Controllers</h2><p>paper-lqr and paper-supervisory are the paper's controllers as "
         "printed (the latter is Eq. (12) read literally, with the stabilising sign); the others "
         "are baselines and improvements. Poles are those of the linearisation at the design "
         "point.</p>"
@@ -238,9 +241,9 @@ def build_report(
             "<details><summary>experiment spec (TOML, with the documented choices)</summary>"
             f"<pre>{html.escape(spec.source)}</pre></details>"
         )
-    parts.append("<h2>Rig parameters</h2>")
+    parts.append("<h2 id='parameters'>Rig parameters</h2>")
     parts.append(_params_html(rig))
-    parts.append("<h2>Versions and provenance</h2><table>")
+    parts.append("<h2 id='versions'>Versions and provenance</h2><table>")
     for key, value in meta.items():
         if key == "argv":
             value = " ".join(map(str, value))
