@@ -197,8 +197,8 @@ def build_report(
             f"<br>{html.escape(f.text)}</div>"
         )
     parts.append(
-        "<h2 id='controllers'>Controllers</h2><p>paper-lqr and paper-supervisory are the paper's controllers as "
-        "printed (the latter is Eq. (12) read literally, with the stabilising sign); the others "
+        "<h2 id='controllers'>Controllers</h2>"
+        "<p>paper-lqr and paper-supervisory are the paper's controllers as printed (the latter is Eq. (12) read literally, with the stabilising sign); the others "
         "are baselines and improvements. Poles are those of the linearisation at the design "
         "point.</p>"
     )
