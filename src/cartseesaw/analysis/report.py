@@ -198,9 +198,9 @@ def build_report(
         )
     parts.append(
         "<h2 id='controllers'>Controllers</h2>"
-        "<p>paper-lqr and paper-supervisory are the paper's controllers as printed (the latter is Eq. (12) read literally, with the stabilising sign); the others "
-        "are baselines and improvements. Poles are those of the linearisation at the design "
-        "point.</p>"
+        "<p>paper-lqr and paper-supervisory are the paper's controllers as printed (the latter "
+        "is Eq. (12) read literally, with the stabilising sign); the others are baselines and "
+        "improvements. Poles are those of the linearisation at the design point.</p>"
     )
     seen, all_runs = set(), []
     for res in results.values():
