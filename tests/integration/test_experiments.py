@@ -168,6 +168,7 @@ def test_findings_all_hold_and_carry_their_numbers(results):
         "paper_gains_stable",
         "gravity_offset",
         "literal_supervisor",
+        "paper_claims",
         "load_torque",
         "best_improved",
     }

@@ -200,6 +200,46 @@ def literal_supervisor(results: Mapping[str, Any], rig: RigParams) -> Finding:
     )
 
 
+def paper_claims(results: Mapping[str, Any]) -> Finding:
+    """The paper's own claims for its supervisor (Sec. 5, Fig. 9), checked on fig9."""
+    lqr = results["fig9"].run("paper-lqr").metrics
+    sup = results["fig9"].run("paper-supervisory").metrics
+    sse_better = abs(sup["steady_state_error_r"]) < abs(lqr["steady_state_error_r"])
+    os_better = sup["overshoot_r"] < lqr["overshoot_r"]
+    chatter = sup["switch_count"] > 50
+    text = (
+        "The paper says the supervisor makes 'the overshoot and steady-state error decline "
+        "significantly' and 'eliminates control chattering'. On fig9 the steady-state error "
+        f"does decline, from {_mm(lqr['steady_state_error_r'])} to "
+        f"{_mm(sup['steady_state_error_r'])}. The overshoot "
+        + ("declines" if os_better else "does not")
+        + f" ({lqr['overshoot_r']:.1f} % to {sup['overshoot_r']:.1f} %)"
+        + (
+            ""
+            if os_better
+            else ": the error starts outside the band, so the integral acts from the start, "
+            "accumulates the approach error and pushes the cart further past the set point"
+        )
+        + ". And the "
+        f"chattering is created, not eliminated: {sup['switch_count']} mode switches, force rate "
+        f"{sup['force_rate_rms']:.1f} N/s RMS against {lqr['force_rate_rms']:.3f} N/s without "
+        "the supervisor."
+    )
+    return Finding(
+        "paper_claims",
+        "Of the paper's claims for its supervisor, only the smaller steady-state error holds",
+        bool(sse_better and not os_better and chatter),
+        text,
+        {
+            "sse_lqr": lqr["steady_state_error_r"],
+            "sse_supervisory": sup["steady_state_error_r"],
+            "overshoot_lqr": lqr["overshoot_r"],
+            "overshoot_supervisory": sup["overshoot_r"],
+            "switch_count": sup["switch_count"],
+        },
+    )
+
+
 def load_torque(results: Mapping[str, Any], rig: RigParams) -> Finding:
     """Which error an integral can zero under a load torque (fig10)."""
     res = results["fig10"]
@@ -385,7 +425,11 @@ def compute_findings(results: Mapping[str, Any], rig: RigParams) -> list[Finding
     """Every finding the report states, from the experiment results (by experiment name)."""
     out = [paper_gains_stability(rig)]
     if "fig9" in results:
-        out += [gravity_offset(results, rig), literal_supervisor(results, rig)]
+        out += [
+            gravity_offset(results, rig),
+            literal_supervisor(results, rig),
+            paper_claims(results),
+        ]
     if "fig10" in results:
         out.append(load_torque(results, rig))
     if all(e in results for e in MAIN_EXPERIMENTS):
