@@ -114,6 +114,8 @@ def _design_rows(runs: Sequence[Any]) -> str:
             for re, im in design["closed_loop_poles"]
         )
         zeta = min(design["damping"])
+        resid = design.get("riccati_residual")
+        resid_text = f"{resid:.1e}" if resid is not None else "–"
         extra = ""
         if "k_i" in info:
             extra = f"k_I = {info['k_i']:g}"
@@ -125,12 +127,14 @@ def _design_rows(runs: Sequence[Any]) -> str:
             extra += f", integrates {info['integrate']}"
         rows.append(
             f"<tr><td>{html.escape(run.entry.label)}</td><td>{gains}</td><td>{poles}</td>"
-            f"<td>{zeta:.4f}</td><td>{'yes' if info.get('feedforward') else 'no'}</td>"
+            f"<td>{zeta:.4f}</td><td>{resid_text}</td>"
+            f"<td>{'yes' if info.get('feedforward') else 'no'}</td>"
             f"<td>{html.escape(extra.strip(', '))}</td></tr>"
         )
     return (
         "<table><tr><th>controller</th><th>K [N/m, N·s/m, N/rad, N·s/rad]</th>"
-        "<th>closed-loop poles [1/s]</th><th>min ζ</th><th>τ* fed forward</th>"
+        "<th>closed-loop poles [1/s]</th><th>min ζ</th><th>Riccati residual</th>"
+        "<th>τ* fed forward</th>"
         f"<th>integral</th></tr>{''.join(rows)}</table>"
     )
 

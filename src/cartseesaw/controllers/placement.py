@@ -12,6 +12,7 @@ is not controllable at the operating point.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Any
 
@@ -189,14 +190,12 @@ def design_place(
         raise field_error(
             field_name, shown, "poles the plant can be given (placement is ill-conditioned)"
         )
-    return FeedbackDesign(
-        **{
-            **design.__dict__,
-            "extra": {
-                "gamma": list(hurwitz_coefficients(target)),
-                "target_poles": [[p.real, p.imag] for p in want],
-            },
-        }
+    return dataclasses.replace(
+        design,
+        extra={
+            "gamma": list(hurwitz_coefficients(target)),
+            "target_poles": [[float(p.real), float(p.imag)] for p in want],
+        },
     )
 
 
