@@ -204,3 +204,15 @@ def test_reproduce_writes_everything(capsys, tmp_path):
     sat = summary["experiments"]["saturation"]
     assert sat["supervisory-smooth"]["peak_force"] <= 0.15
     assert sat["paper-lqr"]["max_abs_r"] >= 0.12  # the paper's LQR ends on the end stop
+
+
+@pytest.mark.slow
+def test_reproduce_in_parallel_processes_matches_in_process(capsys, tmp_path):
+    argv = ["reproduce", "--only", "transfer", "--only", "fig9", "--json"]
+    code, out_serial, _ = run_cli(capsys, *argv, "--jobs", "1")
+    assert code == 0
+    code, out_parallel, _ = run_cli(capsys, *argv, "--jobs", "2")
+    assert code == 0
+    serial, parallel = json.loads(out_serial), json.loads(out_parallel)
+    assert list(parallel["experiments"]) == ["fig9", "transfer"]
+    assert parallel["experiments"] == serial["experiments"]  # bit-for-bit the same metrics

@@ -13,6 +13,7 @@ from typing import Any
 from ._common import add_command
 
 REPRODUCE_EXAMPLES = """  cartseesaw reproduce --out runs/paper
+  cartseesaw reproduce --out runs/paper --jobs 0          # one process per CPU (up to 4)
   cartseesaw reproduce --out runs/paper --overwrite --trace-step 1
   cartseesaw reproduce --only fig10 --out runs/fig10
 """
@@ -45,6 +46,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="run only this experiment (repeatable)",
     )
     _trace_arg(p)
+    p.add_argument(
+        "--jobs",
+        type=int,
+        default=1,
+        metavar="N",
+        help="run experiments in N parallel processes (0: one per CPU, at most 4)",
+    )
     p.add_argument("--json", action="store_true", help="print the metrics and findings as JSON")
     p.set_defaults(func=run_reproduce)
 
@@ -150,6 +158,31 @@ def _decimate(result: Any, step: int) -> Any:
         estimates=result.estimates[sl],
         controller_log={k: v[sl] for k, v in result.controller_log.items()},
     )
+
+
+def _run_named(name: str) -> tuple[Any, dict[str, float]]:
+    """Run a shipped experiment by name (the unit of work of a worker process)."""
+    from ..experiments import load_experiment
+
+    return _run_spec(load_experiment(name))
+
+
+def _run_all(names: list[str], jobs: int) -> dict[str, tuple[Any, dict[str, float]]]:
+    """Run experiments, in ``jobs`` spawned processes when > 1; results in ``names`` order."""
+    import os
+
+    if jobs == 0:
+        jobs = min(os.cpu_count() or 1, 4, len(names))
+    if jobs <= 1 or len(names) <= 1:
+        return {n: _run_named(n) for n in names}
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    # spawn, not fork: forking a process that may hold threads (numba, BLAS) can deadlock
+    ctx = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
+        futures = {n: pool.submit(_run_named, n) for n in names}
+        return {n: futures[n].result() for n in names}
 
 
 def _run_spec(spec: Any, labels: list[str] | None = None) -> tuple[Any, dict[str, float]]:
@@ -275,12 +308,16 @@ def run_reproduce(args: argparse.Namespace) -> int:
         names = [n for n in names if n in args.only]
     if args.out:
         prepare_out_dir(args.out, args.overwrite)
+    if args.jobs < 0:
+        from ..errors import field_error
+
+        raise field_error("--jobs", args.jobs, "an integer >= 0")
     start = time.perf_counter()
     results, walls = {}, {}
-    for name in names:
-        results[name], walls[name] = _run_spec(load_experiment(name))
+    for name, (res, wall) in _run_all(names, args.jobs).items():
+        results[name], walls[name] = res, wall
         if not args.json:
-            _print_table(results[name])
+            _print_table(res)
     rig = next(iter(results.values())).spec.scenario.rig()
     findings = compute_findings(results, rig)
     if not args.json:

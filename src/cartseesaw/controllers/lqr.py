@@ -408,6 +408,17 @@ def design_lqr(
     return require_stable(design, "q")
 
 
+def as_floats(values: Any, n: int) -> list[float]:
+    """The first ``n`` entries of a measurement or reference row as Python floats.
+
+    Scalar arithmetic on Python floats is several times faster than on NumPy scalars and gives
+    the same IEEE results, so the laws below unpack their inputs once per sample.
+    """
+    if isinstance(values, np.ndarray):
+        return values[:n].tolist()
+    return [float(v) for v in values[:n]]
+
+
 def force_bound(
     rig: RigParams, force_limit: Any, field_name: str = "controller.force_limit"
 ) -> float:
@@ -463,15 +474,12 @@ class LinearFeedback(AbstractController):
 
     def step(self, state, measurement, reference, t):
         """The law of the class docstring."""
+        x0, x1, x2, x3 = as_floats(measurement, 4)
+        ref0, ref1, ref2, ref3, ref4 = as_floats(reference, 5)
         k0, k1, k2, k3 = self.k
-        u = -(
-            k0 * (measurement[0] - reference[0])
-            + k1 * (measurement[1] - reference[1])
-            + k2 * (measurement[2] - reference[2])
-            + k3 * (measurement[3] - reference[3])
-        )
+        u = -(k0 * (x0 - ref0) + k1 * (x1 - ref1) + k2 * (x2 - ref2) + k3 * (x3 - ref3))
         if self.feedforward:
-            u = u + reference[4]
+            u = u + ref4
         u_max = self.force_max
         return float(min(max(u, -u_max), u_max)), state
 

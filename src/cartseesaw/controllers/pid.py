@@ -20,7 +20,7 @@ import numpy as np
 from ..errors import field_error
 from ..params import RigParams
 from .base import AbstractController
-from .lqr import STABILITY_MARGIN, analyze_gains, force_bound, require_stable
+from .lqr import STABILITY_MARGIN, analyze_gains, as_floats, force_bound, require_stable
 from .supervisory import _positive
 
 
@@ -79,8 +79,10 @@ class PositionPID(AbstractController):
 
     def step(self, state, measurement, reference, t):
         """The law of the class docstring."""
+        x0, x1, x2, x3 = as_floats(measurement, 4)
+        ref0, ref1, ref2, ref3, ref4 = as_floats(reference, 5)
         v, t_prev, excess = state
-        e = measurement[0] - reference[0]
+        e = x0 - ref0
         h = 0.0 if math.isnan(t_prev) else t - t_prev
         rate = -self.ki * e
         if excess * rate < 0.0:
@@ -93,9 +95,9 @@ class PositionPID(AbstractController):
             v_new = 0.0
         u_max = self.force_max
         v = min(max(v_new, -u_max), u_max)
-        u = -(self.kp * e + self.kd * (measurement[1] - reference[1]))
+        u = -(self.kp * e + self.kd * (x1 - ref1))
         if self.feedforward:
-            u = u + reference[4]
+            u = u + ref4
         u = u + v
         u_sat = min(max(u, -u_max), u_max)
         return float(u_sat), (float(v), float(t), float(u_sat - u))

@@ -39,6 +39,7 @@ from .lqr import (
     PAPER_GAINS,
     FeedbackDesign,
     analyze_gains,
+    as_floats,
     design_lqr,
     force_bound,
     require_stable,
@@ -99,18 +100,15 @@ class PaperSupervisory(AbstractController):
 
     def step(self, state, measurement, reference, t):
         """The law of the class docstring."""
+        x0, x1, x2, x3 = as_floats(measurement, 4)
+        ref0, ref1, ref2, ref3, ref4 = as_floats(reference, 5)
         z, t_prev, _ = state
         k0, k1, k2, k3 = self.k
-        e = measurement[0] - reference[0]
+        e = x0 - ref0
         h = 0.0 if math.isnan(t_prev) else t - t_prev
         z = z + h * e
         mode = 1.0 if abs(e) >= self.band else 0.0
-        u = -(
-            k0 * (measurement[0] - reference[0])
-            + k1 * (measurement[1] - reference[1])
-            + k2 * (measurement[2] - reference[2])
-            + k3 * (measurement[3] - reference[3])
-        )
+        u = -(k0 * (x0 - ref0) + k1 * (x1 - ref1) + k2 * (x2 - ref2) + k3 * (x3 - ref3))
         u = u + mode * (-self.k_i * z)
         u_max = self.force_max
         return float(min(max(u, -u_max), u_max)), (float(z), float(t), mode)
@@ -237,11 +235,13 @@ class SmoothSupervisory(AbstractController):
 
     def step(self, state, measurement, reference, t):
         """The law of the class docstring."""
+        x0, x1, x2, x3 = as_floats(measurement, 4)
+        ref0, ref1, ref2, ref3, ref4 = as_floats(reference, 5)
         v, t_prev, _, excess, r_ref_prev, t_change = state
         k0, k1, k2, k3 = self.k
-        if math.isnan(r_ref_prev) or reference[0] != r_ref_prev:
+        if math.isnan(r_ref_prev) or ref0 != r_ref_prev:
             t_change = t
-        e_r = measurement[0] - reference[0]
+        e_r = x0 - ref0
         a = abs(e_r)
         if a <= self.band_in:
             s_band = 1.0
@@ -258,8 +258,7 @@ class SmoothSupervisory(AbstractController):
         else:
             s_time = w * w * (3.0 - 2.0 * w)
         sigma = s_band * s_time
-        c = self.channel
-        e = measurement[c] - reference[c]
+        e = x0 - ref0 if self.channel == 0 else x2 - ref2
         h = 0.0 if math.isnan(t_prev) else t - t_prev
         rate = self.sign * self.k_i * sigma * e
         if excess * rate < 0.0:
@@ -272,14 +271,9 @@ class SmoothSupervisory(AbstractController):
             v_new = 0.0
         u_max = self.force_max
         v = min(max(v_new, -u_max), u_max)
-        u = -(
-            k0 * (measurement[0] - reference[0])
-            + k1 * (measurement[1] - reference[1])
-            + k2 * (measurement[2] - reference[2])
-            + k3 * (measurement[3] - reference[3])
-        )
+        u = -(k0 * (x0 - ref0) + k1 * (x1 - ref1) + k2 * (x2 - ref2) + k3 * (x3 - ref3))
         if self.feedforward:
-            u = u + reference[4]
+            u = u + ref4
         u = u + v
         u_sat = min(max(u, -u_max), u_max)
         new_state = (
@@ -287,7 +281,7 @@ class SmoothSupervisory(AbstractController):
             float(t),
             float(sigma),
             float(u_sat - u),
-            float(reference[0]),
+            ref0,
             float(t_change),
         )
         return float(u_sat), new_state
