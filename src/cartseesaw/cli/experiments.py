@@ -46,6 +46,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="run only this experiment (repeatable)",
     )
     _trace_arg(p)
+    p.add_argument("--json", action="store_true", help="print the metrics and findings as JSON")
+    # (kept apart from the lines above so that options others add there merge cleanly)
+
     p.add_argument(
         "--jobs",
         type=int,
@@ -53,7 +56,6 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="N",
         help="run experiments in N parallel processes (0: one per CPU, at most 4)",
     )
-    p.add_argument("--json", action="store_true", help="print the metrics and findings as JSON")
     p.set_defaults(func=run_reproduce)
 
     p = add_command(sub, "experiment", "list or run one named experiment", EXPERIMENT_EXAMPLES)
