@@ -65,6 +65,16 @@ def make_runner(rig, sc, **kw):
     )
 
 
+@pytest.fixture
+def children_before():
+    """The child processes alive when the test starts (other tests may leave helpers running)."""
+    return set(child_processes())
+
+
+def new_children(before):
+    return [pid for pid in child_processes() if pid not in before]
+
+
 def child_processes():
     me = str(os.getpid())
     out = []
@@ -143,7 +153,7 @@ FAULTS = [
 
 @pytest.mark.parametrize(("fault", "kind", "words"), FAULTS, ids=[f[0] for f in FAULTS])
 def test_each_fault_ends_in_the_safe_state_and_the_recording_is_intact(
-    tmp_path, capsys, fault, kind, words
+    tmp_path, capsys, fault, kind, words, children_before
 ):
     (tmp_path / "rig.toml").write_text(RIG_TOML)
     out = tmp_path / "run"
@@ -187,7 +197,7 @@ def test_each_fault_ends_in_the_safe_state_and_the_recording_is_intact(
     before = trace["t"] < 0.3
     assert np.all(np.isfinite(trace["r_meas"][before])) and np.all(np.isfinite(trace["r"][:-1]))
     assert (out / "metrics.json").is_file() and (out / "timing.json").is_file()
-    assert not child_processes()
+    assert not new_children(children_before)
 
 
 class FailingController(AbstractController):
@@ -400,16 +410,20 @@ def test_kill_minus_nine_leaves_a_recording_intact_up_to_the_last_second(tmp_pat
         (["--fault", "melted@1"], "fault.kind: got 'melted'"),
     ],
 )
-def test_bad_run_input_is_one_line_and_opens_nothing(tmp_path, capsys, argv, message):
+def test_bad_run_input_is_one_line_and_opens_nothing(
+    tmp_path, capsys, argv, message, children_before
+):
     out = tmp_path / "never"
     code = main(["run", *argv, "--duration", "1", "--out", str(out)])
     err = capsys.readouterr().err
     assert code == 2
     assert message in err and err.count("\n") == 1, err
-    assert not out.exists() and not child_processes()
+    assert not out.exists() and not new_children(children_before)
 
 
-def test_nidaq_without_the_driver_is_a_clear_error_and_opens_nothing(tmp_path, capsys, monkeypatch):
+def test_nidaq_without_the_driver_is_a_clear_error_and_opens_nothing(
+    tmp_path, capsys, monkeypatch, children_before
+):
     pytest.importorskip("nidaqmx")
     from cartseesaw import estimators
     from tests.unit.rig.test_nidaq import CHANNELS, MeasuredPositions
@@ -433,7 +447,7 @@ def test_nidaq_without_the_driver_is_a_clear_error_and_opens_nothing(tmp_path, c
     assert main(["run", str(tmp_path / "sc.toml"), *argv[1:]]) == 2
     err = capsys.readouterr().err
     assert err.startswith("cartseesaw: error: NI-DAQmx driver not found") and err.count("\n") == 1
-    assert not out.exists() and not child_processes()
+    assert not out.exists() and not new_children(children_before)
     assert main(argv) == 2  # the real rig has no true state: 'ideal' is refused before opening
     assert "estimator: got 'ideal', expected a real estimator" in capsys.readouterr().err
     assert not out.exists()
@@ -491,7 +505,7 @@ def test_live_session_in_the_background_for_a_server(tmp_path):
     assert all("applied_wall" in c and "posted_wall" in c for c in meta["commands"])
 
 
-def test_live_session_validates_before_opening_anything(tmp_path):
+def test_live_session_validates_before_opening_anything(tmp_path, children_before):
     from cartseesaw.rig.session import LiveSession
 
     sc = scenario_from_dict(SCENARIO)
@@ -499,7 +513,7 @@ def test_live_session_validates_before_opening_anything(tmp_path):
         LiveSession(sc, rig="vr", out=tmp_path / "x")
     with pytest.raises(ParameterError, match="rig config"):
         LiveSession(sc, rig="nidaq", out=tmp_path / "x")
-    assert not (tmp_path / "x").exists() and not child_processes()
+    assert not (tmp_path / "x").exists() and not new_children(children_before)
 
 
 def test_mode_switches_the_controller_at_a_sample_boundary():

@@ -136,8 +136,8 @@ def test_period_below_a_tenth_of_a_millisecond_is_rejected():
 
 def test_the_example_rig_config_in_the_docs_is_valid():
     root = Path(__file__).resolve().parents[3]
-    cfg = load_rig_config(root / "examples" / "rig.toml")
+    cfg = load_rig_config(root / "examples" / "rigs" / "nidaq.toml")
     assert cfg.period_given and cfg.nidaq.device == "Dev1"
     assert cfg.nidaq.channels["theta"].calibration.to_si(5.0) == pytest.approx(0.0)
     docs = (root / "docs" / "realtime.md").read_text()
-    assert (root / "examples" / "rig.toml").read_text().split("\n", 1)[1] in docs
+    assert (root / "examples" / "rigs" / "nidaq.toml").read_text().split("\n", 1)[1] in docs
