@@ -112,6 +112,22 @@ def test_lockstep_run_equals_the_offline_simulation_bit_for_bit(kind, delay):
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize(
+    "controller", ["paper-lqr", "lqr-ff", "paper-supervisory", "supervisory-smooth", "pid", "place"]
+)
+def test_every_registered_controller_family_runs_live_as_offline(controller):
+    sc = scenario_from_dict({**SCENARIO, "controller": {"name": controller}})
+    offline = run_scenario(sc)
+    with VirtualRig.from_scenario(sc, lockstep=True) as rig:
+        outcome = make_runner(rig, sc).run()
+    _, expected = trace_table(offline)
+    live_names, live = trace_table(outcome.result)
+    assert live.shape[0] >= 2
+    np.testing.assert_array_equal(live, expected[: live.shape[0]])
+    assert outcome.ok == offline.ok or outcome.status.startswith("safe state: limit")
+
+
+@pytest.mark.slow
 def test_wall_clock_run_equals_the_offline_simulation_while_deadlines_are_kept():
     sc = scenario_from_dict(SCENARIO)
     offline = run_scenario(sc)
