@@ -45,6 +45,18 @@ _TABLE = [
     Signal("theta_dot_hat", "rad/s", "estimated seesaw rate", "deg/s", 1 / DEG),
     Signal("p_a", "Pa", "chamber A pressure (absolute)", "bar", 1e-5),
     Signal("p_b", "Pa", "chamber B pressure (absolute)", "bar", 1e-5),
+    Signal("spool_a", "1", "valve A spool position", "1", 1.0),
+    Signal("spool_b", "1", "valve B spool position", "1", 1.0),
+    Signal("p_reg", "Pa", "E/P transducer output (absolute)", "bar", 1e-5),
+    Signal("z_seal", "m", "seal friction bristle deflection", "mm", 1 / MM),
+    Signal("z_pivot", "rad", "pivot friction bristle deflection", "deg", 1 / DEG),
+    Signal("valve_a_volts", "V", "valve A command", "V", 1.0),
+    Signal("valve_b_volts", "V", "valve B command", "V", 1.0),
+    Signal("regulator_volts", "V", "E/P transducer command", "V", 1.0),
+    Signal("p_a_model", "Pa", "adapter's chamber A pressure", "bar", 1e-5),
+    Signal("p_b_model", "Pa", "adapter's chamber B pressure", "bar", 1e-5),
+    Signal("force_model", "N", "adapter's cylinder force", "N", 1.0),
+    Signal("friction", "N", "seal friction on the cart (opposing motion)", "N", 1.0),
 ]
 
 SIGNALS: dict[str, Signal] = {s.name: s for s in _TABLE}

@@ -6,8 +6,16 @@ described to the compiled code by three parameter vectors:
 
 - ``pp``, the plant: the seesaw block of :func:`cartseesaw.plant.seesaw_vector`, then a flag and
   the matrices of the linearised plant (``plant = "linear"``);
-- ``pa``, the actuator: its kind and its parameters;
+- ``pa``, the actuator: its kind and its parameters, then the pneumatic block
+  (:func:`cartseesaw.pneumatics.pneumatic_vector`) and the friction block
+  (:func:`cartseesaw.friction.friction_vector`), present (zeros) whatever the kind;
 - ``ps``, the sensors (:func:`cartseesaw.sensors.sensor_vector`).
+
+State layout: the 4 mechanical states, then for ``pneumatic`` the 5 actuator states
+``p_a, p_b`` [Pa abs], ``spool_a, spool_b`` [1], ``p_reg`` [Pa abs], then, when any friction is
+on, the LuGre bristle states ``z_seal`` [m] and ``z_pivot`` [rad]. ``pa[A_FRICTION_INDEX]`` says
+where the friction states start. Input ``u``: the force [N] for ``ideal``; the valve and
+transducer voltages ``[v_a, v_b, v_reg]`` [V] for ``pneumatic``.
 """
 
 from __future__ import annotations
@@ -18,8 +26,25 @@ import numpy as np
 from numba import njit
 
 from ..errors import field_error
+from ..friction import (
+    FRICTION_STATE_NAMES,
+    N_FRICTION_PARAMS,
+    friction_vector,
+    pivot_friction,
+    seal_friction,
+)
 from ..params import RigParams
 from ..plant import N_MECH, N_SEESAW_PARAMS, CartSeesawPlant, accelerations, seesaw_vector
+from ..pneumatics import (
+    N_PNEUMATIC_PARAMS,
+    PN_AREA,
+    PNEUMATIC_INPUT_NAMES,
+    PNEUMATIC_STATE_NAMES,
+    balance_pressure,
+    cylinder_force,
+    pneumatic_rates,
+    pneumatic_vector,
+)
 from ..sensors import sensor_vector
 
 # Plant block, after the seesaw parameters.
@@ -34,8 +59,17 @@ N_PLANT_PARAMS = P_LIN_U + 1
 # Actuator block.
 A_KIND = 0
 A_FORCE_LIMIT = 1
-N_ACTUATOR_PARAMS = 2
+A_FRICTION_ON = 2
+A_FRICTION_INDEX = 3
+A_PNEUMATIC = 4
+"""Offset of the pneumatic block in ``pa``."""
+A_FRICTION = A_PNEUMATIC + N_PNEUMATIC_PARAMS
+"""Offset of the friction block in ``pa``."""
+N_ACTUATOR_PARAMS = A_FRICTION + N_FRICTION_PARAMS
 ACTUATOR_IDEAL = 0.0
+ACTUATOR_PNEUMATIC = 1.0
+I_PA = N_MECH
+"""Index of p_a in the full state of a pneumatic rig (p_b, spool_a, spool_b, p_reg follow)."""
 
 PLANT_KINDS = ("nonlinear", "linear")
 
@@ -51,8 +85,24 @@ def piecewise(t, times, values, col):
 
 @njit(cache=True)
 def cart_force(x, u, pa):
-    """Actuator force on the cart [N] for state ``x`` and actuator input ``u``."""
+    """Actuator force on the cart [N] for state ``x`` and actuator input ``u``.
+
+    ``ideal``: the input force. ``pneumatic``: the cylinder force A (p_A − p_B).
+    """
+    if pa[A_KIND] == ACTUATOR_PNEUMATIC:
+        return cylinder_force(x[I_PA], x[I_PA + 1], pa[A_PNEUMATIC + PN_AREA])
     return u[0]
+
+
+@njit(cache=True)
+def friction_forces(x, pa):
+    """(seal friction [N], pivot friction torque [N·m], ż_seal, ż_pivot) at state ``x``."""
+    if pa[A_FRICTION_ON] == 0.0:
+        return 0.0, 0.0, 0.0, 0.0
+    iz = int(pa[A_FRICTION_INDEX])
+    f_seal, dz_seal = seal_friction(x[1], x[iz], pa, A_FRICTION)
+    t_pivot, dz_pivot = pivot_friction(x[3], x[iz + 1], pa, A_FRICTION)
+    return f_seal, t_pivot, dz_seal, dz_pivot
 
 
 @njit(cache=True)
@@ -61,6 +111,33 @@ def derivative(t, x, u, pp, pa, dist_times, dist_values, dx):
     tau_d = piecewise(t, dist_times, dist_values, 0)
     push = piecewise(t, dist_times, dist_values, 1)
     force = cart_force(x, u, pa)
+    if pa[A_FRICTION_ON] != 0.0:
+        f_seal, t_pivot, dz_seal, dz_pivot = friction_forces(x, pa)
+        force -= f_seal
+        tau_d -= t_pivot
+        iz = int(pa[A_FRICTION_INDEX])
+        dx[iz] = dz_seal
+        dx[iz + 1] = dz_pivot
+    if pa[A_KIND] == ACTUATOR_PNEUMATIC:
+        dp_a, dp_b, ds_a, ds_b, dp_reg = pneumatic_rates(
+            x[0],
+            x[1],
+            x[I_PA],
+            x[I_PA + 1],
+            x[I_PA + 2],
+            x[I_PA + 3],
+            x[I_PA + 4],
+            u[0],
+            u[1],
+            u[2],
+            pa,
+            A_PNEUMATIC,
+        )
+        dx[I_PA] = dp_a
+        dx[I_PA + 1] = dp_b
+        dx[I_PA + 2] = ds_a
+        dx[I_PA + 3] = ds_b
+        dx[I_PA + 4] = dp_reg
     if pp[P_LINEAR] != 0.0:
         for i in range(N_MECH):
             acc = pp[P_LIN_B + i] * (force + push - pp[P_LIN_U]) + pp[P_LIN_BD + i] * tau_d
@@ -130,13 +207,38 @@ class RigModel:
         """The rigid plant view of this rig."""
         return CartSeesawPlant(self.rig.seesaw)
 
+    @property
+    def is_pneumatic(self) -> bool:
+        """Whether the actuator is the pneumatic one."""
+        return self.pa[A_KIND] == ACTUATOR_PNEUMATIC
+
     def initial_state(self, x0: np.ndarray) -> np.ndarray:
-        """The full initial state for a mechanical initial state ``x0``."""
-        return np.asarray(x0, dtype=float).copy()
+        """The full initial state for a mechanical initial state ``x0``.
+
+        A pneumatic rig starts pressurised and at rest: the transducer at its steady output,
+        spools centred and both chambers at the pressure where the closed valves' leakage
+        balances (so the cylinder force is zero). Friction bristles start relaxed.
+        """
+        x = np.asarray(x0, dtype=float).copy()
+        if self.nx == N_MECH:
+            return x
+        full = np.zeros(self.nx)
+        full[:N_MECH] = x
+        if self.is_pneumatic:
+            pn = self.rig.pneumatic
+            p_reg = pn.regulated_pressure_abs
+            p0 = balance_pressure(pn, p_reg)
+            full[I_PA : I_PA + 5] = (p0, p0, 0.0, 0.0, p_reg)
+        return full
 
     def force_from(self, x: np.ndarray, u: np.ndarray) -> float:
-        """The actuator force on the cart [N]."""
+        """The actuator force on the cart [N] (the cylinder force for ``pneumatic``)."""
         return float(cart_force(x, u, self.pa))
+
+    def friction_from(self, x: np.ndarray) -> tuple[float, float]:
+        """(seal friction on the cart [N], pivot friction torque [N·m]), opposing motion."""
+        f_seal, t_pivot, _, _ = friction_forces(x, self.pa)
+        return float(f_seal), float(t_pivot)
 
 
 def build_model(rig: RigParams, plant: str = "nonlinear", linearize_at: float = 0.0) -> RigModel:
@@ -153,8 +255,6 @@ def build_model(rig: RigParams, plant: str = "nonlinear", linearize_at: float = 
     """
     if plant not in PLANT_KINDS:
         raise field_error("plant", plant, f"one of {', '.join(PLANT_KINDS)}")
-    if rig.actuator.kind != "ideal":
-        raise field_error("actuator", rig.actuator.kind, "ideal (the only actuator built so far)")
     pp = np.zeros(N_PLANT_PARAMS)
     pp[:N_SEESAW_PARAMS] = seesaw_vector(rig.seesaw)
     if plant == "linear":
@@ -168,14 +268,22 @@ def build_model(rig: RigParams, plant: str = "nonlinear", linearize_at: float = 
         pp[P_LIN_X : P_LIN_X + 4] = eq.state()
         pp[P_LIN_U] = eq.tau
     pa = np.zeros(N_ACTUATOR_PARAMS)
-    pa[A_KIND] = ACTUATOR_IDEAL
+    pneumatic = rig.actuator.kind == "pneumatic"
+    pa[A_KIND] = ACTUATOR_PNEUMATIC if pneumatic else ACTUATOR_IDEAL
     pa[A_FORCE_LIMIT] = rig.actuator.force_limit
+    pa[A_PNEUMATIC:A_FRICTION] = pneumatic_vector(rig.pneumatic, rig.seesaw.half_stroke)
+    pa[A_FRICTION:] = friction_vector(rig.friction)
+    names: tuple[str, ...] = PNEUMATIC_STATE_NAMES if pneumatic else ()
+    if rig.friction.enabled:
+        pa[A_FRICTION_ON] = 1.0
+        pa[A_FRICTION_INDEX] = N_MECH + len(names)
+        names = names + FRICTION_STATE_NAMES
     return RigModel(
         rig=rig,
         plant_kind=plant,
         pp=pp,
         pa=pa,
         ps=sensor_vector(rig.sensors),
-        actuator_state_names=(),
-        input_names=(),
+        actuator_state_names=names,
+        input_names=PNEUMATIC_INPUT_NAMES if pneumatic else (),
     )

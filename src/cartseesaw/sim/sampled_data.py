@@ -4,6 +4,11 @@ At each t_k = k·dt: sample the sensors, update the estimator, step the controll
 actuator input over [t_k, t_k+1) while RK4 advances the continuous rig in ``n_sub`` sub-steps. With
 ``delay_steps = 1`` the input applied over [t_k, t_k+1) is the one computed at t_{k-1}: a
 one-sample computation delay.
+
+On the pneumatic rig (``model.is_pneumatic``) the force command first goes through the
+force-to-valve adapter (:class:`~cartseesaw.controllers.force_adapter.ForceAdapter`), and the
+valve voltages then pass the tube transport delay, a ring buffer of whole samples
+(:func:`cartseesaw.pneumatics.delay_samples`). The ideal path is unchanged.
 """
 
 from __future__ import annotations
@@ -15,11 +20,13 @@ from typing import Any
 import numpy as np
 
 from ..controllers.base import AbstractController
+from ..controllers.force_adapter import ForceAdapter
 from ..disturbances import Disturbance
 from ..errors import ParameterError, field_error
 from ..estimators import AbstractEstimator
 from ..params import RigParams
-from ..sensors import N_MEAS, N_NOISE, measure
+from ..pneumatics import delay_samples
+from ..sensors import N_MEAS, N_NOISE, measure, measure_pressures
 from ..trajectories import SetPoint
 from .model import A_FORCE_LIMIT, RigModel, advance, build_model
 from .result import SimResult
@@ -162,6 +169,26 @@ def simulate(
     logs = {name: np.full(n + 1, np.nan) for name in controller.log_names}
     log_arrays = [logs[name] for name in controller.log_names]
 
+    adapter = ForceAdapter(model.rig) if model.is_pneumatic else None
+    if adapter is not None:
+        a_state = adapter.initial_state()
+        a_logs = [logs.setdefault(name, np.full(n + 1, np.nan)) for name in adapter.log_names]
+        neutral = np.array([0.5 * model.rig.pneumatic.valve_voltage_max] * 2 + [0.0])
+        neutral[2] = adapter.regulator_volts
+        tube = delay_samples(model.rig.pneumatic, dt)
+        delay_line = np.tile(neutral, (max(tube, 1), 1))
+        slot = 0
+        p_meas = np.zeros(2)
+        use_pressure = model.rig.sensors.pressure_sensors
+        p_noise = np.random.default_rng(None if seed is None else [seed, 1]).standard_normal(
+            (n + 1, 2) if use_pressure else (0, 2)
+        )
+    friction_log = (
+        logs.setdefault("friction", np.full(n + 1, np.nan))
+        if (model.rig.friction.enabled)
+        else None
+    )
+
     x = model.initial_state(x_mech)
     y = np.zeros(N_MEAS)
     x_hat = np.zeros(4)
@@ -169,13 +196,15 @@ def simulate(
     e_state = estimator.initial_state(x_mech) if estimator is not None else None
     limit = model.pa[A_FORCE_LIMIT]
     pending = np.zeros(nu)  # the input computed last sample, for the computation delay
+    if adapter is not None:
+        pending = neutral.copy()
     u_applied_prev = 0.0
     status = "ok"
     pp, pa, ps = model.pp, model.pa, model.ps
 
     for k in range(n + 1):
         t = k * dt
-        measure(x, noise[k], ps, y)
+        measure(x, noise[k], ps, y, t)
         if e_state is None and estimator is None:
             x_hat[0], x_hat[1], x_hat[2], x_hat[3] = y[0], x[1], y[1], x[3]
         else:
@@ -187,7 +216,23 @@ def simulate(
                 f"controller '{controller.name}' returned a non-finite force "
                 f"command {cmd!r} at t = {t:g} s"
             )
-        u_now = np.array([min(max(cmd, -limit), limit)])
+        u_force = min(max(cmd, -limit), limit)
+        if adapter is None:
+            u_now = np.array([u_force])
+        else:
+            if use_pressure:
+                measure_pressures(x[4], x[5], p_noise[k], ps, p_meas)
+            volts, a_values, a_state = adapter.step(
+                a_state, u_force, x_hat, p_meas if use_pressure else None, dt
+            )
+            for arr, value in zip(a_logs, a_values, strict=True):
+                arr[k] = value
+            if tube:
+                u_now = delay_line[slot].copy()
+                delay_line[slot] = volts
+                slot = (slot + 1) % tube
+            else:
+                u_now = volts
         u = pending if timing.delay_steps else u_now
         pending = u_now
 
@@ -199,7 +244,9 @@ def simulate(
         est[k] = x_hat
         for arr, value in zip(log_arrays, controller.log_values(c_state), strict=True):
             arr[k] = value
-        u_applied_prev = force[k]
+        u_applied_prev = force[k] if adapter is None else a_values[2]
+        if friction_log is not None:
+            friction_log[k] = model.friction_from(x)[0]
         if k == n:
             break
         x = advance(x, u, t, dt, n_sub, pp, pa, dist_times, dist_values)

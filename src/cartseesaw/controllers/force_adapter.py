@@ -1,0 +1,296 @@
+r"""The force-to-valve adapter: a controller's force command becomes valve voltages.
+
+The paper's controllers command a force; the rig's actuator takes two valve voltages (and the E/P
+transducer voltage, held constant). The 3/2 proportional valves meter *flow*, so force is the
+integral of what they do: no static map from voltage to force exists. The adapter therefore
+inverts the model (MODEL.md §6) each sample:
+
+1. Target pressures: Δp* = F*/A around the common-mode pressure p_m at which the closed valves'
+   leakage balances, p_A* = p_m + Δp*/2, p_B* = p_m − Δp*/2, shifted (keeping Δp*) to stay within
+   [p_atm, p_reg]. Δp* is limited to 95 % of the feasible span.
+2. Desired rates ṗ* = (p* − p̂)/τ_f, τ_f = ``adapter_time_constant``, and the chamber equation
+   of Richer & Hurmuzlu solved for the mass flow that gives them, with V and V̇ from the estimated
+   r and ṙ.
+3. The ISO 6358 flow of a fully open path inverted for the opening o ∈ [−1, 1] (flow scales
+   with opening).
+4. Dead-band compensation: the spool command jumps the dead band d (``adapter_dead_band``),
+   s = sign(o)(d + (1 − d)|o|), then volts = v_max/2 · (1 + s), limited to [0, v_max].
+
+p̂ is the adapter's own open-loop model of the chamber pressures, integrated with the same
+physics functions (:mod:`cartseesaw.pneumatics`) and the openings it commanded. With
+``pressure_sensors`` on, the measured pressures replace the model (weight
+``adapter_pressure_gain``), which closes an inner pressure-difference loop; the paper's rig had no
+pressure sensors, so that is off by default. The model's force ``A (p̂_A − p̂_B)`` is the best
+knowledge of the applied force without pressure sensors; the simulator gives it to the estimator.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from ..params import RigParams
+from ..pneumatics import (
+    balance_pressure,
+    chamber_pressure_rate,
+    chamber_volumes,
+    iso6358_flow,
+    spool_rate,
+    valve_flows,
+    valve_opening,
+)
+
+FEASIBLE_FRACTION = 0.95
+"""Fraction of the pressure span the adapter may ask as a pressure difference."""
+MODEL_SUBSTEPS = 10
+"""Explicit Euler sub-steps of the adapter's pressure model per sample (0.1 ms at 1 ms: the
+laminar end region relaxes at up to ~1e4 1/s)."""
+
+# Layout of the adapter's parameter vector.
+AD_AREA = 0
+AD_V0A = 1
+AD_V0B = 2
+AD_HALF = 3
+AD_P_ATM = 4
+AD_P_REG = 5
+AD_P_MID = 6
+AD_C = 7
+AD_B = 8
+AD_LAM = 9
+AD_TEMP = 10
+AD_R = 11
+AD_AIN = 12
+AD_AOUT = 13
+AD_ALPHA = 14
+AD_LEAK = 15
+AD_TAU = 16
+AD_DB = 17
+AD_VMAX = 18
+AD_GAIN_MEAS = 19
+AD_TAU_SPOOL = 20
+N_ADAPTER_PARAMS = 21
+
+
+@njit(cache=True)
+def _opening_for(p, p_target, volume, volume_rate, q):
+    """Opening o ∈ [−1, 1] that drives a chamber at ``p`` towards ``p_target`` in τ_f."""
+    rt = q[AD_R] * q[AD_TEMP]
+    rate = (p_target - p) / q[AD_TAU] + q[AD_ALPHA] * p / volume * volume_rate
+    full = q[AD_C]
+    if rate >= 0.0:
+        need = rate * volume / (rt * q[AD_AIN])
+        cap = iso6358_flow(q[AD_P_REG], p, full, q[AD_B], q[AD_LAM], q[AD_TEMP])
+    else:
+        need = -rate * volume / (rt * q[AD_AOUT])
+        cap = iso6358_flow(p, q[AD_P_ATM], full, q[AD_B], q[AD_LAM], q[AD_TEMP])
+    if cap <= 0.0:
+        o = 1.0 if need > 0.0 else 0.0
+    else:
+        o = need / cap
+    if o > 1.0:
+        o = 1.0
+    return o if rate >= 0.0 else -o
+
+
+@njit(cache=True)
+def adapter_step(force_cmd, r, r_dot, p_a, p_b, s_a, s_b, p_meas_a, p_meas_b, use_meas, dt, q, out):
+    """One sample of the adapter.
+
+    ``p_a, p_b, s_a, s_b`` are the model's chamber pressures and spool positions. Writes
+    ``[v_a, v_b, p̂_a_next, p̂_b_next, p̂_a, p̂_b, ŝ_a_next, ŝ_b_next]`` into ``out``: the valve
+    voltages, the model state at the next sample and the pressures the adapter acted on.
+    """
+    w = q[AD_GAIN_MEAS] if use_meas else 0.0
+    pa = (1.0 - w) * p_a + w * p_meas_a
+    pb = (1.0 - w) * p_b + w * p_meas_b
+    p_atm = q[AD_P_ATM]
+    p_reg = q[AD_P_REG]
+    area = q[AD_AREA]
+    span = FEASIBLE_FRACTION * (p_reg - p_atm)
+    dp = force_cmd / area
+    if dp > span:
+        dp = span
+    elif dp < -span:
+        dp = -span
+    ta = q[AD_P_MID] + 0.5 * dp
+    tb = q[AD_P_MID] - 0.5 * dp
+    hi = max(ta, tb)
+    lo = min(ta, tb)
+    if hi > p_reg:
+        ta -= hi - p_reg
+        tb -= hi - p_reg
+    elif lo < p_atm:
+        ta += p_atm - lo
+        tb += p_atm - lo
+    va, vb = chamber_volumes(r, area, q[AD_V0A], q[AD_V0B], q[AD_HALF])
+    o_a = _opening_for(pa, ta, va, area * r_dot, q)
+    o_b = _opening_for(pb, tb, vb, -area * r_dot, q)
+    db = q[AD_DB]
+    half = 0.5 * q[AD_VMAX]
+    cmd_a = 0.0
+    cmd_b = 0.0
+    for i in range(2):
+        o = o_a if i == 0 else o_b
+        s = 0.0
+        if o > 0.0:
+            s = db + (1.0 - db) * o
+        elif o < 0.0:
+            s = -(db + (1.0 - db) * -o)
+        v = half * (1.0 + s)
+        if v < 0.0:
+            v = 0.0
+        elif v > q[AD_VMAX]:
+            v = q[AD_VMAX]
+        out[i] = v
+        if i == 0:
+            cmd_a = (v - half) / half
+        else:
+            cmd_b = (v - half) / half
+    out[4] = pa
+    out[5] = pb
+    # Advance the model (spools, then pressures) over the sample with the commands just given,
+    # so the model sees the same spool lag and dead band as the valves.
+    h = dt / MODEL_SUBSTEPS
+    for _ in range(MODEL_SUBSTEPS):
+        s_a += h * spool_rate(s_a, cmd_a, q[AD_TAU_SPOOL])
+        s_b += h * spool_rate(s_b, cmd_b, q[AD_TAU_SPOOL])
+        o_a = valve_opening(s_a, db)
+        o_b = valve_opening(s_b, db)
+        m_in, m_out = valve_flows(
+            pa, p_reg, p_atm, o_a, q[AD_C], q[AD_LEAK], q[AD_B], q[AD_LAM], q[AD_TEMP]
+        )
+        dpa = chamber_pressure_rate(
+            pa,
+            va,
+            area * r_dot,
+            m_in,
+            m_out,
+            q[AD_R],
+            q[AD_TEMP],
+            q[AD_AIN],
+            q[AD_AOUT],
+            q[AD_ALPHA],
+        )
+        m_in, m_out = valve_flows(
+            pb, p_reg, p_atm, o_b, q[AD_C], q[AD_LEAK], q[AD_B], q[AD_LAM], q[AD_TEMP]
+        )
+        dpb = chamber_pressure_rate(
+            pb,
+            vb,
+            -area * r_dot,
+            m_in,
+            m_out,
+            q[AD_R],
+            q[AD_TEMP],
+            q[AD_AIN],
+            q[AD_AOUT],
+            q[AD_ALPHA],
+        )
+        pa = min(max(pa + h * dpa, p_atm), p_reg)
+        pb = min(max(pb + h * dpb, p_atm), p_reg)
+    out[2] = pa
+    out[3] = pb
+    out[6] = s_a
+    out[7] = s_b
+
+
+@dataclass(frozen=True)
+class AdapterState:
+    """The adapter's model at the coming sample: p̂_A, p̂_B [Pa abs] and spools ŝ_A, ŝ_B [1]."""
+
+    p_a: float
+    p_b: float
+    spool_a: float = 0.0
+    spool_b: float = 0.0
+
+
+class ForceAdapter:
+    """Force command [N] → valve voltages [V] for the pneumatic rig (see the module docstring).
+
+    Parameters
+    ----------
+    rig : RigParams
+        The rig; its ``pneumatic`` group gives the adapter's nominal model, and
+        ``sensors.pressure_sensors`` switches the inner pressure loop on.
+    """
+
+    name = "force-adapter"
+    log_names = ("p_a_model", "p_b_model", "force_model")
+
+    def __init__(self, rig: RigParams) -> None:
+        pn = rig.pneumatic
+        p_reg = pn.regulated_pressure_abs
+        q = np.zeros(N_ADAPTER_PARAMS)
+        q[AD_AREA] = pn.piston_area
+        q[AD_V0A] = pn.dead_volume_a + pn.tube_volume
+        q[AD_V0B] = pn.dead_volume_b + pn.tube_volume
+        q[AD_HALF] = rig.seesaw.half_stroke
+        q[AD_P_ATM] = pn.atmospheric_pressure
+        q[AD_P_REG] = p_reg
+        q[AD_P_MID] = balance_pressure(pn, p_reg)
+        q[AD_C] = pn.valve_sonic_conductance
+        q[AD_B] = pn.valve_critical_ratio
+        q[AD_LAM] = pn.valve_laminar_ratio
+        q[AD_TEMP] = pn.air_temperature
+        q[AD_R] = pn.gas_constant
+        q[AD_AIN] = pn.heat_ratio_in
+        q[AD_AOUT] = pn.heat_ratio_out
+        q[AD_ALPHA] = pn.heat_ratio_chamber
+        q[AD_LEAK] = pn.valve_leakage
+        q[AD_TAU] = pn.adapter_time_constant
+        q[AD_DB] = pn.adapter_dead_band
+        q[AD_VMAX] = pn.valve_voltage_max
+        q[AD_GAIN_MEAS] = pn.adapter_pressure_gain
+        q[AD_TAU_SPOOL] = pn.valve_time_constant
+        self.q = q
+        self.use_pressure = bool(rig.sensors.pressure_sensors)
+        self.regulator_volts = float(pn.regulator_voltage)
+        self._out = np.zeros(8)  # scratch buffer, carries nothing between calls
+
+    @property
+    def mean_pressure(self) -> float:
+        """Common-mode chamber pressure p_m [Pa abs]."""
+        return float(self.q[AD_P_MID])
+
+    def initial_state(self) -> AdapterState:
+        """Both model chambers at the common-mode pressure (the simulated rig starts so)."""
+        return AdapterState(self.mean_pressure, self.mean_pressure)
+
+    def step(
+        self,
+        state: AdapterState,
+        force_cmd: float,
+        x_hat: np.ndarray,
+        p_meas: np.ndarray | None,
+        dt: float,
+    ) -> tuple[np.ndarray, tuple[float, float, float], AdapterState]:
+        """Voltages ``[v_a, v_b, v_reg]`` [V], the log values and the next state.
+
+        The log values (named by :attr:`log_names`) are the pressures the adapter acted on and
+        their force ``A (p̂_A − p̂_B)`` [N], its best knowledge of the applied force.
+        """
+        out = self._out
+        use = self.use_pressure and p_meas is not None
+        pm_a, pm_b = (float(p_meas[0]), float(p_meas[1])) if use else (0.0, 0.0)
+        adapter_step(
+            float(force_cmd),
+            float(x_hat[0]),
+            float(x_hat[1]),
+            state.p_a,
+            state.p_b,
+            state.spool_a,
+            state.spool_b,
+            pm_a,
+            pm_b,
+            use,
+            float(dt),
+            self.q,
+            out,
+        )
+        volts = np.array([out[0], out[1], self.regulator_volts])
+        pa, pb = float(out[4]), float(out[5])
+        logs = (pa, pb, float(self.q[AD_AREA] * (pa - pb)))
+        nxt = AdapterState(float(out[2]), float(out[3]), float(out[6]), float(out[7]))
+        return volts, logs, nxt

@@ -1,0 +1,116 @@
+r"""Seal and pivot friction: the LuGre model, written once as numba-compilable scalar math.
+
+LuGre (Canudas de Wit, Olsson, Åström and Lischinsky, 1995) gives each contact a bristle state z::
+
+    g(v) = F_c + (F_s − F_c) exp(−(v/v_s)²)          Coulomb + Stribeck (breakaway F_s at v = 0)
+    ż    = v − σ0 |v| z / g(v)
+    F    = σ0 z + σ1 exp(−(v/v_s)²) ż + σ2 v        friction opposing the motion
+
+Why LuGre: below breakaway the bristle deflects elastically (|σ0 z| < F_s) and the cart stands
+still, with no switching logic, so RK4 at fixed steps integrates it without chattering. Above
+breakaway z saturates at g(v)/σ0 and the model gives Coulomb + Stribeck + viscous friction. The
+σ1 term is faded out with the Stribeck exponential (Dupont et al., 2002), so bristle damping acts
+in pre-sliding only and the model stays passive while sliding.
+
+Stiffness: the bristle equation relaxes at rate σ0 |v| / g(v); with the ``pneumatic`` preset
+(σ0 = 1500 N/m, F_c = 0.1 N) that is 7.5e3 1/s at 0.5 m/s, inside RK4's stability limit at the
+default sub-step (see docs/pneumatic.md for the convergence study).
+
+Parameter vector: :func:`friction_vector` packs :class:`~cartseesaw.params.FrictionParams` into a
+block of ``pa`` at an offset chosen by ``sim/model.py``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .params import FrictionParams
+
+FR_SEAL_ON = 0
+FR_SEAL_FC = 1
+FR_SEAL_FS = 2
+FR_SEAL_VS = 3
+FR_SEAL_VISCOUS = 4
+FR_SEAL_S0 = 5
+FR_SEAL_S1 = 6
+FR_PIVOT_ON = 7
+FR_PIVOT_FC = 8
+FR_PIVOT_FS = 9
+FR_PIVOT_VS = 10
+FR_PIVOT_S0 = 11
+FR_PIVOT_S1 = 12
+N_FRICTION_PARAMS = 13
+
+FRICTION_STATE_NAMES = ("z_seal", "z_pivot")
+"""Bristle deflections of the seal [m] and the pivot [rad] models."""
+
+
+def friction_vector(params: FrictionParams) -> np.ndarray:
+    """Pack :class:`FrictionParams` for the compiled code."""
+    f = np.zeros(N_FRICTION_PARAMS)
+    f[FR_SEAL_ON] = 1.0 if params.has_seal_friction else 0.0
+    f[FR_SEAL_FC] = params.seal_coulomb_friction
+    f[FR_SEAL_FS] = params.seal_static_friction
+    f[FR_SEAL_VS] = params.seal_stribeck_velocity
+    f[FR_SEAL_VISCOUS] = params.seal_viscous_friction
+    f[FR_SEAL_S0] = params.seal_bristle_stiffness
+    f[FR_SEAL_S1] = params.seal_bristle_damping
+    f[FR_PIVOT_ON] = 1.0 if params.has_pivot_friction else 0.0
+    f[FR_PIVOT_FC] = params.pivot_coulomb_friction
+    f[FR_PIVOT_FS] = params.pivot_static_friction
+    f[FR_PIVOT_VS] = params.pivot_stribeck_velocity
+    f[FR_PIVOT_S0] = params.pivot_bristle_stiffness
+    f[FR_PIVOT_S1] = params.pivot_bristle_damping
+    return f
+
+
+@njit(cache=True, inline="always")
+def lugre(v, z, f_coulomb, f_static, v_stribeck, sigma0, sigma1, sigma2):
+    """LuGre friction: returns (F, ż), F the friction force opposing velocity ``v``.
+
+    With ``f_static = 0`` the bristle is inactive (ż = 0) and only the viscous term remains.
+    """
+    if f_static <= 0.0:
+        return sigma2 * v, 0.0
+    x = v / v_stribeck
+    fade = math.exp(-x * x)
+    g = f_coulomb + (f_static - f_coulomb) * fade
+    z_dot = v - sigma0 * abs(v) * z / g
+    return sigma0 * z + sigma1 * fade * z_dot + sigma2 * v, z_dot
+
+
+@njit(cache=True, inline="always")
+def seal_friction(v, z, f, o):
+    """(F, ż) of the cylinder seal model in block ``f`` at offset ``o`` [N, m/s]."""
+    if f[o + FR_SEAL_ON] == 0.0:
+        return f[o + FR_SEAL_VISCOUS] * v, 0.0
+    return lugre(
+        v,
+        z,
+        f[o + FR_SEAL_FC],
+        f[o + FR_SEAL_FS],
+        f[o + FR_SEAL_VS],
+        f[o + FR_SEAL_S0],
+        f[o + FR_SEAL_S1],
+        f[o + FR_SEAL_VISCOUS],
+    )
+
+
+@njit(cache=True, inline="always")
+def pivot_friction(w, z, f, o):
+    """(T, ż) of the pivot model in block ``f`` at offset ``o`` [N·m, rad/s]."""
+    if f[o + FR_PIVOT_ON] == 0.0:
+        return 0.0, 0.0
+    return lugre(
+        w,
+        z,
+        f[o + FR_PIVOT_FC],
+        f[o + FR_PIVOT_FS],
+        f[o + FR_PIVOT_VS],
+        f[o + FR_PIVOT_S0],
+        f[o + FR_PIVOT_S1],
+        0.0,
+    )

@@ -1,0 +1,314 @@
+r"""The pneumatic actuator of MODEL.md §6, written once as numba-compilable scalar math.
+
+Circuit: a supply (6 bar gauge) feeds an electro-pneumatic pressure transducer (E/P, output
+pressure proportional to its voltage, first-order lag). Its output feeds two 3/2-way proportional
+valves, one per chamber of the rodless cylinder; each valve connects its chamber to the regulated
+supply (spool > 0) or to exhaust (spool < 0).
+
+Valve flow, ISO 6358, with sonic conductance C and critical pressure ratio b::
+
+    q_m = C p_up ρ₀ √(T₀/T)                                  p_down/p_up <= b   (choked)
+    q_m = C p_up ρ₀ √(T₀/T) √(1 − ((p_down/p_up − b)/(1 − b))²)                 (subsonic)
+
+Both branches give the choked value at the ratio b, so the flow is continuous there. The subsonic
+formula has an infinite slope at ratio 1, which would make the chamber equations infinitely stiff
+near equilibrium; above ``valve_laminar_ratio`` (0.999) the flow goes linearly to zero instead,
+the laminar end region of ISO 6358-3. Flow reverses when the pressures do.
+
+Valve opening: the command voltage v ∈ [0, v_max] maps to a spool command c = (v − v_max/2) /
+(v_max/2) ∈ [−1, 1] (saturated); the spool follows with a first-order lag (a state), and the
+opening is the spool position beyond the dead band d, rescaled: o = sign(s)·max(0, |s| − d)/(1 − d).
+Each path also leaks a fraction ε of C when closed: C_supply = C (ε + max(o, 0)),
+C_exhaust = C (ε + max(−o, 0)).
+
+Chambers, Richer & Hurmuzlu (2000)::
+
+    ṗ_i = (R T / V_i)(α_in ṁ_in − α_out ṁ_out) − α (p_i / V_i) V̇_i
+    V_A = V_0A + A (L/2 + r),  V_B = V_0B + A (L/2 − r)
+
+with V_0 the port dead volume plus the tube volume. Cylinder force ``A (p_A − p_B)``.
+
+Tube transport delay: the valves sit a tube length L_t away from the cylinder, and a change at the
+valve reaches the chamber after L_t / c (2.9 ms per metre). It is modelled as a pure delay of the
+valve command held in a ring buffer at sample level (:func:`delay_samples`), rounded to whole
+samples: at 1 ms sampling the rounding error is at most 0.5 ms, small next to the spool lag and
+the pressure time constants (tens of ms). A Padé state was rejected: its non-minimum-phase
+response would briefly open the wrong path of the valve.
+
+Parameter vector: :func:`pneumatic_vector` packs :class:`~cartseesaw.params.PneumaticParams`
+into a block of the actuator vector ``pa``, at an offset ``o`` chosen by ``sim/model.py``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .params import PneumaticParams
+
+RHO0 = 1.185
+"""ISO 6358 reference density [kg/m³] at T₀."""
+T0 = 293.15
+"""ISO 6358 reference temperature [K]."""
+
+# Layout of the pneumatic block (relative to its offset in ``pa``).
+PN_AREA = 0
+PN_V0A = 1
+PN_V0B = 2
+PN_HALF_LENGTH = 3
+PN_P_ATM = 4
+PN_P_SUPPLY = 5
+PN_C = 6
+PN_B = 7
+PN_LAMINAR = 8
+PN_TEMPERATURE = 9
+PN_GAS_R = 10
+PN_ALPHA_IN = 11
+PN_ALPHA_OUT = 12
+PN_ALPHA = 13
+PN_TAU_SPOOL = 14
+PN_DEAD_BAND = 15
+PN_LEAK = 16
+PN_V_MAX = 17
+PN_TAU_REG = 18
+PN_REG_GAIN = 19
+N_PNEUMATIC_PARAMS = 20
+
+N_PNEUMATIC_STATES = 5
+"""States appended after the mechanical ones: p_a, p_b [Pa abs], spool_a, spool_b [1], p_reg [Pa
+abs]."""
+PNEUMATIC_STATE_NAMES = ("p_a", "p_b", "spool_a", "spool_b", "p_reg")
+PNEUMATIC_INPUT_NAMES = ("valve_a_volts", "valve_b_volts", "regulator_volts")
+"""Inputs held over a sample: the two valve voltages and the E/P transducer voltage [V]."""
+
+MIN_VOLUME_FRACTION = 1e-3
+"""A chamber volume never goes below this fraction of its dead volume (end-stop penetration)."""
+
+
+def pneumatic_vector(params: PneumaticParams, half_stroke: float) -> np.ndarray:
+    """Pack :class:`PneumaticParams` (and the stroke) for the compiled code."""
+    q = np.zeros(N_PNEUMATIC_PARAMS)
+    q[PN_AREA] = params.piston_area
+    q[PN_V0A] = params.dead_volume_a + params.tube_volume
+    q[PN_V0B] = params.dead_volume_b + params.tube_volume
+    q[PN_HALF_LENGTH] = half_stroke
+    q[PN_P_ATM] = params.atmospheric_pressure
+    q[PN_P_SUPPLY] = params.supply_pressure_abs
+    q[PN_C] = params.valve_sonic_conductance
+    q[PN_B] = params.valve_critical_ratio
+    q[PN_LAMINAR] = params.valve_laminar_ratio
+    q[PN_TEMPERATURE] = params.air_temperature
+    q[PN_GAS_R] = params.gas_constant
+    q[PN_ALPHA_IN] = params.heat_ratio_in
+    q[PN_ALPHA_OUT] = params.heat_ratio_out
+    q[PN_ALPHA] = params.heat_ratio_chamber
+    q[PN_TAU_SPOOL] = params.valve_time_constant
+    q[PN_DEAD_BAND] = params.valve_dead_band
+    q[PN_LEAK] = params.valve_leakage
+    q[PN_V_MAX] = params.valve_voltage_max
+    q[PN_TAU_REG] = params.regulator_time_constant
+    q[PN_REG_GAIN] = params.regulator_gain
+    return q
+
+
+def delay_samples(params: PneumaticParams, dt: float) -> int:
+    """The tube transport delay in whole samples of period ``dt`` (rounded to nearest)."""
+    return int(round(params.tube_delay / dt))
+
+
+# -- valve -----------------------------------------------------------------------------------
+@njit(cache=True, inline="always")
+def iso6358_flow(p_up, p_down, conductance, b, laminar_ratio, temperature):
+    """ISO 6358 mass flow [kg/s] from ``p_up`` to ``p_down`` (>= 0; 0 unless p_up > p_down).
+
+    Choked below the critical ratio ``b``, subsonic above it, and linear to zero above
+    ``laminar_ratio``. ``conductance`` is the sonic conductance C [m³/(s·Pa)] of the path.
+    """
+    if p_up <= p_down or p_up <= 0.0 or conductance <= 0.0:
+        return 0.0
+    choked = conductance * p_up * RHO0 * math.sqrt(T0 / temperature)
+    ratio = p_down / p_up
+    if ratio <= b:
+        return choked
+    if ratio > laminar_ratio:
+        s = (laminar_ratio - b) / (1.0 - b)
+        return choked * math.sqrt(1.0 - s * s) * (1.0 - ratio) / (1.0 - laminar_ratio)
+    s = (ratio - b) / (1.0 - b)
+    return choked * math.sqrt(1.0 - s * s)
+
+
+@njit(cache=True, inline="always")
+def signed_flow(p1, p2, conductance, b, laminar_ratio, temperature):
+    """Mass flow [kg/s] from port 1 to port 2, negative when it runs the other way."""
+    if p1 >= p2:
+        return iso6358_flow(p1, p2, conductance, b, laminar_ratio, temperature)
+    return -iso6358_flow(p2, p1, conductance, b, laminar_ratio, temperature)
+
+
+@njit(cache=True, inline="always")
+def spool_command(volts, v_max):
+    """Normalised spool command c ∈ [−1, 1] for a valve voltage (saturated at the range)."""
+    half = 0.5 * v_max
+    c = (volts - half) / half
+    if c > 1.0:
+        return 1.0
+    if c < -1.0:
+        return -1.0
+    return c
+
+
+@njit(cache=True, inline="always")
+def valve_opening(spool, dead_band):
+    """Effective opening o ∈ [−1, 1] of a spool position, after the dead band."""
+    a = abs(spool)
+    if a <= dead_band:
+        return 0.0
+    o = (a - dead_band) / (1.0 - dead_band)
+    if o > 1.0:
+        o = 1.0
+    return o if spool > 0.0 else -o
+
+
+@njit(cache=True, inline="always")
+def spool_rate(spool, command, tau):
+    """ds/dt of the first-order spool lag towards the (saturated) command."""
+    return (command - spool) / tau
+
+
+@njit(cache=True, inline="always")
+def valve_flows(p, p_supply, p_atm, opening, conductance, leak, b, laminar_ratio, temperature):
+    """(ṁ_in, ṁ_out) [kg/s] of a chamber at pressure ``p`` through its 3/2 valve.
+
+    The supply path has conductance C (ε + max(o, 0)), the exhaust path C (ε + max(−o, 0)). Each
+    path's flow may reverse (a chamber above supply pushes air back), and the reversed part
+    counts as outflow or inflow, so both returned values are >= 0.
+    """
+    c_sup = conductance * (leak + (opening if opening > 0.0 else 0.0))
+    c_exh = conductance * (leak + (-opening if opening < 0.0 else 0.0))
+    q_sup = signed_flow(p_supply, p, c_sup, b, laminar_ratio, temperature)
+    q_exh = signed_flow(p, p_atm, c_exh, b, laminar_ratio, temperature)
+    m_in = 0.0
+    m_out = 0.0
+    if q_sup > 0.0:
+        m_in += q_sup
+    else:
+        m_out -= q_sup
+    if q_exh > 0.0:
+        m_out += q_exh
+    else:
+        m_in -= q_exh
+    return m_in, m_out
+
+
+# -- chambers and cylinder -------------------------------------------------------------------
+@njit(cache=True, inline="always")
+def chamber_pressure_rate(p, volume, volume_rate, m_in, m_out, gas_r, temperature, a_in, a_out, a):
+    """ṗ [Pa/s] of a chamber after Richer & Hurmuzlu (2000)."""
+    return (
+        gas_r * temperature / volume * (a_in * m_in - a_out * m_out) - a * p / volume * volume_rate
+    )
+
+
+@njit(cache=True, inline="always")
+def chamber_volumes(r, area, v0a, v0b, half_length):
+    """(V_A, V_B) [m³] at cart position ``r``; V_A grows as the cart moves right."""
+    va = v0a + area * (half_length + r)
+    vb = v0b + area * (half_length - r)
+    va_min = MIN_VOLUME_FRACTION * v0a
+    vb_min = MIN_VOLUME_FRACTION * v0b
+    return (va if va > va_min else va_min), (vb if vb > vb_min else vb_min)
+
+
+@njit(cache=True, inline="always")
+def cylinder_force(p_a, p_b, area):
+    """Cylinder force on the cart [N], positive to the right: A (p_A − p_B)."""
+    return area * (p_a - p_b)
+
+
+@njit(cache=True, inline="always")
+def chamber_mass(p, volume, gas_r, temperature):
+    """Air mass [kg] of a chamber at pressure ``p`` and temperature ``temperature``."""
+    return p * volume / (gas_r * temperature)
+
+
+@njit(cache=True, inline="always")
+def regulator_target(volts, gain, p_atm, p_supply):
+    """Steady output [Pa abs] of the E/P transducer for a command, within [p_atm, p_supply]."""
+    p = p_atm + gain * volts
+    if p > p_supply:
+        return p_supply
+    if p < p_atm:
+        return p_atm
+    return p
+
+
+@njit(cache=True)
+def pneumatic_rates(r, r_dot, p_a, p_b, s_a, s_b, p_reg, v_a, v_b, v_reg, q, o):
+    """Time derivatives of (p_a, p_b, spool_a, spool_b, p_reg) for the block of ``q`` at ``o``.
+
+    ``v_a``, ``v_b`` are the valve voltages and ``v_reg`` the transducer voltage (after the tube
+    delay), held over the sample.
+    """
+    area = q[o + PN_AREA]
+    va, vb = chamber_volumes(r, area, q[o + PN_V0A], q[o + PN_V0B], q[o + PN_HALF_LENGTH])
+    p_atm = q[o + PN_P_ATM]
+    c = q[o + PN_C]
+    b = q[o + PN_B]
+    lam = q[o + PN_LAMINAR]
+    temp = q[o + PN_TEMPERATURE]
+    leak = q[o + PN_LEAK]
+    db = q[o + PN_DEAD_BAND]
+    gas_r = q[o + PN_GAS_R]
+    a_in = q[o + PN_ALPHA_IN]
+    a_out = q[o + PN_ALPHA_OUT]
+    alpha = q[o + PN_ALPHA]
+    supply = p_reg
+    if supply < p_atm:
+        supply = p_atm
+    m_in, m_out = valve_flows(p_a, supply, p_atm, valve_opening(s_a, db), c, leak, b, lam, temp)
+    dp_a = chamber_pressure_rate(
+        p_a, va, area * r_dot, m_in, m_out, gas_r, temp, a_in, a_out, alpha
+    )
+    m_in, m_out = valve_flows(p_b, supply, p_atm, valve_opening(s_b, db), c, leak, b, lam, temp)
+    dp_b = chamber_pressure_rate(
+        p_b, vb, -area * r_dot, m_in, m_out, gas_r, temp, a_in, a_out, alpha
+    )
+    tau_s = q[o + PN_TAU_SPOOL]
+    v_max = q[o + PN_V_MAX]
+    ds_a = spool_rate(s_a, spool_command(v_a, v_max), tau_s)
+    ds_b = spool_rate(s_b, spool_command(v_b, v_max), tau_s)
+    target = regulator_target(v_reg, q[o + PN_REG_GAIN], p_atm, q[o + PN_P_SUPPLY])
+    dp_reg = (target - p_reg) / q[o + PN_TAU_REG]
+    return dp_a, dp_b, ds_a, ds_b, dp_reg
+
+
+def balance_pressure(params: PneumaticParams, supply: float) -> float:
+    """Pressure [Pa abs] at which a still chamber with its valve centred stays put.
+
+    The leakage in and out balance in the chamber equation, α_in ṁ_in = α_out ṁ_out (this is
+    where the simulated chamber settles). With zero leakage any pressure holds and the midpoint of
+    supply and atmosphere is returned.
+    """
+    from scipy.optimize import brentq
+
+    p_atm = params.atmospheric_pressure
+    if params.valve_leakage == 0.0:
+        return 0.5 * (supply + p_atm)
+
+    def net(p: float) -> float:
+        m_in, m_out = valve_flows(
+            p,
+            supply,
+            p_atm,
+            0.0,
+            params.valve_sonic_conductance,
+            params.valve_leakage,
+            params.valve_critical_ratio,
+            params.valve_laminar_ratio,
+            params.air_temperature,
+        )
+        return params.heat_ratio_in * m_in - params.heat_ratio_out * m_out
+
+    return float(brentq(net, p_atm, supply, xtol=1e-6))
