@@ -29,3 +29,29 @@ RK4_ORDER_MAX = 4.3
 ENERGY_DRIFT_REL = 1e-9
 """Relative energy drift of the free rigid plant over 10 s at the default 0.1 ms sub-step (RK4
 error per step ~ (ωh)^5 with ωh ~ 1e-3)."""
+
+# -- pneumatic rig (issue 4) -------------------------------------------------------------------
+FLOW_CONTINUITY_RTOL = 1e-6
+"""ISO 6358 choked/subsonic (and subsonic/laminar) branches at their junction, probed 1e-9 away:
+the flow's slope there is finite, so the jump is ~1e-9 relative; 1e-6 leaves margin."""
+PRESSURE_BOUND_PA = 1.0
+"""How far [Pa] a chamber may stray outside [atmospheric, supply]: RK4 overshoot of an
+exponential approach at 0.1 ms sub-steps is far below 1 Pa on a 1e5 Pa scale."""
+CLOSED_CHAMBER_RTOL = 1e-7
+"""p·V^α of a closed chamber over 1 s of motion: RK4 truncation at 0.1 ms on a smooth motion."""
+FORCE_HOLD_RTOL = 1e-3
+"""Relative change of the cylinder force over 0.5 s with valves closed and no leakage while the
+cart rests against a stop (sub-mm penetration changes the volumes by <1e-3)."""
+PRESLIDING_MAX = 2e-4
+"""Largest cart displacement [m] below breakaway: the LuGre bristle deflection F/σ0 ~ 1e-4 m."""
+STOP_PENETRATION_MAX = 0.01
+"""Deepest end-stop penetration [m] at 1 m/s into a 1e5 N/m stop: v·sqrt(M/k) ~ 2 mm; 10 mm would
+mean the contact let the cart through."""
+ENERGY_GAIN_MAX = 1e-9
+"""Relative energy the end-stop contact may appear to add (round-off of the energy sum only)."""
+SUBSTEP_CONVERGENCE_ORDER_MIN = 1.5
+"""Observed convergence order of the pneumatic rig in n_sub: RK4 is 4th order on smooth parts, the
+dead-band and LuGre kinks lower it; below 1.5 would mean the sub-step is not resolving them."""
+SUBSTEP_ACCURACY_PA = 10.0
+"""Chamber pressure accuracy [Pa] (of ~5e5) the stated n_sub must reach against a 16x finer
+reference: 10 Pa is 2 mN of cylinder force, 1 % of the smallest holding force (0.17 N)."""

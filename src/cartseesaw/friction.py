@@ -12,9 +12,13 @@ breakaway z saturates at g(v)/σ0 and the model gives Coulomb + Stribeck + visco
 σ1 term is faded out with the Stribeck exponential (Dupont et al., 2002), so bristle damping acts
 in pre-sliding only and the model stays passive while sliding.
 
-Stiffness: the bristle equation relaxes at rate σ0 |v| / g(v); with the ``pneumatic`` preset
-(σ0 = 1500 N/m, F_c = 0.1 N) that is 7.5e3 1/s at 0.5 m/s, inside RK4's stability limit at the
-default sub-step (see docs/pneumatic.md for the convergence study).
+Stiffness: the bristle equation relaxes at rate λ = σ0 |v| / g(v); with the ``pneumatic`` preset
+(σ0 = 1500 N/m, F_c = 0.1 N) that is 7.5e3 1/s at 0.5 m/s and grows without bound with speed (a
+cart thrown into an end stop reaches several m/s). λ is therefore capped at
+``bristle_rate_limit`` (1e4 1/s, a 0.1 ms bristle time constant): below the cap this is LuGre
+exactly; above it the bristle reaches its sliding deflection within a fraction of a millisecond
+instead of instantly, which changes no force by more than the bristle's own transient. RK4 is
+stable for λ·h < 2.78, so the cap allows sub-steps up to 0.27 ms (n_sub >= 4 at 1 ms).
 
 Parameter vector: :func:`friction_vector` packs :class:`~cartseesaw.params.FrictionParams` into a
 block of ``pa`` at an offset chosen by ``sim/model.py``.
@@ -42,7 +46,8 @@ FR_PIVOT_FS = 9
 FR_PIVOT_VS = 10
 FR_PIVOT_S0 = 11
 FR_PIVOT_S1 = 12
-N_FRICTION_PARAMS = 13
+FR_RATE_LIMIT = 13
+N_FRICTION_PARAMS = 14
 
 FRICTION_STATE_NAMES = ("z_seal", "z_pivot")
 """Bristle deflections of the seal [m] and the pivot [rad] models."""
@@ -64,21 +69,30 @@ def friction_vector(params: FrictionParams) -> np.ndarray:
     f[FR_PIVOT_VS] = params.pivot_stribeck_velocity
     f[FR_PIVOT_S0] = params.pivot_bristle_stiffness
     f[FR_PIVOT_S1] = params.pivot_bristle_damping
+    f[FR_RATE_LIMIT] = params.bristle_rate_limit
     return f
 
 
 @njit(cache=True, inline="always")
-def lugre(v, z, f_coulomb, f_static, v_stribeck, sigma0, sigma1, sigma2):
+def lugre(v, z, f_coulomb, f_static, v_stribeck, sigma0, sigma1, sigma2, rate_limit):
     """LuGre friction: returns (F, ż), F the friction force opposing velocity ``v``.
 
-    With ``f_static = 0`` the bristle is inactive (ż = 0) and only the viscous term remains.
+    The bristle law is written as ż = λ (z_ss − z) with λ = σ0 |v| / g(v) and
+    z_ss = sign(v) g(v) / σ0, which is LuGre's ż = v − σ0 |v| z / g exactly; λ is capped at
+    ``rate_limit`` so that fast sliding (where the bristle sits at z_ss anyway) stays within the
+    stability region of fixed-step RK4. With ``f_static = 0`` the bristle is inactive (ż = 0)
+    and only the viscous term remains.
     """
     if f_static <= 0.0:
         return sigma2 * v, 0.0
     x = v / v_stribeck
     fade = math.exp(-x * x)
     g = f_coulomb + (f_static - f_coulomb) * fade
-    z_dot = v - sigma0 * abs(v) * z / g
+    rate = sigma0 * abs(v) / g
+    if rate > rate_limit:
+        rate = rate_limit
+    z_ss = g / sigma0 if v > 0.0 else (-g / sigma0 if v < 0.0 else 0.0)
+    z_dot = rate * (z_ss - z)
     return sigma0 * z + sigma1 * fade * z_dot + sigma2 * v, z_dot
 
 
@@ -96,6 +110,7 @@ def seal_friction(v, z, f, o):
         f[o + FR_SEAL_S0],
         f[o + FR_SEAL_S1],
         f[o + FR_SEAL_VISCOUS],
+        f[o + FR_RATE_LIMIT],
     )
 
 
@@ -113,4 +128,5 @@ def pivot_friction(w, z, f, o):
         f[o + FR_PIVOT_S0],
         f[o + FR_PIVOT_S1],
         0.0,
+        f[o + FR_RATE_LIMIT],
     )

@@ -341,9 +341,9 @@ class PneumaticParams:
     heat_ratio_chamber: float = _p(1.2, "1", "Richer & Hurmuzlu (2000)", lo=1.0)
     """α: polytropic coefficient of the volume-change term."""
     valve_sonic_conductance: float = _p(
-        2.0e-8,
+        1.0e-8,
         "m^3/(s*Pa)",
-        "assumed: SMC VEF3121 class, ~2 dm^3/(s*bar)",
+        "assumed: SMC VEF3121 class, ~1 dm^3/(s*bar) (effective area ~5 mm^2)",
         lo=0.0,
         lo_open=True,
         assumed=True,
@@ -525,6 +525,14 @@ class FrictionParams:
         0.5, "N*m*s/rad", "assumed: light damping of the stuck seesaw", lo=0.0, assumed=True
     )
     """Bristle damping of the pivot model [N·m·s/rad]."""
+    bristle_rate_limit: float = _p(
+        1e4,
+        "1/s",
+        "numerical: caps the LuGre relaxation rate for fixed-step RK4 (docs/pneumatic.md)",
+        lo=0.0,
+        lo_open=True,
+    )
+    """Largest relaxation rate σ0|v|/g of the bristle states [1/s] (0.1 ms time constant)."""
 
     def __post_init__(self) -> None:
         validate_fields(self)

@@ -84,6 +84,11 @@ def add_scenario_args(p: argparse.ArgumentParser, *, duration: bool = True) -> N
         help="a rig parameter override, SI or with a unit suffix (repeatable)",
     )
     p.add_argument("--plant", choices=["nonlinear", "linear"], help="plant model")
+    p.add_argument(
+        "--estimator",
+        metavar="NAME",
+        help="state estimator: ideal, differentiator, kalman (see 'cartseesaw info')",
+    )
     if duration:
         p.add_argument("--duration", type=float, metavar="S", help="simulated time [s]")
     p.add_argument("--dt", type=float, metavar="S", help="sample period [s]")
@@ -103,6 +108,8 @@ def scenario_from_args(args: argparse.Namespace) -> Any:
         data["preset"] = args.rig
     if args.plant:
         data["plant"] = args.plant
+    if getattr(args, "estimator", None):
+        data["estimator"] = {"name": args.estimator}
     for text in args.param:
         key, value = parse_assignment(text, "--param")
         data.setdefault("params", {})[key] = value

@@ -1,0 +1,239 @@
+"""Physics of the pneumatic actuator (issue 4): flows, chambers, force, sub-step convergence."""
+
+import math
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from cartseesaw.disturbances import Disturbance, Pulse
+from cartseesaw.params import PNEUMATIC, PneumaticParams, with_overrides
+from cartseesaw.pneumatics import (
+    balance_pressure,
+    iso6358_flow,
+    pneumatic_rates,
+    signed_flow,
+    valve_opening,
+)
+from cartseesaw.sim import build_model
+from cartseesaw.sim.model import A_PNEUMATIC, advance
+from tests.tolerances import (
+    CLOSED_CHAMBER_RTOL,
+    FLOW_CONTINUITY_RTOL,
+    FORCE_HOLD_RTOL,
+    PRESSURE_BOUND_PA,
+    SUBSTEP_ACCURACY_PA,
+    SUBSTEP_CONVERGENCE_ORDER_MIN,
+)
+
+PN = PneumaticParams()
+C, B, LAM, T = PN.valve_sonic_conductance, PN.valve_critical_ratio, PN.valve_laminar_ratio, 293.15
+OPEN_A = (10.0, 0.0)  # valve A to supply, valve B to exhaust [V]
+CLOSED = (5.0, 5.0)
+
+
+def run_open_loop(model, volts, x0, duration, n_sub=10, dt=1e-3, disturbance=None):
+    """Advance the rig sample by sample with scripted valve voltages volts(t) -> (v_a, v_b)."""
+    x = model.initial_state(np.asarray(x0, dtype=float))
+    times, values = (disturbance or Disturbance()).schedule()
+    n = int(round(duration / dt))
+    xs = np.empty((n + 1, x.size))
+    xs[0] = x
+    for k in range(n):
+        v_a, v_b = volts(k * dt)
+        u = np.array([v_a, v_b, model.rig.pneumatic.regulator_voltage])
+        x = advance(x, u, k * dt, dt, n_sub, model.pp, model.pa, times, values)
+        xs[k + 1] = x
+    return xs
+
+
+def test_choked_and_subsonic_branches_meet_at_the_critical_ratio():
+    p_up = 6e5
+    below = iso6358_flow(p_up, p_up * B * (1 - 1e-9), C, B, LAM, T)
+    above = iso6358_flow(p_up, p_up * B * (1 + 1e-9), C, B, LAM, T)
+    assert_allclose(above, below, rtol=FLOW_CONTINUITY_RTOL)
+    lam_lo = iso6358_flow(p_up, p_up * LAM * (1 - 1e-12), C, B, LAM, T)
+    lam_hi = iso6358_flow(p_up, p_up * LAM * (1 + 1e-12), C, B, LAM, T)
+    assert_allclose(lam_hi, lam_lo, rtol=FLOW_CONTINUITY_RTOL)
+    # Choked flow is C p ρ0: independent of the downstream pressure.
+    assert iso6358_flow(p_up, 1e5, C, B, LAM, T) == pytest.approx(C * p_up * 1.185)
+
+
+def test_flow_vanishes_at_equal_pressures_and_reverses():
+    assert iso6358_flow(5e5, 5e5, C, B, LAM, T) == 0.0
+    assert signed_flow(4e5, 5e5, C, B, LAM, T) == -signed_flow(5e5, 4e5, C, B, LAM, T) < 0
+    ratios = np.linspace(0.0, 1.0, 2001)
+    q = np.array([iso6358_flow(1e5, 1e5 * r, C, B, LAM, T) for r in ratios])
+    assert np.all(np.diff(q) <= 1e-18)  # never increases as the pressure difference shrinks
+
+
+def test_dead_band_and_saturation_of_the_opening():
+    assert valve_opening(0.079, 0.08) == 0.0
+    assert valve_opening(-0.079, 0.08) == 0.0
+    assert valve_opening(1.0, 0.08) == 1.0
+    assert valve_opening(-1.0, 0.08) == -1.0
+    assert valve_opening(0.54, 0.08) == pytest.approx(0.5)
+
+
+def test_pressures_stay_between_atmosphere_and_supply():
+    # Bang-bang: fill A, empty B, then the reverse, so both chambers reach both limits. A heavy
+    # cart without gravity keeps the motion slow: a chamber that expands faster than air can flow
+    # in does dip below atmosphere, physically (see the next test).
+    model = build_model(with_overrides(PNEUMATIC, {"cart_mass": 1e4, "gravity": 0.0}))
+    xs = run_open_loop(
+        model,
+        lambda t: OPEN_A if (t % 0.4) < 0.2 else (0.0, 10.0),
+        [0.0, 0, 0, 0],
+        1.2,
+    )
+    p = xs[:, 4:6]
+    p_atm = PNEUMATIC.pneumatic.atmospheric_pressure
+    p_sup = PNEUMATIC.pneumatic.regulated_pressure_abs
+    assert p.min() >= p_atm - PRESSURE_BOUND_PA
+    assert p.max() <= p_sup + PRESSURE_BOUND_PA
+    assert p.max() > p_sup - 0.05e5 and p.min() < p_atm + 0.05e5  # the limits were reached
+
+
+def test_violent_motion_recovers_through_reverse_flow():
+    # The same bang-bang on the real cart throws it across the stroke at metres per second. The
+    # expanding chamber dips below atmosphere and the valve then draws air back in from the
+    # exhaust (and pushes it back to supply on the other side); the pressures return to the
+    # bounds and nothing diverges.
+    model = build_model(PNEUMATIC)
+    xs = run_open_loop(
+        model, lambda t: OPEN_A if (t % 0.4) < 0.2 else (0.0, 10.0), [0.0, 0, 0, 0], 1.2
+    )
+    assert np.all(np.isfinite(xs))
+    assert np.abs(xs[:, 1]).max() > 1.0
+    p_atm = PNEUMATIC.pneumatic.atmospheric_pressure
+    assert xs[:, 4:6].min() < p_atm  # the dip is real ...
+    assert xs[-1, 4:6].min() > p_atm - PRESSURE_BOUND_PA  # ... and recovers
+
+
+def closed_rig(alpha):
+    return with_overrides(
+        PNEUMATIC,
+        {
+            "valve_leakage": 0.0,
+            "heat_ratio_chamber": alpha,
+            "seal_coulomb_friction": 0.0,
+            "seal_static_friction": 0.0,
+            "seal_viscous_friction": 0.0,
+            "pivot_coulomb_friction": 0.0,
+            "pivot_static_friction": 0.0,
+        },
+    )
+
+
+@pytest.mark.parametrize("alpha", [1.0, 1.2])
+def test_closed_chamber_conserves_mass(alpha):
+    # Valves closed, no leakage, the cart pushed back and forth: a closed chamber follows the
+    # polytrope p V^α = const, which is mass conservation for the Richer-Hurmuzlu chamber (with
+    # α = 1 it is p V = m R T).
+    model = build_model(closed_rig(alpha))
+    push = Disturbance(
+        tuple(Pulse(channel="cart_force", start=0.1 * i, value=(-1) ** i * 2.0) for i in range(10))
+    )
+    xs = run_open_loop(model, lambda t: CLOSED, [0.0, 0, 0, 0], 1.0, disturbance=push)
+    pn = model.rig.pneumatic
+    area, half = pn.piston_area, model.rig.seesaw.half_stroke
+    va = pn.dead_volume_a + pn.tube_volume + area * (half + xs[:, 0])
+    vb = pn.dead_volume_b + pn.tube_volume + area * (half - xs[:, 0])
+    assert np.ptp(xs[:, 0]) > 1e-3  # the cart really moved
+    for p, v in ((xs[:, 4], va), (xs[:, 5], vb)):
+        invariant = p * v**alpha
+        assert_allclose(invariant, invariant[0], rtol=CLOSED_CHAMBER_RTOL)
+
+
+def test_closed_valves_give_zero_pressure_rate_at_rest():
+    model = build_model(closed_rig(1.2))
+    rates = pneumatic_rates(
+        0.03, 0.0, 5e5, 3e5, 0.0, 0.0, 5.5e5, 5.0, 5.0, 5.0, model.pa, A_PNEUMATIC
+    )
+    assert rates[0] == 0.0 and rates[1] == 0.0
+
+
+def step_response(rig, x0_r=0.12, hold=None):
+    """Open A / exhaust B from rest with the cart at the stop, optionally closing at ``hold``."""
+    model = build_model(rig)
+
+    def volts(t):
+        return CLOSED if hold is not None and t >= hold else OPEN_A
+
+    xs = run_open_loop(model, volts, [x0_r, 0, 0, 0], 0.6)
+    force = rig.pneumatic.piston_area * (xs[:, 4] - xs[:, 5])
+    return xs, force
+
+
+def test_force_holds_with_valves_closed():
+    rig = with_overrides(closed_rig(1.2), {"spring_stiffness": 50.0})
+    xs, force = step_response(rig, hold=0.03)
+    settled = force[100:]  # from 0.1 s, after the cart has come to rest against the stop
+    assert abs(force[30]) > 5.0
+    assert_allclose(settled, settled[0], rtol=FORCE_HOLD_RTOL)
+
+
+def test_valve_step_gives_force_rise_time_of_tens_of_ms():
+    rig = with_overrides(PNEUMATIC, {"spring_stiffness": 50.0})
+    _, force = step_response(rig)
+    final = force[-1]
+    t10 = np.argmax(force >= 0.1 * final) * 1e-3
+    t90 = np.argmax(force >= 0.9 * final) * 1e-3
+    rise = t90 - t10
+    assert final > 50.0  # most of A (p_reg - p_atm) = 90 N
+    assert 0.01 <= rise <= 0.1, rise
+
+
+def test_balance_pressure_is_an_equilibrium():
+    model = build_model(PNEUMATIC)
+    x = model.initial_state(np.zeros(4))
+    rates = pneumatic_rates(
+        0.0, 0.0, *x[4:9], 5.0, 5.0, PN.regulator_voltage, model.pa, A_PNEUMATIC
+    )
+    assert_allclose(rates, 0.0, atol=1e-6)
+    assert PN.atmospheric_pressure < balance_pressure(PN, PN.regulated_pressure_abs) < 5.6e5
+
+
+def test_substep_convergence():
+    """The pneumatic rig converges in n_sub, and the default n_sub = 10 is accurate to 10 Pa."""
+    model = build_model(PNEUMATIC)
+
+    def volts(t):  # spools sweep through the dead band both ways; the cart reaches ~1 m/s
+        s = math.sin(2 * math.pi * 2 * t)
+        return (5.0 + s, 5.0 - s)
+
+    ref = run_open_loop(model, volts, [0.0, 0, 0, 0], 0.5, n_sub=320)
+    steps = [4, 8, 10, 20, 40]
+    errs = []
+    for n_sub in steps:
+        xs = run_open_loop(model, volts, [0.0, 0, 0, 0], 0.5, n_sub=n_sub)
+        errs.append(np.max(np.abs(xs[:, 4:6] - ref[:, 4:6])))
+    order = -np.polyfit(np.log(steps), np.log(errs), 1)[0]
+    assert np.abs(ref[:, 1]).max() > 0.5
+    assert order > SUBSTEP_CONVERGENCE_ORDER_MIN, (errs, order)
+    assert errs[steps.index(10)] < SUBSTEP_ACCURACY_PA, errs
+
+
+@pytest.mark.parametrize(
+    ("overrides", "match"),
+    [
+        ({"supply_pressure_abs": 0.5e5}, "supply_pressure_abs: got 50000.0, expected a supply"),
+        ({"cylinder_bore": 0.0}, r"cylinder_bore: got 0.0, expected a finite number > 0"),
+        ({"valve_critical_ratio": 1.2}, "valve_critical_ratio: got 1.2"),
+        ({"valve_critical_ratio": 0.0}, "valve_critical_ratio: got 0.0"),
+        ({"seal_coulomb_friction": -1.0}, "seal_coulomb_friction: got -1.0"),
+        ({"pivot_static_friction": -0.1}, "pivot_static_friction: got -0.1"),
+        ({"seal_static_friction": 0.05}, "seal_static_friction: got 0.05, expected a breakaway"),
+        ({"position_noise_std": math.nan}, "position_noise_std: got nan"),
+        ({"pressure_noise_std": math.inf}, "pressure_noise_std: got inf"),
+        ({"adc_bits": 12.5}, "adc_bits: got 12.5"),
+    ],
+)
+def test_bad_physical_parameters_are_rejected(overrides, match):
+    with pytest.raises(ValueError, match=match):
+        with_overrides(PNEUMATIC, overrides)
+
+
+def test_supply_in_bar_via_suffix():
+    rig = with_overrides(PNEUMATIC, {"supply_pressure_abs_bar": 8.0})
+    assert rig.pneumatic.supply_pressure_abs == 8e5
