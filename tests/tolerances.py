@@ -42,8 +42,10 @@ CLOSED_CHAMBER_RTOL = 1e-7
 FORCE_HOLD_RTOL = 1e-3
 """Relative change of the cylinder force over 0.5 s with valves closed and no leakage while the
 cart rests against a stop (sub-mm penetration changes the volumes by <1e-3)."""
-PRESLIDING_MAX = 2e-4
-"""Largest cart displacement [m] below breakaway: the LuGre bristle deflection F/σ0 ~ 1e-4 m."""
+PRESLIDING_MAX = 5e-4
+"""Largest cart displacement [m] at 0.9 of breakaway: LuGre pre-sliding is
+x = −(F_s/σ0) ln(1 − F/F_s) = 0.23 mm at σ0 = 1500 N/m, F_s = 0.15 N; 0.5 mm leaves margin for the
+Stribeck dip, a slide would be centimetres."""
 STOP_PENETRATION_MAX = 0.01
 """Deepest end-stop penetration [m] at 1 m/s into a 1e5 N/m stop: v·sqrt(M/k) ~ 2 mm; 10 mm would
 mean the contact let the cart through."""

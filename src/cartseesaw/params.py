@@ -178,9 +178,13 @@ class SensorParams:
     offset error survives calibration, as the paper's "sensor system must adapt" suggests).
     """
 
-    position_noise_std: float = _p(0.0, "m", "ideal in the paper preset", lo=0.0)
+    position_noise_std: float = _p(
+        0.0, "m", "paper: 0; pneumatic preset: 0.02 mm (assumed: ~1 mV pot noise)", lo=0.0
+    )
     """Standard deviation of the cart-position noise [m]."""
-    angle_noise_std: float = _p(0.0, "rad", "ideal in the paper preset", lo=0.0)
+    angle_noise_std: float = _p(
+        0.0, "rad", "paper: 0; pneumatic preset: 2e-5 rad (assumed: ~0.6 mV pot noise)", lo=0.0
+    )
     """Standard deviation of the seesaw-angle noise [rad]."""
     adc_bits: int = 0
     """ADC resolution [bits]; 0 is no quantisation. The NI PCI-MIO-16E-4 has 12."""

@@ -1,0 +1,52 @@
+"""``cartseesaw simulate --rig pneumatic`` with every registered controller (issue 4)."""
+
+import json
+
+import numpy as np
+import pytest
+
+from cartseesaw.cli import main
+from cartseesaw.controllers.registry import controller_names
+from cartseesaw.io.runfolder import read_trace
+from cartseesaw.params import PNEUMATIC
+
+
+@pytest.mark.parametrize("controller", controller_names())
+def test_simulate_pneumatic_with_every_controller(controller, tmp_path, capsys):
+    out = tmp_path / controller
+    code = main(
+        [
+            "simulate",
+            "--rig",
+            "pneumatic",
+            "--controller",
+            controller,
+            "--setpoint-mm",
+            "30",
+            "--estimator",
+            "kalman",
+            "--duration",
+            "1.5",
+            "--out",
+            str(out),
+            "--json",
+        ]
+    )
+    stdout, err = capsys.readouterr()
+    assert code == 0, err
+    metrics = json.loads(stdout)
+    assert "peak_force" in metrics
+    trace = read_trace(out / "trace.csv")
+    for name in ("p_a", "p_b", "valve_a_volts", "valve_b_volts", "r_hat", "r_dot_hat", "r_dot"):
+        assert name in trace
+    p_atm = PNEUMATIC.pneumatic.atmospheric_pressure
+    assert np.nanmin(trace["p_a"]) > 0.5 * p_atm  # absolute pascals, not gauge or bar
+    volts = np.concatenate([trace["valve_a_volts"], trace["valve_b_volts"]])
+    assert np.nanmin(volts) >= 0.0 and np.nanmax(volts) <= 10.0
+
+
+def test_bad_pneumatic_parameter_is_one_line(capsys):
+    code = main(["simulate", "--rig", "pneumatic", "--param", "cylinder_bore=0", "--duration", "1"])
+    _, err = capsys.readouterr()
+    assert code == 2
+    assert err.count("\n") == 1 and "cylinder_bore: got 0" in err
