@@ -1,0 +1,175 @@
+"""Cost of the pneumatic rig against the ideal rig, and the sub-step convergence table.
+
+Run from the repository root:
+
+    PYTHONPATH=src python3 benchmarks/bench_pneumatic.py
+
+Prints Markdown (recorded in docs/benchmarks.md, "Pneumatic rig (issue 4)"). Both rigs run in
+the same process, side by side, so only the ratios mean anything across machines.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from cartseesaw.controllers import StateFeedback
+from cartseesaw.disturbances import Disturbance
+from cartseesaw.estimators import make_estimator
+from cartseesaw.params import PAPER, PNEUMATIC
+from cartseesaw.sim import Timing, build_model, simulate
+from cartseesaw.sim.model import advance
+from cartseesaw.trajectories import SetPointSequence
+
+GAINS = [6.73, 2.23, -0.38, -0.16]
+REF = SetPointSequence(((0.0, 0.0), (2.0, 0.05), (6.0, -0.03)))
+DURATION = 10.0
+REPEATS = 3
+
+
+def best_of(fn, repeats=REPEATS):
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return min(times)
+
+
+def closed_loop(rig, estimator, n_sub):
+    model = build_model(rig)
+    est = make_estimator(estimator, model, 1e-3)
+    return simulate(
+        model,
+        StateFeedback(GAINS, feedforward=True),
+        x0=[0.05, 0, 0, 0],
+        reference=REF,
+        duration=DURATION,
+        estimator=est,
+        timing=Timing(n_sub=n_sub),
+    )
+
+
+def physics_only(rig, n_sub, duration=DURATION):
+    """advance() alone over a scripted input: the compiled physics without the Python loop."""
+    model = build_model(rig)
+    x = model.initial_state(np.zeros(4))
+    times, values = Disturbance().schedule()
+    n = int(duration / 1e-3)
+    for k in range(n):
+        if model.is_pneumatic:
+            s = math.sin(2 * math.pi * 2 * k * 1e-3)
+            u = np.array([5.0 + s, 5.0 - s, 5.0])
+        else:
+            u = np.array([0.1 * math.sin(2 * math.pi * 2 * k * 1e-3)])
+        x = advance(x, u, k * 1e-3, 1e-3, n_sub, model.pp, model.pa, times, values)
+    return x
+
+
+def physics_compiled(rig, duration=DURATION, h=1e-4):
+    """One advance() call over ``duration`` at sub-step ``h``: compiled RK4 only, no Python loop."""
+    model = build_model(rig)
+    x = model.initial_state(np.zeros(4))
+    times, values = Disturbance().schedule()
+    u = np.array([5.3, 4.7, 5.0]) if model.is_pneumatic else np.array([0.05])
+    return advance(x, u, 0.0, duration, int(round(duration / h)), model.pp, model.pa, times, values)
+
+
+def open_loop(model, n_sub, duration):
+    x = model.initial_state(np.zeros(4))
+    times, values = Disturbance().schedule()
+    n = int(round(duration / 1e-3))
+    xs = np.empty((n + 1, x.size))
+    xs[0] = x
+    for k in range(n):
+        s = math.sin(2 * math.pi * 2 * k * 1e-3)
+        u = np.array([5.0 + s, 5.0 - s, 5.0])
+        x = advance(x, u, k * 1e-3, 1e-3, n_sub, model.pp, model.pa, times, values)
+        xs[k + 1] = x
+    return xs
+
+
+def main() -> None:
+    # Warm up (compile) everything first.
+    for rig in (PAPER, PNEUMATIC):
+        closed_loop(rig, "ideal", 10)
+        physics_only(rig, 10, 0.01)
+    print(
+        "| run (10 s simulated, dt = 1 ms, n_sub = 10) | ideal rig [s] | pneumatic rig [s] | "
+        "ratio |"
+    )
+    print("|---|---|---|---|")
+    for label, est in (
+        ("closed loop, ideal estimator", "ideal"),
+        ("closed loop, Kalman", "kalman"),
+    ):
+        t_ideal = best_of(lambda est=est: closed_loop(PAPER, est, 10))
+        t_pn = best_of(lambda est=est: closed_loop(PNEUMATIC, est, 10))
+        print(f"| {label} | {t_ideal:.3f} | {t_pn:.3f} | {t_pn / t_ideal:.2f} |")
+    t_ideal = best_of(lambda: physics_only(PAPER, 10))
+    t_pn = best_of(lambda: physics_only(PNEUMATIC, 10))
+    print(
+        f"| physics only (`advance` per sample, scripted input) | {t_ideal:.3f} | {t_pn:.3f} | "
+        f"{t_pn / t_ideal:.2f} |"
+    )
+    physics_compiled(PAPER, 0.01)
+    physics_compiled(PNEUMATIC, 0.01)
+    t_ideal = best_of(lambda: physics_compiled(PAPER))
+    t_pn = best_of(lambda: physics_compiled(PNEUMATIC))
+    print(
+        f"| compiled RK4 only (one `advance` call, 1e5 sub-steps) | {t_ideal:.4f} | {t_pn:.4f} | "
+        f"{t_pn / t_ideal:.2f} |"
+    )
+    print()
+    print(
+        "Cost per simulated second, closed loop with the Kalman filter: "
+        f"{best_of(lambda: closed_loop(PNEUMATIC, 'kalman', 10)) / DURATION * 1e3:.1f} ms "
+        "(pneumatic)."
+    )
+    print()
+    model = build_model(PNEUMATIC)
+    duration = 1.0
+    ref = open_loop(model, 320, duration)
+    print(
+        "Sub-step convergence, pneumatic rig, open loop: valve voltages 5 ± sin(2π·2 t) V for "
+        "1 s (the spools cross the dead band, the cart reaches 0.9 m/s); reference n_sub = 320."
+    )
+    print()
+    print(
+        "| n_sub | sub-step [ms] | max error p_a, p_b [Pa] | max error r [m] | "
+        "max error θ [rad] | cost vs n_sub = 10 |"
+    )
+    print("|---|---|---|---|---|---|")
+    rows = []
+    lines = []
+    for n_sub in (2, 3, 4, 5, 8, 10, 20, 40, 80):
+        xs = open_loop(model, n_sub, duration)
+        if not np.all(np.isfinite(xs)):
+            lines.append((n_sub, None))
+            continue
+        e_p = np.max(np.abs(xs[:, 4:6] - ref[:, 4:6]))
+        e_r = np.max(np.abs(xs[:, 0] - ref[:, 0]))
+        e_t = np.max(np.abs(xs[:, 2] - ref[:, 2]))
+        cost = best_of(lambda n_sub=n_sub: open_loop(model, n_sub, duration))
+        lines.append((n_sub, (e_p, e_r, e_t, cost)))
+        rows.append((n_sub, e_p))
+    t10 = dict(lines)[10][3]
+    for n_sub, row in lines:
+        if row is None:
+            print(f"| {n_sub} | {1 / n_sub:.3g} | diverges | diverges | diverges | |")
+            continue
+        e_p, e_r, e_t, cost = row
+        print(
+            f"| {n_sub} | {1 / n_sub:.3g} | {e_p:.3g} | {e_r:.3g} | {e_t:.3g} | {cost / t10:.2f} |"
+        )
+    ns = np.array([r[0] for r in rows], dtype=float)
+    es = np.array([r[1] for r in rows])
+    order = -np.polyfit(np.log(ns), np.log(es), 1)[0]
+    print()
+    print(f"Observed order (pressure error vs n_sub, fitted over the stable rows): {order:.2f}")
+
+
+if __name__ == "__main__":
+    main()
