@@ -57,3 +57,17 @@ dead-band and LuGre kinks lower it; below 1.5 would mean the sub-step is not res
 SUBSTEP_ACCURACY_PA = 10.0
 """Chamber pressure accuracy [Pa] (of ~5e5) the stated n_sub must reach against a 16x finer
 reference: 10 Pa is 2 mN of cylinder force, 1 % of the smallest holding force (0.17 N)."""
+
+# --- controllers (issue 3) ---
+RICCATI_RESIDUAL = 1e-8
+"""Largest entry of the CARE/DARE residual: scipy's Schur solvers reach ~1e-10 on entries of
+size ~1e3 (P scales with Q = diag(100, ...)), so 1e-8 is round-off with margin."""
+GAIN_RTOL = 1e-9
+"""Our LQR gain against the scipy.linalg oracle computed the textbook way: same solver, so only
+the K = R⁻¹BᵀP product can differ, by a few ulps."""
+POLE_ATOL = 1e-6
+"""Placed poles against the targets [1/s]: Ackermann on a 4-state plant with a condition number
+~1e4 loses about 8 digits of 15."""
+PAPER_GAIN_RTOL = 0.01
+"""The paper prints its gains to three significant digits and its Q not at all; MODEL.md's
+Q ≈ diag(27.1, 0.108, 0, 0) (itself rounded) reproduces them to about 0.4 %."""
