@@ -409,6 +409,15 @@ class PneumaticParams:
         0.08, "1", "adapter's belief of valve_dead_band (mismatch studies)", lo=0.0, hi=0.9
     )
     """Dead band the adapter compensates (fraction of the spool stroke)."""
+    adapter_smoothing: float = _p(
+        3e-4,
+        "1",
+        "design choice: tiny openings stay in the dead band (no chatter); docs/pneumatic.md",
+        lo=0.0,
+        lo_open=True,
+        hi=1.0,
+    )
+    """Opening below which the dead-band compensation is a line through zero (fraction)."""
     adapter_pressure_gain: float = _p(
         1.0, "1", "design choice: weight of measured pressure in the inner loop", lo=0.0, hi=1.0
     )

@@ -153,3 +153,25 @@ def test_adapter_delivers_the_commanded_force_on_a_held_cart(pressure_sensors):
     # Mean over the last 0.1 s: the measured pressures carry 500 Pa of noise (0.1 N of force).
     assert res.force[-100:].mean() == pytest.approx(2.0, rel=0.05)
     assert res.columns()["valve_a_volts"].max() <= 10.0
+
+
+def test_dead_band_inverse_is_continuous_and_exact_beyond_its_width():
+    from cartseesaw.controllers.force_adapter import dead_band_inverse
+
+    d, w = 0.08, 3e-4
+    assert dead_band_inverse(0.0, d, w) == 0.0
+    assert dead_band_inverse(w * (1 - 1e-12), d, w) == pytest.approx(dead_band_inverse(w, d, w))
+    assert dead_band_inverse(0.5, d, w) == pytest.approx(d + (1 - d) * 0.5)
+    assert dead_band_inverse(-0.5, d, w) == pytest.approx(-(d + (1 - d) * 0.5))
+
+
+def test_dithering_force_does_not_chatter_the_valves():
+    adapter = ForceAdapter(PNEUMATIC)
+    state = adapter.initial_state()
+    rng = np.random.default_rng(1)
+    volts = []
+    for _ in range(500):
+        v, _, state = adapter.step(state, 1e-3 * rng.standard_normal(), np.zeros(4), None, 1e-3)
+        volts.append(v[:2])
+    spool = (np.array(volts) - 5.0) / 5.0
+    assert np.abs(spool).max() < PNEUMATIC.pneumatic.valve_dead_band

@@ -14,7 +14,10 @@ inverts the model (MODEL.md §6) each sample:
 3. The ISO 6358 flow of a fully open path inverted for the opening o ∈ [−1, 1] (flow scales
    with opening).
 4. Dead-band compensation: the spool command jumps the dead band d (``adapter_dead_band``),
-   s = sign(o)(d + (1 − d)|o|), then volts = v_max/2 · (1 + s), limited to [0, v_max].
+   s = sign(o)(d + (1 − d)|o|), then volts = v_max/2 · (1 + s), limited to [0, v_max]. Below
+   an opening of ``adapter_smoothing`` the jump is replaced by a straight line through zero, so
+   noise around zero force does not chatter the spools across the dead band
+   (:func:`dead_band_inverse`).
 
 p̂ is the adapter's own open-loop model of the chamber pressures, integrated with the same
 physics functions (:mod:`cartseesaw.pneumatics`) and the openings it commanded. With
@@ -70,7 +73,8 @@ AD_DB = 17
 AD_VMAX = 18
 AD_GAIN_MEAS = 19
 AD_TAU_SPOOL = 20
-N_ADAPTER_PARAMS = 21
+AD_SMOOTH = 21
+N_ADAPTER_PARAMS = 22
 
 
 @njit(cache=True)
@@ -92,6 +96,23 @@ def _opening_for(p, p_target, volume, volume_rate, q):
     if o > 1.0:
         o = 1.0
     return o if rate >= 0.0 else -o
+
+
+@njit(cache=True, inline="always")
+def dead_band_inverse(o, dead_band, width):
+    """Spool command for a wanted opening ``o``: jump the dead band, smoothly.
+
+    Beyond ``width`` the command is ``sign(o)(d + (1 − d)|o|)``, the exact inverse of the dead
+    band; within ±width it is the straight line through zero that meets it, so a command that
+    dithers around zero (sensor noise through the controller) stays inside the dead band instead
+    of slamming the spool across it every sample.
+    """
+    a = abs(o)
+    if a >= width:
+        s = dead_band + (1.0 - dead_band) * a
+    else:
+        s = (dead_band + (1.0 - dead_band) * width) * a / width
+    return s if o >= 0.0 else -s
 
 
 @njit(cache=True)
@@ -133,11 +154,7 @@ def adapter_step(force_cmd, r, r_dot, p_a, p_b, s_a, s_b, p_meas_a, p_meas_b, us
     cmd_b = 0.0
     for i in range(2):
         o = o_a if i == 0 else o_b
-        s = 0.0
-        if o > 0.0:
-            s = db + (1.0 - db) * o
-        elif o < 0.0:
-            s = -(db + (1.0 - db) * -o)
+        s = dead_band_inverse(o, db, q[AD_SMOOTH])
         v = half * (1.0 + s)
         if v < 0.0:
             v = 0.0
@@ -244,6 +261,7 @@ class ForceAdapter:
         q[AD_VMAX] = pn.valve_voltage_max
         q[AD_GAIN_MEAS] = pn.adapter_pressure_gain
         q[AD_TAU_SPOOL] = pn.valve_time_constant
+        q[AD_SMOOTH] = pn.adapter_smoothing
         self.q = q
         self.use_pressure = bool(rig.sensors.pressure_sensors)
         self.regulator_volts = float(pn.regulator_voltage)
