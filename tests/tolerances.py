@@ -71,3 +71,6 @@ POLE_ATOL = 1e-6
 PAPER_GAIN_RTOL = 0.01
 """The paper prints its gains to three significant digits and its Q not at all; MODEL.md's
 Q ≈ diag(27.1, 0.108, 0, 0) (itself rounded) reproduces them to about 0.4 %."""
+MASS_BALANCE_RTOL = 1e-4
+"""Chamber mass change against the trapezoid integral of the valve's mass flow, sampled at 0.1 ms:
+the flows vary on a ~20 ms scale, so the quadrature error is ~(0.1/20)^2/12 ~ 2e-6; 1e-4 margin."""

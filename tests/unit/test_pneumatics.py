@@ -21,6 +21,7 @@ from tests.tolerances import (
     CLOSED_CHAMBER_RTOL,
     FLOW_CONTINUITY_RTOL,
     FORCE_HOLD_RTOL,
+    MASS_BALANCE_RTOL,
     PRESSURE_BOUND_PA,
     SUBSTEP_ACCURACY_PA,
     SUBSTEP_CONVERGENCE_ORDER_MIN,
@@ -237,3 +238,45 @@ def test_bad_physical_parameters_are_rejected(overrides, match):
 def test_supply_in_bar_via_suffix():
     rig = with_overrides(PNEUMATIC, {"supply_pressure_abs_bar": 8.0})
     assert rig.pneumatic.supply_pressure_abs == 8e5
+
+
+def test_chamber_gains_exactly_the_mass_its_valve_delivers():
+    # Isothermal chamber (all α = 1): d(pV)/dt = R T (ṁ_in − ṁ_out), so the air mass pV/RT
+    # changes by the integral of the valve's net flow, with leakage and a moving piston.
+    from cartseesaw.pneumatics import chamber_mass, valve_flows
+
+    rig = with_overrides(
+        closed_rig(1.0),
+        {"heat_ratio_in": 1.0, "heat_ratio_out": 1.0, "valve_leakage": 0.01, "gravity": 0.0},
+    )
+    model = build_model(rig)
+    pn = rig.pneumatic
+
+    def volts(t):
+        return (5.0 + 2.0 * math.sin(2 * math.pi * 4 * t), 5.0 - 1.5 * math.sin(2 * math.pi * 3 * t))
+
+    dt = 1e-4
+    xs = run_open_loop(model, volts, [0.0, 0, 0, 0], 0.3, n_sub=1, dt=dt)
+    area, half = pn.piston_area, rig.seesaw.half_stroke
+    assert np.ptp(xs[:, 0]) > 1e-3  # the piston moved
+    for i_p, sign, v0 in ((4, 1.0, pn.dead_volume_a), (5, -1.0, pn.dead_volume_b)):
+        volume = v0 + pn.tube_volume + area * (half + sign * xs[:, 0])
+        mass = chamber_mass(xs[:, i_p], volume, pn.gas_constant, pn.air_temperature)
+        net = np.empty(len(xs))
+        for k, x in enumerate(xs):
+            m_in, m_out = valve_flows(
+                x[i_p],
+                x[8],
+                pn.atmospheric_pressure,
+                valve_opening(x[i_p + 2], pn.valve_dead_band),
+                pn.valve_sonic_conductance,
+                pn.valve_leakage,
+                pn.valve_critical_ratio,
+                pn.valve_laminar_ratio,
+                pn.air_temperature,
+            )
+            net[k] = m_in - m_out
+        delivered = np.concatenate([[0.0], np.cumsum(0.5 * (net[1:] + net[:-1]) * dt)])
+        change = mass - mass[0]
+        assert np.abs(change).max() > 1e-6  # air really flowed
+        assert_allclose(change, delivered, atol=MASS_BALANCE_RTOL * np.abs(change).max())

@@ -11,6 +11,7 @@ EXAMPLES = """  cartseesaw simulate
   cartseesaw simulate --controller state-feedback --x0 0.08,0,0,0 --setpoint 0 --duration 10
   cartseesaw simulate scenario.toml --setpoint-mm 50 --out runs/demo
   cartseesaw simulate --controller constant --set force=0.2 --duration 2 --json
+  cartseesaw simulate --rig pneumatic --controller pid --setpoint-mm 50 --estimator kalman
 """
 
 
@@ -26,6 +27,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Simulate and report."""
+    import numpy as np
+
     from ..analysis.metrics import compute_metrics
     from ..io.config import dump_scenario
     from ..io.runfolder import prepare_out_dir, run_meta, write_run, write_run_folder
@@ -63,6 +66,16 @@ def run(args: argparse.Namespace) -> int:
         f"  settling time (2 %) r {metrics['settling_time_r']:.3f} s, "
         f"overshoot r {metrics['overshoot_r']:.1f} %, peak force {metrics['peak_force']:.3f} N"
     )
+    if "p_a" in result.actuator_state_names:
+        cols = result.columns()
+        pa, pb = cols["p_a"] / 1e5, cols["p_b"] / 1e5
+        va, vb = cols["valve_a_volts"], cols["valve_b_volts"]
+        print(
+            f"  chamber pressures A {np.nanmin(pa):.3f}-{np.nanmax(pa):.3f} bar abs, "
+            f"B {np.nanmin(pb):.3f}-{np.nanmax(pb):.3f} bar abs; valve commands "
+            f"A {np.nanmin(va):.2f}-{np.nanmax(va):.2f} V, "
+            f"B {np.nanmin(vb):.2f}-{np.nanmax(vb):.2f} V"
+        )
     print(f"  wall time {wall * 1e3:.0f} ms")
     print(f"  run folder: {args.out}" if args.out else "  (no --out given: nothing written)")
     return 0
