@@ -74,3 +74,11 @@ Q ≈ diag(27.1, 0.108, 0, 0) (itself rounded) reproduces them to about 0.4 %.""
 MASS_BALANCE_RTOL = 1e-4
 """Chamber mass change against the trapezoid integral of the valve's mass flow, sampled at 0.1 ms:
 the flows vary on a ~20 ms scale, so the quadrature error is ~(0.1/20)^2/12 ~ 2e-6; 1e-4 margin."""
+
+EQ6_RESIDUAL = 1e-6
+"""Eq. (6) residual [N·m] of the nominal transfer, by central differences of the dense DOP853
+solution at rtol 1e-10 on a 1 ms grid: the difference quotient errs ~h²·θ⁗ ~ 1e-7."""
+TRANSFER_END = 1e-9
+"""How close [rad, rad/s] the shooting puts θ*, θ̇* on the final equilibrium (root xtol 1e-12)."""
+OFFSET_REMOVED = 1e-6
+"""A steady-state error [m] below 1 µm counts as removed (the acceptance threshold of findings)."""
