@@ -17,14 +17,13 @@ import numpy as np
 from cartseesaw.analysis.metrics import compute_metrics
 from cartseesaw.controllers import StateFeedback, make_controller
 from cartseesaw.estimators import make_estimator
+from cartseesaw.experiments.pneumatic import PNEUMATIC_RETUNED
 from cartseesaw.params import preset
 from cartseesaw.sim import build_model, simulate
 from cartseesaw.trajectories import SetPoint, SetPointSequence
 
-PNEUMATIC_RETUNE = {
-    "supervisory-smooth": {"k_i": 10.0, "hold_time": 0.5, "blend_time": 0.5},
-}
-"""Settings retuned for the pneumatic rig (a small grid over k_i and the blend/hold times)."""
+PNEUMATIC_RETUNE = {c.name: dict(c.settings) for c in PNEUMATIC_RETUNED}
+"""Settings retuned for the pneumatic rig (cartseesaw.experiments.pneumatic)."""
 
 CONTROLLERS = ["paper-lqr", "paper-supervisory", "lqr-ff", "supervisory-smooth", "pid"]
 

@@ -38,7 +38,7 @@ DIFFERENTIATOR_CUTOFF = 20.0
 KALMAN_FORCE_NOISE = 0.005
 """Default white force noise on the cart [N] for the Kalman filter (tuned on the pneumatic rig,
 docs/pneumatic.md)."""
-KALMAN_TORQUE_NOISE = 0.001
+KALMAN_TORQUE_NOISE = 0.003
 """Default white torque noise on the seesaw [N·m] for the Kalman filter."""
 KALMAN_BIAS_RATE = 0.1
 """Default random-walk rate [N/s] of the unexplained cart force (friction, actuator error)."""

@@ -50,3 +50,26 @@ def test_bad_pneumatic_parameter_is_one_line(capsys):
     _, err = capsys.readouterr()
     assert code == 2
     assert err.count("\n") == 1 and "cylinder_bore: got 0" in err
+
+
+@pytest.mark.slow
+def test_reproduce_on_the_pneumatic_rig(tmp_path, capsys):
+    out = tmp_path / "rep"
+    code = main(["reproduce", "--rig", "pneumatic", "--only", "fig9", "--out", str(out), "--json"])
+    stdout, err = capsys.readouterr()
+    assert code == 0, err
+    summary = json.loads(stdout)
+    assert set(summary) >= {"ideal", "pneumatic", "findings", "estimators"}
+    assert "supervisory-smooth-retuned" in summary["pneumatic"]["fig9"]
+    keys = {f["key"]: f["passed"] for f in summary["findings"]}
+    assert keys["pneumatic_integral_action"] and keys["pneumatic_estimator"]
+    for rel in (
+        "ideal/fig9/figure.png",
+        "pneumatic/fig9/figure.png",
+        "pneumatic/fig9/pressures.png",
+    ):
+        assert (out / rel).stat().st_size > 10_000
+    report = (out / "report.html").read_text()
+    assert "pneumatic rig" in report and "p_A [bar abs]" in report
+    trace = read_trace(out / "pneumatic" / "fig9" / "paper-lqr" / "trace.csv")
+    assert "p_a" in trace and "valve_a_volts" in trace

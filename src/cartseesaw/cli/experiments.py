@@ -15,6 +15,7 @@ from ._common import add_command
 REPRODUCE_EXAMPLES = """  cartseesaw reproduce --out runs/paper
   cartseesaw reproduce --out runs/paper --overwrite --trace-step 1
   cartseesaw reproduce --only fig10 --out runs/fig10
+  cartseesaw reproduce --rig pneumatic --out runs/pneumatic
 """
 EXPERIMENT_EXAMPLES = """  cartseesaw experiment list
   cartseesaw experiment run fig9
@@ -44,6 +45,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="run only this experiment (repeatable)",
     )
     _trace_arg(p)
+    p.add_argument(
+        "--rig",
+        default="paper",
+        metavar="PRESET",
+        help="rig preset; 'pneumatic' runs every experiment on the realistic rig too and "
+        "reports it next to the ideal rig",
+    )
     p.add_argument("--json", action="store_true", help="print the metrics and findings as JSON")
     p.set_defaults(func=run_reproduce)
 
@@ -269,6 +277,12 @@ def run_reproduce(args: argparse.Namespace) -> int:
         for n in args.only:
             load_experiment(n)  # validates the name
         names = [n for n in names if n in args.only]
+    if getattr(args, "rig", "paper") != "paper":
+        from ..params import preset
+        from ._rig_reproduce import run_reproduce_on_rig
+
+        preset(args.rig)  # validates the name
+        return run_reproduce_on_rig(args, step, names)
     if args.out:
         prepare_out_dir(args.out, args.overwrite)
     start = time.perf_counter()

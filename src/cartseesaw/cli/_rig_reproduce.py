@@ -1,0 +1,101 @@
+"""``cartseesaw reproduce --rig pneumatic``: the experiments on the realistic rig, beside the ideal.
+
+Used by :mod:`cartseesaw.cli.experiments`; not a subcommand module of its own. Writes
+``ideal/<experiment>/...`` and ``pneumatic/<experiment>/...`` run folders (with ``figure.png``,
+and ``pressures.png`` on the pneumatic side), ``summary.json`` and ``report.html``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+
+def run_reproduce_on_rig(args: argparse.Namespace, step: int, names: list[str]) -> int:
+    """Run ``names`` on the ideal rig and on ``args.rig``; print, write, report."""
+    from ..analysis.metrics import json_safe
+    from ..analysis.plots import figure_png
+    from ..analysis.pneumatic_report import (
+        build_pneumatic_report,
+        plot_pneumatics,
+        pneumatic_findings,
+    )
+    from ..experiments import load_experiment
+    from ..experiments.pneumatic import on_rig, replay_estimators
+    from ..io.runfolder import prepare_out_dir, run_meta, write_run_folder
+    from ..params import preset
+    from .experiments import _print_table, _run_spec, _write_experiment
+
+    rig = preset(args.rig)
+    if args.out:
+        prepare_out_dir(args.out, args.overwrite)
+    start = time.perf_counter()
+    ideal, pn, walls_i, walls_p = {}, {}, {}, {}
+    for name in names:
+        spec = load_experiment(name)
+        ideal[name], walls_i[name] = _run_spec(spec)
+        pn[name], walls_p[name] = _run_spec(on_rig(spec, preset=args.rig))
+        if not args.json:
+            _print_table(ideal[name])
+            _print_table(pn[name])
+    estimators = None
+    anchor = next((n for n in ("fig9", *names) if n in pn), None)
+    if anchor is not None:
+        where = f"{anchor}, paper-lqr on the {args.rig} rig"
+        errors = replay_estimators(pn[anchor].run("paper-lqr").result)
+        estimators = {"errors": errors, "where": where}
+    findings = pneumatic_findings(ideal, pn, estimators)
+    if not args.json:
+        print("\nfindings (realistic rig):")
+        for f in findings:
+            print(f"  [{'holds' if f.passed else 'FAILS'}] {f.title}")
+            print(f"      {f.text}")
+    summary = {
+        "rig": args.rig,
+        "ideal": {n: r.metrics_table() for n, r in ideal.items()},
+        args.rig: {n: r.metrics_table() for n, r in pn.items()},
+        "estimators": estimators,
+        "findings": [
+            {"key": f.key, "title": f.title, "passed": f.passed, "text": f.text} for f in findings
+        ],
+    }
+    if args.out:
+
+        def writer(tmp: Path) -> None:
+            figures: dict[str, dict[str, Any]] = {}
+            for name in names:
+                figs = figures.setdefault(name, {})
+                figs["ideal"] = _write_experiment(
+                    tmp / "ideal" / name, ideal[name], walls_i[name], step
+                )
+                figs["pneumatic"] = _write_experiment(
+                    tmp / args.rig / name, pn[name], walls_p[name], step
+                )
+                png = figure_png(plot_pneumatics(pn[name]))
+                (tmp / args.rig / name / "pressures.png").write_bytes(png)
+                figs["pressures"] = png
+            meta = run_meta(
+                None, time.perf_counter() - start, {"experiments": names, "rig": args.rig}
+            )
+            (tmp / "meta.json").write_text(json.dumps(json_safe(meta), indent=2) + "\n")
+            (tmp / "summary.json").write_text(json.dumps(json_safe(summary), indent=2) + "\n")
+            (tmp / "report.html").write_text(
+                build_pneumatic_report(ideal, pn, figures, findings, rig, meta)
+            )
+
+        write_run_folder(args.out, writer, overwrite=args.overwrite)
+    if args.json:
+        from ._common import print_json
+
+        print_json(summary)
+        return 0
+    print(f"\nwall time {time.perf_counter() - start:.1f} s")
+    if args.out:
+        print(f"report: {Path(args.out) / 'report.html'}")
+    else:
+        print("(no --out given: nothing written)", file=sys.stderr)
+    return 0 if all(f.passed for f in findings) else 1
