@@ -131,9 +131,26 @@ def gravity_offset(results: Mapping[str, Any], rig: RigParams) -> Finding:
     )
 
 
-def literal_supervisor(results: Mapping[str, Any]) -> Finding:
+def integral_sign_poles(rig: RigParams, k_i: float = 1.0) -> tuple[float, float]:
+    """Largest real part [1/s] of the paper loop with the integral of r − r* always on.
+
+    Returns (stabilising sign u_s = −k_I ∫e, printed sign u_s = +k_I ∫e).
+    """
+    d = analyze_gains(rig, PAPER_GAINS)
+    out = []
+    for sign in (-1.0, 1.0):
+        a5 = np.zeros((5, 5))
+        a5[:4, :4] = d.a - d.b @ d.K.reshape(1, 4)
+        a5[:4, 4] = d.b[:, 0] * sign * k_i  # u gains sign·k_I·z
+        a5[4, 0] = 1.0  # ż = r − r*
+        out.append(float(np.max(np.linalg.eigvals(a5).real)))
+    return out[0], out[1]
+
+
+def literal_supervisor(results: Mapping[str, Any], rig: RigParams) -> Finding:
     """Chattering, band-limited error and wind-up of paper-supervisory, and the smooth fix."""
     run = results["fig9"].run("paper-supervisory")
+    stable_re, printed_re = integral_sign_poles(rig, float(run.result.info["controller"]["k_i"]))
     m = run.metrics
     band = float(run.result.info["controller"]["band"])
     duration = float(run.result.time[-1])
@@ -146,6 +163,9 @@ def literal_supervisor(results: Mapping[str, Any]) -> Finding:
         f"{m['force_rate_rms']:.2f} N/s, single-sample jumps up to {m['force_jump_max']:.4f} N; "
         f"its integral keeps winding up, to {m['integral_force_max']:.3f} N by the end "
         f"(the gravity load it should cancel is {abs(run.result.reference[-1, 4]):.3f} N). "
+        f"(The sign matters: with the integral always on, the stabilising u_s = −k_I ∫(r − r*) "
+        f"dt leaves the slowest pole at {stable_re:+.3f} 1/s, the printed '+' puts one at "
+        f"{printed_re:+.3f} 1/s.) "
         f"supervisory-smooth switches {s['switch_count']} time(s), settles in "
         f"{_s(s['settling_time_r'])} to {_mm(s['steady_state_error_r'])}, with a force rate "
         f"of {s['force_rate_rms']:.2g} N/s."
@@ -156,6 +176,7 @@ def literal_supervisor(results: Mapping[str, Any]) -> Finding:
         and s["switch_count"] <= 2
         and abs(s["steady_state_error_r"]) < OFFSET_REMOVED
         and s["force_rate_rms"] < 1e-3 * m["force_rate_rms"]
+        and stable_re < 0 < printed_re
     )
     return Finding(
         "literal_supervisor",
@@ -173,6 +194,48 @@ def literal_supervisor(results: Mapping[str, Any]) -> Finding:
             "smooth_switch_count": s["switch_count"],
             "smooth_steady_state_error_r": s["steady_state_error_r"],
             "smooth_force_rate_rms": s["force_rate_rms"],
+            "stabilising_sign_max_real": stable_re,
+            "printed_sign_max_real": printed_re,
+        },
+    )
+
+
+def paper_claims(results: Mapping[str, Any]) -> Finding:
+    """The paper's own claims for its supervisor (Sec. 5, Fig. 9), checked on fig9."""
+    lqr = results["fig9"].run("paper-lqr").metrics
+    sup = results["fig9"].run("paper-supervisory").metrics
+    sse_better = abs(sup["steady_state_error_r"]) < abs(lqr["steady_state_error_r"])
+    os_better = sup["overshoot_r"] < lqr["overshoot_r"]
+    chatter = sup["switch_count"] > 50
+    text = (
+        "The paper says the supervisor makes 'the overshoot and steady-state error decline "
+        "significantly' and 'eliminates control chattering'. On fig9 the steady-state error "
+        f"does decline, from {_mm(lqr['steady_state_error_r'])} to "
+        f"{_mm(sup['steady_state_error_r'])}. The overshoot "
+        + ("declines" if os_better else "does not")
+        + f" ({lqr['overshoot_r']:.1f} % to {sup['overshoot_r']:.1f} %)"
+        + (
+            ""
+            if os_better
+            else ": the error starts outside the band, so the integral acts from the start, "
+            "accumulates the approach error and pushes the cart further past the set point"
+        )
+        + ". And the "
+        f"chattering is created, not eliminated: {sup['switch_count']} mode switches, force rate "
+        f"{sup['force_rate_rms']:.1f} N/s RMS against {lqr['force_rate_rms']:.3f} N/s without "
+        "the supervisor."
+    )
+    return Finding(
+        "paper_claims",
+        "Of the paper's claims for its supervisor, only the smaller steady-state error holds",
+        bool(sse_better and not os_better and chatter),
+        text,
+        {
+            "sse_lqr": lqr["steady_state_error_r"],
+            "sse_supervisory": sup["steady_state_error_r"],
+            "overshoot_lqr": lqr["overshoot_r"],
+            "overshoot_supervisory": sup["overshoot_r"],
+            "switch_count": sup["switch_count"],
         },
     )
 
@@ -318,13 +381,59 @@ def best_improved(results: Mapping[str, Any]) -> Finding:
     )
 
 
+def saturation(results: Mapping[str, Any]) -> Finding:
+    """What a weak actuator does to the paper's loops and to the improved one."""
+    res = results["saturation"]
+    limit = float(res.runs[0].result.params.actuator.force_limit)
+    half = float(res.runs[0].result.params.seesaw.half_stroke)
+    pl = res.run("paper-lqr").metrics
+    ps = res.run("paper-supervisory").metrics
+    sm = res.run("supervisory-smooth").metrics
+    text = (
+        f"With the force saturated at {limit:g} N (saturation experiment, the fig11 sequence), "
+        f"paper-lqr reaches |r| = {pl['max_abs_r'] / MM:.1f} mm"
+        + (" and rests on the end stop" if pl["max_abs_r"] >= half else "")
+        + f" (worst steady-state error {_mm(pl['steady_state_error_r_worst'])}); "
+        f"paper-supervisory, with no anti-windup, reaches {ps['max_abs_r'] / MM:.1f} mm"
+        + (" (it hits the end stop)" if ps["max_abs_r"] >= half else "")
+        + f" and overshoots up to {ps['overshoot_r_worst']:.0f} %. supervisory-smooth stays within "
+        f"{sm['max_abs_r'] / MM:.1f} mm, overshoots at most {sm['overshoot_r_worst']:.2f} %, "
+        f"settles every step within {_s(sm['settling_time_r_worst'])} and ends each one "
+        f"{_mm(sm['steady_state_error_r_worst'])} off at worst."
+    )
+    passed = (
+        sm["max_abs_r"] < half
+        and math.isfinite(sm["settling_time_r_worst"])
+        and abs(sm["steady_state_error_r_worst"]) < OFFSET_REMOVED
+    )
+    return Finding(
+        "saturation",
+        "Under a force limit the improved loop keeps control",
+        bool(passed),
+        text,
+        {
+            "force_limit": limit,
+            "paper_lqr_max_abs_r": pl["max_abs_r"],
+            "paper_supervisory_max_abs_r": ps["max_abs_r"],
+            "smooth_max_abs_r": sm["max_abs_r"],
+            "smooth_settling_worst": sm["settling_time_r_worst"],
+        },
+    )
+
+
 def compute_findings(results: Mapping[str, Any], rig: RigParams) -> list[Finding]:
     """Every finding the report states, from the experiment results (by experiment name)."""
     out = [paper_gains_stability(rig)]
     if "fig9" in results:
-        out += [gravity_offset(results, rig), literal_supervisor(results)]
+        out += [
+            gravity_offset(results, rig),
+            literal_supervisor(results, rig),
+            paper_claims(results),
+        ]
     if "fig10" in results:
         out.append(load_torque(results, rig))
     if all(e in results for e in MAIN_EXPERIMENTS):
         out.append(best_improved(results))
+    if "saturation" in results:
+        out.append(saturation(results))
     return out
