@@ -69,13 +69,14 @@ def run_reproduce_on_rig(args: argparse.Namespace, step: int, names: list[str]) 
             figures: dict[str, dict[str, Any]] = {}
             for name in names:
                 figs = figures.setdefault(name, {})
+                dpi = getattr(args, "dpi", 100)
                 figs["ideal"] = _write_experiment(
-                    tmp / "ideal" / name, ideal[name], walls_i[name], step
+                    tmp / "ideal" / name, ideal[name], walls_i[name], step, dpi
                 )
                 figs["pneumatic"] = _write_experiment(
-                    tmp / args.rig / name, pn[name], walls_p[name], step
+                    tmp / args.rig / name, pn[name], walls_p[name], step, dpi
                 )
-                png = figure_png(plot_pneumatics(pn[name]))
+                png = figure_png(plot_pneumatics(pn[name]), dpi=dpi)
                 (tmp / args.rig / name / "pressures.png").write_bytes(png)
                 figs["pressures"] = png
             meta = run_meta(

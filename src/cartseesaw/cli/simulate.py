@@ -66,6 +66,8 @@ def run(args: argparse.Namespace) -> int:
         f"  settling time (2 %) r {metrics['settling_time_r']:.3f} s, "
         f"overshoot r {metrics['overshoot_r']:.1f} %, peak force {metrics['peak_force']:.3f} N"
     )
+    if "p_a" in result.actuator_state_names and scenario.estimator == "ideal":
+        print("  note: velocities came from the true state; the real rig needs --estimator kalman")
     if "p_a" in result.actuator_state_names:
         cols = result.columns()
         pa, pb = cols["p_a"] / 1e5, cols["p_b"] / 1e5
