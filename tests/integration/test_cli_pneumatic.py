@@ -73,3 +73,30 @@ def test_reproduce_on_the_pneumatic_rig(tmp_path, capsys):
     assert "pneumatic rig" in report and "p_A [bar abs]" in report
     trace = read_trace(out / "pneumatic" / "fig9" / "paper-lqr" / "trace.csv")
     assert "p_a" in trace and "valve_a_volts" in trace
+
+
+@pytest.mark.slow
+def test_experiment_run_on_the_pneumatic_rig(tmp_path, capsys):
+    out = tmp_path / "f9"
+    code = main(
+        [
+            "experiment",
+            "run",
+            "fig9",
+            "--rig",
+            "pneumatic",
+            "--controller",
+            "paper-lqr",
+            "--controller",
+            "supervisory-smooth-retuned",
+            "--out",
+            str(out),
+            "--json",
+        ]
+    )
+    stdout, err = capsys.readouterr()
+    assert code == 0, err
+    metrics = json.loads(stdout)["metrics"]
+    assert set(metrics) == {"paper-lqr", "supervisory-smooth-retuned"}
+    assert (out / "pressures.png").stat().st_size > 10_000
+    assert 'preset = "pneumatic"' in (out / "paper-lqr" / "scenario.toml").read_text()

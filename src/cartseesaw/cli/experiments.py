@@ -21,6 +21,7 @@ EXPERIMENT_EXAMPLES = """  cartseesaw experiment list
   cartseesaw experiment run fig9
   cartseesaw experiment run fig10 --controller paper-supervisory --controller supervisory-smooth
   cartseesaw experiment run fig11 --out runs/fig11 --json
+  cartseesaw experiment run fig9 --rig pneumatic --out runs/fig9-pneumatic
 """
 TRACE_STEP = 5
 """Default: write every 5th sample (200 Hz) to trace.csv; metrics always use every sample."""
@@ -78,6 +79,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     rp.add_argument("--out", metavar="DIR", help="write run folders and the figure here")
     rp.add_argument("--overwrite", action="store_true", help="replace a previous run folder")
     _trace_arg(rp)
+    rp.add_argument(
+        "--rig",
+        default="paper",
+        metavar="PRESET",
+        help="run on this rig preset ('pneumatic': with the Kalman filter and the retuned "
+        "controllers; the folder gets pressures.png too)",
+    )
     rp.add_argument("--json", action="store_true", help="print the metrics as JSON (SI)")
     rp.set_defaults(func=run_one)
     p.set_defaults(func=lambda args: _experiment_help(p))
@@ -243,6 +251,13 @@ def run_one(args: argparse.Namespace) -> int:
 
     step = _check_step(args.trace_step)
     spec = load_experiment(args.name)
+    rig_name = getattr(args, "rig", "paper")
+    if rig_name != "paper":
+        from ..experiments.pneumatic import on_rig
+        from ..params import preset
+
+        preset(rig_name)  # validates the name
+        spec = on_rig(spec, preset=rig_name)
     labels = [spec.entry(c).label for c in args.controller] or None
     if args.out:
         prepare_out_dir(args.out, args.overwrite)
@@ -252,6 +267,12 @@ def run_one(args: argparse.Namespace) -> int:
 
         def writer(tmp: Path) -> None:
             _write_experiment(tmp, res, walls, step, args.dpi)
+            if "p_a" in res.runs[0].result.actuator_state_names:
+                from ..analysis.plots import figure_png
+                from ..analysis.pneumatic_report import plot_pneumatics
+
+                png = figure_png(plot_pneumatics(res), dpi=args.dpi)
+                (tmp / "pressures.png").write_bytes(png)
             meta = run_meta(None, time.perf_counter() - start, {"experiment": spec.name})
             (tmp / "meta.json").write_text(json.dumps(json_safe(meta), indent=2) + "\n")
 
