@@ -365,7 +365,7 @@ class PneumaticParams:
     valve_laminar_ratio: float = _p(
         0.999,
         "1",
-        "regularisation: linear (laminar) flow above this ratio, as ISO 6358-3",
+        "numerical regularisation: linear (laminar) flow above this ratio",
         lo=0.0,
         lo_open=True,
     )

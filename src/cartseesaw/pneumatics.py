@@ -13,7 +13,7 @@ Valve flow, ISO 6358, with sonic conductance C and critical pressure ratio b::
 Both branches give the choked value at the ratio b, so the flow is continuous there. The subsonic
 formula has an infinite slope at ratio 1, which would make the chamber equations infinitely stiff
 near equilibrium; above ``valve_laminar_ratio`` (0.999) the flow goes linearly to zero instead,
-the laminar end region of ISO 6358-3. Flow reverses when the pressures do.
+a common regularisation (a short laminar region). Flow reverses when the pressures do.
 
 Valve opening: the command voltage v ∈ [0, v_max] maps to a spool command c = (v − v_max/2) /
 (v_max/2) ∈ [−1, 1] (saturated); the spool follows with a first-order lag (a state), and the
