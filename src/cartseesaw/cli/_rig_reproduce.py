@@ -24,21 +24,24 @@ def run_reproduce_on_rig(args: argparse.Namespace, step: int, names: list[str]) 
         plot_pneumatics,
         pneumatic_findings,
     )
-    from ..experiments import load_experiment
-    from ..experiments.pneumatic import on_rig, replay_estimators
+    from ..experiments.pneumatic import replay_estimators
     from ..io.runfolder import prepare_out_dir, run_meta, write_run_folder
     from ..params import preset
-    from .experiments import _print_table, _run_spec, _write_experiment
+    from .experiments import _print_table, _write_experiment
 
     rig = preset(args.rig)
     if args.out:
         prepare_out_dir(args.out, args.overwrite)
+    jobs = getattr(args, "jobs", 1)
+    if jobs < 0:
+        from ..errors import field_error
+
+        raise field_error("--jobs", jobs, "an integer >= 0")
     start = time.perf_counter()
     ideal, pn, walls_i, walls_p = {}, {}, {}, {}
-    for name in names:
-        spec = load_experiment(name)
-        ideal[name], walls_i[name] = _run_spec(spec)
-        pn[name], walls_p[name] = _run_spec(on_rig(spec, preset=args.rig))
+    for name, ((ideal[name], walls_i[name]), (pn[name], walls_p[name])) in _run_pairs(
+        names, args.rig, jobs
+    ).items():
         if not args.json:
             _print_table(ideal[name])
             _print_table(pn[name])
@@ -100,3 +103,30 @@ def run_reproduce_on_rig(args: argparse.Namespace, step: int, names: list[str]) 
     else:
         print("(no --out given: nothing written)", file=sys.stderr)
     return 0 if all(f.passed for f in findings) else 1
+
+
+def _run_pair(name: str, rig: str) -> tuple[Any, Any]:
+    """One experiment on the ideal rig and on ``rig`` (the unit of work of a worker process)."""
+    from ..experiments import load_experiment
+    from ..experiments.pneumatic import on_rig
+    from .experiments import _run_spec
+
+    spec = load_experiment(name)
+    return _run_spec(spec), _run_spec(on_rig(spec, preset=rig))
+
+
+def _run_pairs(names: list[str], rig: str, jobs: int) -> dict[str, tuple[Any, Any]]:
+    """Every experiment's pair of runs, in ``jobs`` spawned processes when > 1 (as ``--jobs``)."""
+    import os
+
+    if jobs == 0:
+        jobs = min(os.cpu_count() or 1, 4, len(names))
+    if jobs <= 1 or len(names) <= 1:
+        return {n: _run_pair(n, rig) for n in names}
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    ctx = multiprocessing.get_context("spawn")  # not fork: numba and BLAS threads
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
+        futures = {n: pool.submit(_run_pair, n, rig) for n in names}
+        return {n: futures[n].result() for n in names}
