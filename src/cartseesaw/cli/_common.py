@@ -94,6 +94,11 @@ def add_scenario_args(
         help="a rig parameter override, SI or with a unit suffix (repeatable)",
     )
     p.add_argument("--plant", choices=["nonlinear", "linear"], help="plant model")
+    p.add_argument(
+        "--estimator",
+        metavar="NAME",
+        help="state estimator: ideal, differentiator, kalman (see 'cartseesaw info')",
+    )
     if duration:
         p.add_argument("--duration", type=float, metavar="S", help="simulated time [s]")
     p.add_argument("--dt", type=float, metavar="S", help="sample period [s]")
@@ -113,6 +118,8 @@ def scenario_from_args(args: argparse.Namespace) -> Any:
         data["preset"] = args.preset
     if args.plant:
         data["plant"] = args.plant
+    if getattr(args, "estimator", None):
+        data["estimator"] = {"name": args.estimator}
     for text in args.param:
         key, value = parse_assignment(text, "--param")
         data.setdefault("params", {})[key] = value

@@ -16,11 +16,13 @@ REPRODUCE_EXAMPLES = """  cartseesaw reproduce --out runs/paper
   cartseesaw reproduce --out runs/paper --jobs 0          # one process per CPU (up to 4)
   cartseesaw reproduce --out runs/paper --overwrite --trace-step 1
   cartseesaw reproduce --only fig10 --out runs/fig10
+  cartseesaw reproduce --rig pneumatic --out runs/pneumatic
 """
 EXPERIMENT_EXAMPLES = """  cartseesaw experiment list
   cartseesaw experiment run fig9
   cartseesaw experiment run fig10 --controller paper-supervisory --controller supervisory-smooth
   cartseesaw experiment run fig11 --out runs/fig11 --json
+  cartseesaw experiment run fig9 --rig pneumatic --out runs/fig9-pneumatic
 """
 TRACE_STEP = 5
 """Default: write every 5th sample (200 Hz) to trace.csv; metrics always use every sample."""
@@ -46,6 +48,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="run only this experiment (repeatable)",
     )
     _trace_arg(p)
+    p.add_argument(
+        "--rig",
+        default="paper",
+        metavar="PRESET",
+        help="rig preset; 'pneumatic' runs every experiment on the realistic rig too and "
+        "reports it next to the ideal rig",
+    )
     p.add_argument("--json", action="store_true", help="print the metrics and findings as JSON")
     # (kept apart from the lines above so that options others add there merge cleanly)
 
@@ -80,6 +89,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     rp.add_argument("--out", metavar="DIR", help="write run folders and the figure here")
     rp.add_argument("--overwrite", action="store_true", help="replace a previous run folder")
     _trace_arg(rp)
+    rp.add_argument(
+        "--rig",
+        default="paper",
+        metavar="PRESET",
+        help="run on this rig preset ('pneumatic': with the Kalman filter and the retuned "
+        "controllers; the folder gets pressures.png too)",
+    )
     rp.add_argument("--json", action="store_true", help="print the metrics as JSON (SI)")
     rp.set_defaults(func=run_one)
     p.set_defaults(func=lambda args: _experiment_help(p))
@@ -270,6 +286,13 @@ def run_one(args: argparse.Namespace) -> int:
 
     step = _check_step(args.trace_step)
     spec = load_experiment(args.name)
+    rig_name = getattr(args, "rig", "paper")
+    if rig_name != "paper":
+        from ..experiments.pneumatic import on_rig
+        from ..params import preset
+
+        preset(rig_name)  # validates the name
+        spec = on_rig(spec, preset=rig_name)
     labels = [spec.entry(c).label for c in args.controller] or None
     if args.out:
         prepare_out_dir(args.out, args.overwrite)
@@ -279,6 +302,12 @@ def run_one(args: argparse.Namespace) -> int:
 
         def writer(tmp: Path) -> None:
             _write_experiment(tmp, res, walls, step, args.dpi)
+            if "p_a" in res.runs[0].result.actuator_state_names:
+                from ..analysis.plots import figure_png
+                from ..analysis.pneumatic_report import plot_pneumatics
+
+                png = figure_png(plot_pneumatics(res), dpi=args.dpi)
+                (tmp / "pressures.png").write_bytes(png)
             meta = run_meta(None, time.perf_counter() - start, {"experiment": spec.name})
             (tmp / "meta.json").write_text(json.dumps(json_safe(meta), indent=2) + "\n")
 
@@ -308,6 +337,12 @@ def run_reproduce(args: argparse.Namespace) -> int:
         for n in args.only:
             load_experiment(n)  # validates the name
         names = [n for n in names if n in args.only]
+    if getattr(args, "rig", "paper") != "paper":
+        from ..params import preset
+        from ._rig_reproduce import run_reproduce_on_rig
+
+        preset(args.rig)  # validates the name
+        return run_reproduce_on_rig(args, step, names)
     if args.out:
         prepare_out_dir(args.out, args.overwrite)
     if args.jobs < 0:
