@@ -1,0 +1,402 @@
+"""The lab's web server: FastAPI, one websocket per browser session, static front end.
+
+Routes
+------
+``GET /``                                    the panel (``static/index.html``)
+``GET /static/...``                          the front end, from the package only
+``GET /api/info``                            rigs, controllers and their settings, limits, schema
+``WS  /ws``                                  one session: telemetry out, commands in
+``GET /api/sessions/{sid}/recordings/{id}.csv``   a recording of that session, as trace.csv
+``GET /api/sessions/{sid}/recordings/{id}.json``  the same, decimated, for the overlay chart
+
+Nothing else is served: the static folder is the package's own, and a recording is reachable only
+with its session's secret id. See ``docs/lab.md`` for the message protocol.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+import math
+import secrets
+import time
+from pathlib import Path
+from typing import Any
+
+from fastapi import FastAPI, HTTPException, WebSocket, WebSocketDisconnect
+from fastapi.responses import FileResponse, JSONResponse, Response
+from fastapi.staticfiles import StaticFiles
+
+from ..controllers.registry import controller_names, controller_spec
+from ..errors import CartSeesawError
+from ..units import MM
+from . import design
+from .protocol import SCHEMA, ProtocolError, parse_message
+from .session import (
+    SUPERVISORY_CONTROLLER,
+    LabConfig,
+    LabSession,
+    _plain,
+    available_rigs,
+    recording_csv,
+    recording_result,
+)
+
+STATIC_DIR = Path(__file__).parent / "static"
+OVERLAY_POINTS = 2000
+"""Points per signal of a recording sent for the overlay chart."""
+ERROR_INTERVAL = 1.0
+"""At most one rate-limit error per this many seconds [s]."""
+
+
+class TokenBucket:
+    """A rate limit: ``rate`` tokens per second, at most ``burst`` saved up."""
+
+    def __init__(self, rate: float, burst: float) -> None:
+        self.rate, self.burst = rate, burst
+        self.tokens = burst
+        self.last = time.monotonic()
+
+    def take(self) -> bool:
+        """Whether one more message is allowed now."""
+        now = time.monotonic()
+        self.tokens = min(self.burst, self.tokens + (now - self.last) * self.rate)
+        self.last = now
+        if self.tokens >= 1.0:
+            self.tokens -= 1.0
+            return True
+        return False
+
+
+class SessionManager:
+    """The running sessions, bounded by ``config.max_sessions``."""
+
+    def __init__(self, config: LabConfig) -> None:
+        self.config = config
+        self.sessions: dict[str, LabSession] = {}
+
+    def open(self) -> LabSession | None:
+        """A new session, or None when the lab is full."""
+        if len(self.sessions) >= self.config.max_sessions:
+            return None
+        sid = secrets.token_urlsafe(18)
+        session = LabSession(sid, self.config, seed=secrets.randbits(32))
+        self.sessions[sid] = session
+        return session
+
+    def close(self, session: LabSession) -> None:
+        """Forget a session and its recordings."""
+        self.sessions.pop(session.id, None)
+
+
+def _dumps(obj: Any) -> str:
+    return json.dumps(obj, allow_nan=False, separators=(",", ":"))
+
+
+def _finite(obj: Any) -> Any:
+    """Replace non-finite floats (NaN logs, infinite limits) by None for strict JSON."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_finite(v) for v in obj]
+    return obj
+
+
+def controller_catalogue() -> list[dict[str, Any]]:
+    """Every registered controller with its default settings and summary."""
+    out = []
+    for name in controller_names():
+        spec = controller_spec(name)
+        out.append({"name": name, "summary": spec.summary, "settings": _plain(dict(spec.settings))})
+    return out
+
+
+def create_app(config: LabConfig | None = None) -> FastAPI:
+    """Build the lab application."""
+    config = config or LabConfig()
+    app = FastAPI(title="cartseesaw lab", docs_url=None, redoc_url=None, openapi_url=None)
+    manager = SessionManager(config)
+    app.state.manager = manager
+    app.state.config = config
+    app.mount("/static", StaticFiles(directory=STATIC_DIR), name="static")
+
+    @app.get("/", include_in_schema=False)
+    async def index() -> FileResponse:
+        return FileResponse(STATIC_DIR / "index.html", headers={"Cache-Control": "no-store"})
+
+    @app.get("/favicon.ico", include_in_schema=False)
+    async def favicon() -> Response:
+        return FileResponse(STATIC_DIR / "favicon.svg", media_type="image/svg+xml")
+
+    @app.get("/api/info")
+    async def info() -> JSONResponse:
+        from .. import __version__
+
+        return JSONResponse(
+            _finite(
+                {
+                    "version": __version__,
+                    "rigs": available_rigs(),
+                    "controllers": controller_catalogue(),
+                    "sessions": len(manager.sessions),
+                    "max_sessions": config.max_sessions,
+                    "telemetry_hz": config.telemetry_hz,
+                    "schema": {
+                        kind: {
+                            name: {"kind": f.kind, "required": f.required, "accepts": f.describe()}
+                            for name, f in fields.items()
+                        }
+                        for kind, fields in SCHEMA.items()
+                    },
+                }
+            )
+        )
+
+    def _recording(sid: str, rec_id: int):
+        session = manager.sessions.get(sid)
+        rec = session.find_recording(rec_id) if session is not None else None
+        if rec is None:
+            raise HTTPException(status_code=404, detail="no such recording in this session")
+        return session, rec
+
+    @app.get("/api/sessions/{sid}/recordings/{rec_id}.csv")
+    async def recording_download(sid: str, rec_id: int) -> Response:
+        session, rec = _recording(sid, rec_id)
+        text = await asyncio.to_thread(recording_csv, rec, session)
+        return Response(
+            text,
+            media_type="text/csv",
+            headers={
+                "Content-Disposition": f'attachment; filename="lab-run-{rec.id}.csv"',
+                "Cache-Control": "no-store",
+            },
+        )
+
+    @app.get("/api/sessions/{sid}/recordings/{rec_id}.json")
+    async def recording_overlay(sid: str, rec_id: int) -> JSONResponse:
+        session, rec = _recording(sid, rec_id)
+        result = recording_result(rec, session)
+        n = result.time.size
+        step = max(1, math.ceil(n / OVERLAY_POINTS))
+        t0 = float(result.time[0]) if n else 0.0
+        body = {
+            **rec.summary(),
+            "t": (result.time[::step] - t0).tolist(),
+            "r": result.states[::step, 0].tolist(),
+            "theta": result.states[::step, 2].tolist(),
+            "force": result.force[::step].tolist(),
+            "r_ref": result.reference[::step, 0].tolist(),
+        }
+        return JSONResponse(_finite(body), headers={"Cache-Control": "no-store"})
+
+    @app.websocket("/ws")
+    async def websocket_endpoint(ws: WebSocket) -> None:
+        await ws.accept()
+        session = manager.open()
+        if session is None:
+            await ws.send_text(
+                _dumps(
+                    {
+                        "type": "refused",
+                        "message": (
+                            f"The lab is full: {config.max_sessions} sessions are running, "
+                            "which is its limit. Please try again in a few minutes."
+                        ),
+                    }
+                )
+            )
+            await ws.close(code=1013, reason="session limit reached")
+            return
+        try:
+            await _serve(ws, session, config)
+        finally:
+            manager.close(session)
+
+    return app
+
+
+async def _serve(ws: WebSocket, session: LabSession, config: LabConfig) -> None:
+    lock = asyncio.Lock()
+
+    async def send(obj: dict[str, Any]) -> None:
+        async with lock:
+            await ws.send_text(_dumps(_finite(obj)))
+
+    await send(session.describe())
+    ticker = asyncio.create_task(_tick(session, config, send))
+    try:
+        await _read(ws, session, config, send)
+    finally:
+        ticker.cancel()
+        with contextlib.suppress(asyncio.CancelledError, Exception):
+            await ticker
+
+
+async def _tick(session: LabSession, config: LabConfig, send) -> None:
+    """Advance the session in wall-clock time and stream one telemetry batch per tick."""
+    loop = asyncio.get_running_loop()
+    period = 1.0 / config.telemetry_hz
+    dt = session.timing.dt
+    last = loop.time()
+    owed = 0.0  # simulated time due but not yet advanced [s]
+    next_tick = last + period
+    while True:
+        await asyncio.sleep(max(0.0, next_tick - loop.time()))
+        now = loop.time()
+        next_tick += period
+        if now - next_tick > period:  # fell far behind: do not try to catch up in a burst
+            next_tick = now + period
+        owed = 0.0 if session.paused else owed + (now - last)
+        last = now
+        n = min(int(owed / dt + 1e-9), config.max_batch)
+        owed = min(owed - n * dt, config.max_batch * dt)
+        batch = session.advance(n)
+        await send(batch)
+
+
+async def _read(ws: WebSocket, session: LabSession, config: LabConfig, send) -> None:
+    bucket = TokenBucket(config.rate_limit_per_s, config.rate_burst)
+    last_limit_error = -math.inf
+    dropped = 0
+    while True:
+        try:
+            message = await ws.receive()
+        except WebSocketDisconnect:
+            return
+        if message["type"] == "websocket.disconnect":
+            return
+        if not bucket.take():
+            dropped += 1
+            now = time.monotonic()
+            if now - last_limit_error >= ERROR_INTERVAL:
+                last_limit_error = now
+                await send(
+                    {
+                        "type": "error",
+                        "field": "rate",
+                        "message": (
+                            f"too many messages: at most {config.rate_limit_per_s:g} per second; "
+                            f"{dropped} dropped so far"
+                        ),
+                    }
+                )
+            continue
+        raw = message.get("text")
+        if raw is None:
+            await send(
+                {"type": "error", "field": "message", "message": "message: expected JSON text"}
+            )
+            continue
+        try:
+            msg = parse_message(raw)
+            reply = await handle(session, msg)
+        except ProtocolError as exc:
+            await send({"type": "error", "field": exc.field, "message": str(exc)})
+            continue
+        except (CartSeesawError, ValueError) as exc:
+            await send({"type": "error", "field": "", "message": str(exc).splitlines()[0]})
+            continue
+        for item in reply:
+            await send(item)
+
+
+async def handle(session: LabSession, msg: dict[str, Any]) -> list[dict[str, Any]]:
+    """Apply one validated message to the session; return the replies to send."""
+    kind = msg["type"]
+    if kind == "ping":
+        return [{"type": "pong", "state": session.state()}]
+    if kind == "setpoint":
+        session.set_setpoint(msg["r_mm"] * MM)
+        return []
+    if kind == "controller":
+        session.set_controller(msg["name"], msg.get("settings"))
+        return [session.describe()]
+    if kind == "design":
+        r_star = msg.get("r_mm", 0.0) * MM
+        step = msg.get("step_mm", 50.0) * MM
+        result = await asyncio.to_thread(
+            design.design_view,
+            session.rig,
+            msg["name"],
+            msg.get("settings") or {},
+            r_star,
+            step,
+        )
+        return [result]
+    if kind == "lqr":
+        result = await asyncio.to_thread(
+            design.lqr_view, session.rig, msg["q"], msg["r"], msg.get("r_mm", 0.0) * MM
+        )
+        return [result]
+    if kind == "disturb":
+        duration = msg.get("duration_ms")
+        session.disturb(msg["kind"], msg.get("value"), duration * 1e-3 if duration else None)
+        return [{"type": "event", "message": f"disturbance: {msg['kind']}"}]
+    if kind == "supervisor":
+        return [_supervisor(session, msg)]
+    if kind == "rig":
+        session.set_rig(msg.get("name"), msg.get("noise"))
+        return [session.describe()]
+    if kind == "run":
+        session.run_action(msg["action"])
+        return [{"type": "event", "message": f"run: {msg['action']}", "state": session.state()}]
+    if kind == "sequence":
+        if msg["name"] == "stop":
+            session.stop_sequence()
+        else:
+            session.start_sequence()
+        return [{"type": "event", "message": f"sequence: {msg['name']}"}]
+    if kind == "record":
+        if msg["action"] == "start":
+            session.start_recording()
+        else:
+            session.stop_recording()
+        return [
+            {"type": "recordings", "items": [r.summary() for r in session.recordings]},
+        ]
+    if kind == "experiments":
+        return [{"type": "error", "field": "experiments", "message": _experiments_note()}]
+    raise ProtocolError(f"type: got {kind!r}, expected a known message type", "type")
+
+
+def _experiments_note() -> str:
+    return "experiments: the paper's experiments are not available in this build"
+
+
+def _supervisor(session: LabSession, msg: dict[str, Any]) -> dict[str, Any]:
+    """Toggle the supervisory integral: switch to the supervisory controller with M_x and k_I."""
+    if not msg["enabled"]:
+        from .session import default_controller
+
+        name, settings = default_controller()
+        session.set_controller(name, settings)
+        return session.describe()
+    if SUPERVISORY_CONTROLLER not in controller_names():
+        raise ProtocolError(
+            f"supervisor.enabled: got true, expected false (the controller "
+            f"'{SUPERVISORY_CONTROLLER}' is not in this build)",
+            "enabled",
+        )
+    spec = controller_spec(SUPERVISORY_CONTROLLER)
+    settings: dict[str, Any] = {}
+    for key, value in (("band_mm", msg.get("band_mm")), ("k_i", msg.get("k_i"))):
+        if value is None:
+            continue
+        target = _supervisor_key(key, spec.settings)
+        settings[target] = value * MM if key == "band_mm" else value
+    session.set_controller(SUPERVISORY_CONTROLLER, settings)
+    return session.describe()
+
+
+def _supervisor_key(key: str, settings: dict[str, Any]) -> str:
+    candidates = {
+        "band_mm": ("band", "m_x", "mx", "band_width"),
+        "k_i": ("k_i", "ki", "integral_gain"),
+    }[key]
+    for c in candidates:
+        if c in settings:
+            return c
+    raise ProtocolError(f"supervisor.{key}: the supervisory controller has no such setting", key)

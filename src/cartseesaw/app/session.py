@@ -1,0 +1,615 @@
+"""One lab session: a virtual rig, its controller and the operator's commands.
+
+The session advances the same 1 ms sampled-data loop as :func:`cartseesaw.sim.simulate` (sample
+the sensors, step the controller, hold the force while RK4 advances the rig), but open-ended and
+in batches: the server calls :meth:`LabSession.advance` every 20 ms with the number of samples
+that wall-clock time says are due, so simulated time runs at real time and each batch becomes one
+telemetry message. The physics is the package's own (``build_model``, ``advance``, ``measure``);
+this module only composes it and adds the operator's commands (set point, disturbances, pause,
+e-stop, recording).
+
+Why not a 1 kHz thread per session (the real-time runner's model): ten sessions would be ten
+Python threads waking every millisecond on two cores, contending for the GIL. Batches of 20
+samples cost about 0.1 ms each, so ten sessions fit in a few per cent of one core.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..controllers.registry import controller_names, controller_spec, make_controller
+from ..errors import CartSeesawError
+from ..params import RigParams, preset, preset_names, with_overrides
+from ..sensors import N_MEAS, measure
+from ..sim.model import A_FORCE_LIMIT, build_model
+from ..sim.model import advance as advance_rig
+from ..sim.result import SimResult
+from ..sim.sampled_data import MAX_ABS_ANGLE, Timing
+from ..units import DEG, MM
+from .protocol import TORQUE_LIMIT, ProtocolError
+
+RIGS = {"ideal": "paper", "pneumatic": "pneumatic"}
+"""Lab rig name -> parameter preset."""
+LAB_NOISE = {"position_noise_std": 0.05 * MM, "angle_noise_std": 0.01 * DEG}
+"""Sensor noise when the operator turns noise on and the preset has none: about one 12-bit ADC
+count over the 240 mm potentiometer, and a comparable angle noise."""
+PUSH_FORCE = 2.0
+"""Default push on the cart [N] ("push the cart")."""
+PUSH_DURATION = 0.1
+"""Default push length [s]."""
+FIG11_POINTS_MM = ((0.0, 0.0), (3.0, 50.0), (8.0, -50.0), (13.0, 80.0), (18.0, 0.0))
+"""Default set-point-to-point sequence (t [s] from start, r [mm]); Fig. 11's shape."""
+DEFAULT_CONTROLLERS = (("lqr-ff", {}), ("state-feedback", {"feedforward": True}))
+"""First registered wins: the controller a new session starts with."""
+SUPERVISORY_CONTROLLER = "supervisory-smooth"
+"""The controller the supervisor toggle switches to."""
+
+
+@dataclass
+class LabConfig:
+    """Server-wide settings of the lab."""
+
+    max_sessions: int = 12
+    """Sessions beyond this are refused politely."""
+    telemetry_hz: float = 50.0
+    """Telemetry messages per second and session."""
+    decimation: int = 5
+    """Every n-th 1 ms sample is streamed (5: 200 samples/s); recordings keep every sample."""
+    rate_limit_per_s: float = 30.0
+    """Sustained operator messages per second per session; above it messages are dropped."""
+    rate_burst: float = 60.0
+    """Burst allowance of the rate limit."""
+    max_record_s: float = 60.0
+    """Longest recording [s]; recording stops itself there."""
+    max_recordings: int = 4
+    """Recordings kept per session (oldest dropped)."""
+    default_rig: str = "ideal"
+    """Rig a new session starts on."""
+    max_batch: int = 100
+    """Most samples advanced in one tick; a server that falls further behind runs slower."""
+    dt: float = 1e-3
+    """Sample period [s]."""
+    n_sub: int = 4
+    """RK4 sub-steps per sample (0.25 ms: the seesaw mode is 10 rad/s, so RK4 error ~1e-12)."""
+
+    def __post_init__(self) -> None:
+        from ..errors import field_error
+
+        if not isinstance(self.max_sessions, int) or self.max_sessions < 1:
+            raise field_error("max_sessions", self.max_sessions, "an integer >= 1")
+        if self.default_rig not in RIGS:
+            raise field_error("rig", self.default_rig, f"one of {', '.join(RIGS)}")
+
+
+def available_rigs() -> list[str]:
+    """Lab rigs whose preset exists and builds in this install."""
+    out = []
+    for name, preset_name in RIGS.items():
+        if preset_name not in preset_names():
+            continue
+        try:
+            build_model(preset(preset_name))
+        except CartSeesawError:
+            continue
+        out.append(name)
+    return out
+
+
+def default_controller() -> tuple[str, dict[str, Any]]:
+    """The first registered of :data:`DEFAULT_CONTROLLERS`."""
+    names = controller_names()
+    for name, settings in DEFAULT_CONTROLLERS:
+        if name in names:
+            return name, dict(settings)
+    return "none", {}
+
+
+def rig_params(rig: str, noise: bool) -> RigParams:
+    """The parameters of lab rig ``rig``, with or without sensor noise."""
+    params = preset(RIGS[rig])
+    s = params.sensors
+    if noise and s.position_noise_std == 0.0 and s.angle_noise_std == 0.0:
+        params = with_overrides(params, LAB_NOISE)
+    if not noise:
+        params = with_overrides(params, {"position_noise_std": 0.0, "angle_noise_std": 0.0})
+    return params
+
+
+@dataclass
+class Recording:
+    """A recorded stretch of a session, every 1 ms sample."""
+
+    id: int
+    log_names: tuple[str, ...]
+    actuator_state_names: tuple[str, ...]
+    input_names: tuple[str, ...]
+    controller: str
+    rig: str
+    rows: list[tuple[float, ...]] = field(default_factory=list)
+    finished: bool = False
+
+    @property
+    def duration(self) -> float:
+        """Recorded time [s]."""
+        return self.rows[-1][0] - self.rows[0][0] if len(self.rows) > 1 else 0.0
+
+    def summary(self) -> dict[str, Any]:
+        """What the recordings list shows."""
+        return {
+            "id": self.id,
+            "controller": self.controller,
+            "rig": self.rig,
+            "duration": self.duration,
+            "samples": len(self.rows),
+            "finished": self.finished,
+        }
+
+
+class LabSession:
+    """One operator's virtual rig.
+
+    Parameters
+    ----------
+    session_id : str
+        The session's secret token (it names the session's recordings in URLs).
+    config : LabConfig
+        Server settings.
+    seed : int or None
+        Seed of the sensor noise.
+    """
+
+    def __init__(self, session_id: str, config: LabConfig, seed: int | None = None) -> None:
+        self.id = session_id
+        self.config = config
+        self.timing = Timing(dt=config.dt, n_sub=config.n_sub)
+        self.rng = np.random.default_rng(seed)
+        self.rig_name = config.default_rig
+        self.noise = False
+        self.controller_name, self.controller_settings = default_controller()
+        self.recordings: list[Recording] = []
+        self.recording: Recording | None = None
+        self._next_recording_id = 1
+        self.created = time.time()
+        self.samples_total = 0
+        self.status = "ok"
+        self._build_rig()
+        self.reset()
+
+    # -- configuration ------------------------------------------------------------------------
+    def _build_rig(self) -> None:
+        self.rig = rig_params(self.rig_name, self.noise)
+        self.model = build_model(self.rig)
+        self.plant = self.model.plant
+        self.half_stroke = self.rig.seesaw.half_stroke
+        self.force_limit = float(self.model.pa[A_FORCE_LIMIT])
+        self.controller = make_controller(self.controller_name, self.rig, self.controller_settings)
+        self._log_names = tuple(self.controller.log_names)
+
+    def reset(self) -> None:
+        """Back to the start: cart at rest at the pivot, set point 0, no disturbance, t = 0."""
+        self.k = 0
+        self.x = self.model.initial_state(np.zeros(4))
+        self.y = np.zeros(N_MEAS)
+        self.c_state = self.controller.initial_state()
+        self.paused = False
+        self.estop = False
+        self.status = "ok"
+        self.setpoint = 0.0
+        self.ref_row = self._reference_row(0.0)
+        self.sequence: list[tuple[float, np.ndarray]] = []
+        self.sequence_name = ""
+        self.torque_step = 0.0
+        self.pulses: list[tuple[int, float, float]] = []  # (channel, end time, value)
+        self.dist_times = np.zeros(1)
+        self.dist_values = np.zeros((1, 2))
+        self.u = np.zeros(self.model.nu)
+        self.force = 0.0
+        self.force_cmd = 0.0
+        self._zero_noise = np.zeros(2)
+        if self.recording is not None:
+            self.stop_recording()
+
+    @property
+    def t(self) -> float:
+        """Simulated time of the next sample [s]."""
+        return self.k * self.timing.dt
+
+    def _reference_row(self, r: float) -> np.ndarray:
+        eq = self.plant.equilibrium(r)
+        return np.array([eq.r, 0.0, eq.theta, 0.0, eq.tau])
+
+    def set_controller(self, name: str, settings: dict[str, Any] | None) -> None:
+        """Switch to controller ``name``; a bad name or setting leaves the old one running."""
+        if name not in controller_names():
+            raise ProtocolError(
+                f"controller.name: got {name!r}, expected one of {', '.join(controller_names())}",
+                "name",
+            )
+        settings = dict(settings or {})
+        controller = make_controller(name, self.rig, settings)
+        self.controller, self.controller_name, self.controller_settings = (
+            controller,
+            name,
+            settings,
+        )
+        self.c_state = controller.initial_state()
+        self._log_names = tuple(controller.log_names)
+
+    def set_rig(self, name: str | None, noise: bool | None) -> None:
+        """Switch the rig or the sensor noise; the run resets."""
+        if name is not None:
+            rigs = available_rigs()
+            if name not in rigs:
+                raise ProtocolError(
+                    f"rig.name: got {name!r}, expected one of {', '.join(rigs)}", "name"
+                )
+            self.rig_name = name
+        if noise is not None:
+            self.noise = noise
+        if self.recording is not None:
+            self.stop_recording()
+        self._build_rig()
+        self.reset()
+
+    def set_setpoint(self, r: float) -> None:
+        """Hold the cart at ``r`` [m]; stops a running sequence."""
+        if not abs(r) < self.half_stroke:
+            raise ProtocolError(f"setpoint.r_mm: got {r / MM:g}, expected inside the stroke")
+        self.sequence = []
+        self.sequence_name = ""
+        self.setpoint = r
+        self.ref_row = self._reference_row(r)
+
+    def start_sequence(self, points_mm: tuple[tuple[float, float], ...] = FIG11_POINTS_MM) -> None:
+        """Step through set points starting now (the Fig. 11 set-point-to-point run)."""
+        t0 = self.t
+        self.sequence = [(t0 + t, self._reference_row(r * MM)) for t, r in points_mm]
+        self.sequence_name = "fig11"
+
+    def stop_sequence(self) -> None:
+        """Stop the sequence, holding the current set point."""
+        self.sequence = []
+        self.sequence_name = ""
+
+    def disturb(self, kind: str, value: float | None, duration: float | None) -> None:
+        """Inject a load-torque step or pulse [N·m], push the cart [N], or clear them."""
+        if kind == "clear":
+            self.torque_step = 0.0
+            self.pulses = []
+            return
+        if kind == "push":
+            v = PUSH_FORCE if value is None else value
+            d = PUSH_DURATION if duration is None else duration
+            self.pulses.append((1, self.t + d, v))
+            return
+        v = 0.2 if value is None else value
+        if abs(v) > TORQUE_LIMIT:
+            raise ProtocolError(
+                f"disturb.value: got {v:g}, expected a load torque in "
+                f"[{-TORQUE_LIMIT:g}, {TORQUE_LIMIT:g}] N·m",
+                "value",
+            )
+        if kind == "torque_step":
+            self.torque_step = v
+        else:
+            self.pulses.append((0, self.t + (0.5 if duration is None else duration), v))
+
+    def run_action(self, action: str) -> None:
+        """Pause, resume, reset or e-stop."""
+        if action == "pause":
+            self.paused = True
+        elif action == "resume":
+            if self.estop:
+                raise ProtocolError(
+                    "run.action: got 'resume' while the e-stop is latched, expected 'reset' first",
+                    "action",
+                )
+            self.paused = False
+        elif action == "reset":
+            self.reset()
+        elif action == "estop":
+            self.emergency_stop("e-stop pressed")
+
+    def emergency_stop(self, why: str) -> None:
+        """Latch the e-stop: zero force from now on, the controller no longer runs."""
+        self.estop = True
+        self.status = why
+        self.u[:] = 0.0
+        self.force_cmd = 0.0
+
+    # -- recording ----------------------------------------------------------------------------
+    def start_recording(self) -> Recording:
+        """Start recording every sample (stops a running recording first)."""
+        if self.recording is not None:
+            self.stop_recording()
+        rec = Recording(
+            id=self._next_recording_id,
+            log_names=self._log_names,
+            actuator_state_names=self.model.actuator_state_names,
+            input_names=self.model.input_names,
+            controller=self.controller_name,
+            rig=self.rig_name,
+        )
+        self._next_recording_id += 1
+        self.recording = rec
+        self.recordings.append(rec)
+        while len(self.recordings) > self.config.max_recordings:
+            self.recordings.pop(0)
+        return rec
+
+    def stop_recording(self) -> Recording | None:
+        """Stop recording; the recording stays available for download."""
+        rec = self.recording
+        if rec is not None:
+            rec.finished = True
+        self.recording = None
+        return rec
+
+    def find_recording(self, rec_id: int) -> Recording | None:
+        """A recording of this session by id."""
+        return next((r for r in self.recordings if r.id == rec_id), None)
+
+    # -- the loop -----------------------------------------------------------------------------
+    def _disturbance_at(self, t: float) -> tuple[float, float]:
+        tau_d, push = self.torque_step, 0.0
+        if self.pulses:
+            self.pulses = [p for p in self.pulses if p[1] > t]
+            for channel, _, value in self.pulses:
+                if channel == 0:
+                    tau_d += value
+                else:
+                    push += value
+        return tau_d, push
+
+    def advance(self, n: int) -> dict[str, Any]:
+        """Advance ``n`` samples (unless paused) and return the telemetry of the batch.
+
+        Returns
+        -------
+        dict
+            Lists of every ``decimation``-th sample's signals (SI) and the session state.
+        """
+        out: dict[str, list[float]] = {
+            name: []
+            for name in (
+                "t",
+                "r",
+                "r_dot",
+                "theta",
+                "theta_dot",
+                "force",
+                "force_cmd",
+                "r_ref",
+                "theta_ref",
+                "tau_d",
+                "cart_push",
+                *self.model.actuator_state_names,
+                *self._log_names,
+            )
+        }
+        if self.paused:
+            n = 0
+        dt, n_sub = self.timing.dt, self.timing.n_sub
+        dec = self.config.decimation
+        noisy = self.noise
+        noise = self.rng.standard_normal((n, 2)) if noisy and n else None
+        model, pp, pa, ps = self.model, self.model.pp, self.model.pa, self.model.ps
+        limit = self.force_limit
+        controller = self.controller
+        n_act = len(model.actuator_state_names)
+        for i in range(n):
+            t = self.k * dt
+            while self.sequence and self.sequence[0][0] <= t + 1e-12:
+                self.ref_row = self.sequence.pop(0)[1]
+                self.setpoint = float(self.ref_row[0])
+                if not self.sequence:
+                    self.sequence_name = ""
+            tau_d, push = self._disturbance_at(t)
+            self.dist_values[0, 0], self.dist_values[0, 1] = tau_d, push
+            x = self.x
+            measure(x, noise[i] if noise is not None else self._zero_noise, ps, self.y)
+            x_hat = np.array([self.y[0], x[1], self.y[1], x[3]])
+            if self.estop:
+                cmd = 0.0
+            else:
+                cmd, self.c_state = controller.step(self.c_state, x_hat, self.ref_row, t)
+                cmd = float(cmd)
+                if not math.isfinite(cmd):
+                    self.emergency_stop(f"controller returned a non-finite force at t = {t:g} s")
+                    cmd = 0.0
+            self.force_cmd = cmd
+            self.u[0] = min(max(cmd, -limit), limit)
+            self.force = model.force_from(x, self.u)
+            logs = controller.log_values(self.c_state) if self._log_names else ()
+            if self.recording is not None:
+                self._record(t, x, x_hat, tau_d, push, logs, n_act)
+            if self.k % dec == 0:
+                vals = (
+                    t,
+                    x[0],
+                    x[1],
+                    x[2],
+                    x[3],
+                    self.force,
+                    cmd,
+                    self.ref_row[0],
+                    self.ref_row[2],
+                    tau_d,
+                    push,
+                    *x[4 : 4 + n_act],
+                    *logs,
+                )
+                for lst, v in zip(out.values(), vals, strict=True):
+                    lst.append(float(v))
+            x_next = advance_rig(x, self.u, t, dt, n_sub, pp, pa, self.dist_times, self.dist_values)
+            self.k += 1
+            self.samples_total += 1
+            if not np.all(np.isfinite(x_next)):
+                self.emergency_stop(f"the simulation diverged at t = {t + dt:.3f} s; reset")
+                self.paused = True
+                break
+            self.x = x_next
+            if abs(x_next[2]) >= MAX_ABS_ANGLE:
+                self.emergency_stop(f"the seesaw fell over at t = {t + dt:.3f} s; reset")
+                self.paused = True
+                break
+        return {"type": "telemetry", **out, "state": self.state()}
+
+    def _record(self, t, x, x_hat, tau_d, push, logs, n_act) -> None:
+        rec = self.recording
+        if rec is None:
+            return
+        if logs and self._log_names != rec.log_names:
+            by_name = dict(zip(self._log_names, logs, strict=True))
+            logs = tuple(by_name.get(name, math.nan) for name in rec.log_names)
+        elif not logs:
+            logs = (math.nan,) * len(rec.log_names)
+        rec.rows.append(
+            (
+                t,
+                *x[:4],
+                *x[4 : 4 + n_act],
+                self.force,
+                self.force_cmd,
+                *self.u[: len(rec.input_names)],
+                *self.ref_row,
+                tau_d,
+                push,
+                *self.y,
+                *x_hat,
+                *logs,
+            )
+        )
+        if len(rec.rows) * self.timing.dt >= self.config.max_record_s:
+            self.stop_recording()
+
+    def state(self) -> dict[str, Any]:
+        """The session state the panel shows."""
+        rec = self.recording
+        return {
+            "t": self.t,
+            "running": not self.paused and not self.estop,
+            "paused": self.paused,
+            "estop": self.estop,
+            "status": self.status,
+            "rig": self.rig_name,
+            "noise": self.noise,
+            "controller": self.controller_name,
+            "setpoint": self.setpoint,
+            "sequence": self.sequence_name,
+            "torque_step": self.torque_step,
+            "recording": rec.id if rec is not None else None,
+            "recording_s": rec.duration if rec is not None else 0.0,
+        }
+
+    def describe(self) -> dict[str, Any]:
+        """Everything the panel needs after a (re)configuration."""
+        spec = controller_spec(self.controller_name)
+        return {
+            "type": "config",
+            "session": self.id,
+            "rig": self.rig_name,
+            "rigs": available_rigs(),
+            "noise": self.noise,
+            "controller": self.controller_name,
+            "settings": _plain({**spec.settings, **self.controller_settings}),
+            "half_stroke": self.half_stroke,
+            "force_limit": self.force_limit if math.isfinite(self.force_limit) else None,
+            "actuator_states": list(self.model.actuator_state_names),
+            "logs": list(self._log_names),
+            "recordings": [r.summary() for r in self.recordings],
+            "seesaw": {
+                "length": 0.566,
+                "thickness": 0.018,
+                "cart_mass": self.rig.seesaw.cart_mass,
+            },
+            "state": self.state(),
+        }
+
+
+def recording_result(rec: Recording, session: LabSession) -> SimResult:
+    """A recording as a :class:`SimResult`, so it has exactly the columns of ``trace.csv``."""
+    if not rec.rows:
+        table = np.zeros((0, _row_width(rec)))
+    else:
+        table = np.asarray(rec.rows, dtype=float)
+    na, nu, nl = len(rec.actuator_state_names), len(rec.input_names), len(rec.log_names)
+    c = 0
+
+    def take(n: int) -> np.ndarray:
+        nonlocal c
+        block = table[:, c : c + n]
+        c += n
+        return block
+
+    time_ = take(1)[:, 0]
+    states = take(4)
+    act = take(na)
+    force = take(1)[:, 0]
+    force_cmd = take(1)[:, 0]
+    inputs = take(nu)
+    reference = take(5)
+    disturbance = take(2)
+    meas = take(2)
+    est = take(4)
+    logs_block = take(nl)
+    return SimResult(
+        time=time_,
+        states=states,
+        actuator_states=act,
+        force=force,
+        force_cmd=force_cmd,
+        inputs=inputs,
+        reference=reference,
+        disturbance=disturbance,
+        measurements=meas,
+        estimates=est,
+        controller_log={name: logs_block[:, i] for i, name in enumerate(rec.log_names)},
+        actuator_state_names=rec.actuator_state_names,
+        input_names=rec.input_names,
+        params=session.rig,
+        info={"controller": rec.controller, "rig": rec.rig, "source": "cartseesaw lab"},
+    )
+
+
+def _row_width(rec: Recording) -> int:
+    return (
+        1
+        + 4
+        + len(rec.actuator_state_names)
+        + 2
+        + len(rec.input_names)
+        + 5
+        + 2
+        + 2
+        + 4
+        + (len(rec.log_names))
+    )
+
+
+def recording_csv(rec: Recording, session: LabSession) -> str:
+    """The recording as ``trace.csv`` text (same columns and number format)."""
+    from ..io.runfolder import TRACE_FORMAT, trace_table
+
+    names, table = trace_table(recording_result(rec, session))
+    buf = io.StringIO()
+    np.savetxt(buf, table, delimiter=",", header=",".join(names), comments="", fmt=TRACE_FORMAT)
+    return buf.getvalue()
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value

@@ -1,0 +1,773 @@
+// cartseesaw lab front end: plain JavaScript, own canvas drawing, no third-party code.
+// Protocol: docs/lab.md. Values from the server are SI; this file converts to mm and degrees.
+"use strict";
+
+const MM = 1e-3;
+const DEG = Math.PI / 180;
+const WINDOW_S = 10;
+const COLORS = {
+  r: "#38bdf8", ref: "#f59e0b", theta: "#a78bfa", force: "#34d399", cmd: "#64748b",
+  pa: "#f472b6", pb: "#60a5fa", grid: "#1c2836", axis: "#8090a6", text: "#d8e1ec",
+};
+
+const $ = (id) => document.getElementById(id);
+const fmtSigned = (v, digits) => (v >= 0 ? "+" : "\u2212") + Math.abs(v).toFixed(digits);
+
+// State shared with the browser tests (read through page.evaluate).
+const lab = {
+  stats: { messages: 0, telemetry: 0, samples: 0, redraws: 0, errors: 0, first: null, last: null },
+  config: null,
+  state: null,
+  last: null,
+  trace: { t: [], r: [], theta: [], force: [], force_cmd: [], tau_d: [], cart_push: [] },
+  errors: [],
+  design: null,
+  lqr: null,
+  recordings: [],
+  ws: null,
+};
+window.lab = lab;
+const TRACE_CAP = 60000;
+
+// ---------------------------------------------------------------- strip charts
+class StripChart {
+  constructor(canvas, opts) {
+    this.canvas = canvas;
+    this.ctx = canvas.getContext("2d");
+    this.opts = opts;
+    this.t = [];
+    this.data = opts.series.map(() => []);
+    this.dirty = true;
+  }
+  clear() { this.t = []; this.data = this.opts.series.map(() => []); this.dirty = true; }
+  push(ts, columns) {
+    for (let i = 0; i < ts.length; i++) {
+      this.t.push(ts[i]);
+      for (let s = 0; s < this.data.length; s++) {
+        const col = columns[s];
+        this.data[s].push(col ? col[i] : NaN);
+      }
+    }
+    const tmax = this.t.length ? this.t[this.t.length - 1] : 0;
+    let cut = 0;
+    while (cut < this.t.length && this.t[cut] < tmax - WINDOW_S) cut++;
+    if (cut > 500 || (cut > 0 && this.t.length > 4000)) {
+      this.t.splice(0, cut);
+      this.data.forEach((d) => d.splice(0, cut));
+    }
+    this.dirty = true;
+  }
+  resize() {
+    const dpr = window.devicePixelRatio || 1;
+    const w = Math.max(50, Math.round(this.canvas.clientWidth * dpr));
+    const h = Math.max(50, Math.round(this.canvas.clientHeight * dpr));
+    if (this.canvas.width !== w || this.canvas.height !== h) {
+      this.canvas.width = w; this.canvas.height = h; this.dirty = true;
+    }
+    return dpr;
+  }
+  draw() {
+    if (!this.dirty) return false;
+    this.dirty = false;
+    const dpr = this.resize();
+    const ctx = this.ctx, W = this.canvas.width, H = this.canvas.height;
+    const o = this.opts;
+    ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
+    const w = W / dpr, h = H / dpr;
+    const L = 54, R = 10, T = 20, B = 20;
+    ctx.clearRect(0, 0, w, h);
+    const tmax = this.t.length ? this.t[this.t.length - 1] : WINDOW_S;
+    const t0 = Math.max(0, tmax - WINDOW_S), t1 = Math.max(WINDOW_S, tmax);
+    const tlo = t1 - WINDOW_S;
+    // y range over the visible window
+    let lo = Infinity, hi = -Infinity;
+    let start = 0;
+    while (start < this.t.length && this.t[start] < tlo) start++;
+    this.data.forEach((d, s) => {
+      const k = o.series[s].scale;
+      for (let i = start; i < d.length; i++) {
+        const v = d[i] * k;
+        if (Number.isFinite(v)) { if (v < lo) lo = v; if (v > hi) hi = v; }
+      }
+    });
+    if (!Number.isFinite(lo)) { lo = -o.minSpan / 2; hi = o.minSpan / 2; }
+    if (hi - lo < o.minSpan) { const c = (hi + lo) / 2; lo = c - o.minSpan / 2; hi = c + o.minSpan / 2; }
+    const pad = (hi - lo) * 0.08; lo -= pad; hi += pad;
+    const X = (t) => L + ((t - tlo) / WINDOW_S) * (w - L - R);
+    const Y = (v) => T + (1 - (v - lo) / (hi - lo)) * (h - T - B);
+    // grid and ticks
+    ctx.font = "10px ui-monospace, DejaVu Sans Mono, monospace";
+    ctx.strokeStyle = COLORS.grid; ctx.fillStyle = COLORS.axis; ctx.lineWidth = 1;
+    const step = niceStep((hi - lo) / 4);
+    ctx.textAlign = "right"; ctx.textBaseline = "middle";
+    for (let v = Math.ceil(lo / step) * step; v <= hi; v += step) {
+      const y = Math.round(Y(v)) + 0.5;
+      ctx.beginPath(); ctx.moveTo(L, y); ctx.lineTo(w - R, y); ctx.stroke();
+      ctx.fillText(fmtTick(v, step), L - 6, y);
+    }
+    ctx.textAlign = "center"; ctx.textBaseline = "top";
+    for (let s = Math.ceil(tlo); s <= t1; s += 1) {
+      const x = Math.round(X(s)) + 0.5;
+      ctx.beginPath(); ctx.moveTo(x, T); ctx.lineTo(x, h - B); ctx.stroke();
+      if (s % 2 === 0) ctx.fillText(s + " s", x, h - B + 4);
+    }
+    if (lo < 0 && hi > 0) {
+      ctx.strokeStyle = "#2c3d52"; const y = Math.round(Y(0)) + 0.5;
+      ctx.beginPath(); ctx.moveTo(L, y); ctx.lineTo(w - R, y); ctx.stroke();
+    }
+    // series
+    ctx.save();
+    ctx.beginPath(); ctx.rect(L, T, w - L - R, h - T - B); ctx.clip();
+    this.data.forEach((d, s) => {
+      const ser = o.series[s];
+      ctx.strokeStyle = ser.color; ctx.lineWidth = ser.width || 1.6;
+      ctx.setLineDash(ser.dash || []);
+      ctx.beginPath();
+      let pen = false;
+      for (let i = Math.max(0, start - 1); i < d.length; i++) {
+        const v = d[i] * ser.scale;
+        if (!Number.isFinite(v)) { pen = false; continue; }
+        const x = X(this.t[i]), y = Y(v);
+        if (pen) ctx.lineTo(x, y); else { ctx.moveTo(x, y); pen = true; }
+      }
+      ctx.stroke();
+    });
+    ctx.restore();
+    ctx.setLineDash([]);
+    // title and legend
+    ctx.textAlign = "left"; ctx.textBaseline = "top"; ctx.font = "600 11px system-ui, DejaVu Sans, sans-serif";
+    ctx.fillStyle = COLORS.text; ctx.fillText(o.title + " [" + o.unit + "]", L, 4);
+    let x = L + ctx.measureText(o.title + " [" + o.unit + "]").width + 16;
+    ctx.font = "11px system-ui, DejaVu Sans, sans-serif";
+    o.series.forEach((ser, s) => {
+      ctx.strokeStyle = ser.color; ctx.lineWidth = 2; ctx.setLineDash(ser.dash || []);
+      ctx.beginPath(); ctx.moveTo(x, 10); ctx.lineTo(x + 16, 10); ctx.stroke(); ctx.setLineDash([]);
+      ctx.fillStyle = COLORS.axis; ctx.fillText(ser.label, x + 20, 4);
+      const d = this.data[s];
+      const lastV = d.length ? d[d.length - 1] * ser.scale : NaN;
+      x += 20 + ctx.measureText(ser.label).width + 14;
+      if (s === 0 && Number.isFinite(lastV)) {
+        ctx.fillStyle = ser.color; ctx.textAlign = "right";
+        ctx.font = "600 11px ui-monospace, DejaVu Sans Mono, monospace";
+        ctx.fillText(fmtSigned(lastV, o.digits) + " " + o.unit, w - R, 4);
+        ctx.textAlign = "left"; ctx.font = "11px system-ui, DejaVu Sans, sans-serif";
+      }
+    });
+    return true;
+  }
+}
+
+function niceStep(raw) {
+  if (!(raw > 0)) return 1;
+  const p = Math.pow(10, Math.floor(Math.log10(raw)));
+  const m = raw / p;
+  return (m < 1.5 ? 1 : m < 3.5 ? 2 : m < 7.5 ? 5 : 10) * p;
+}
+function fmtTick(v, step) {
+  const d = Math.max(0, -Math.floor(Math.log10(step) + 1e-9));
+  const s = v.toFixed(Math.min(d, 4));
+  return s === "-0" || /^-0\.0*$/.test(s) ? s.slice(1) : s;
+}
+
+const charts = {
+  r: new StripChart($("chart-r"), {
+    title: "cart position r", unit: "mm", minSpan: 4, digits: 2,
+    series: [{ label: "r", color: COLORS.r, scale: 1 / MM }, { label: "r*", color: COLORS.ref, scale: 1 / MM, dash: [5, 4], width: 1.3 }],
+  }),
+  theta: new StripChart($("chart-theta"), {
+    title: "seesaw angle \u03b8", unit: "deg", minSpan: 0.2, digits: 3,
+    series: [{ label: "\u03b8", color: COLORS.theta, scale: 1 / DEG }, { label: "\u03b8*", color: COLORS.ref, scale: 1 / DEG, dash: [5, 4], width: 1.3 }],
+  }),
+  force: new StripChart($("chart-force"), {
+    title: "force on the cart F", unit: "N", minSpan: 0.2, digits: 3,
+    series: [{ label: "F", color: COLORS.force, scale: 1 }, { label: "\u03c4_d [N\u00b7m]", color: "#f87171", scale: 1, width: 1.2 }],
+  }),
+  p: new StripChart($("chart-p"), {
+    title: "chamber pressures", unit: "bar", minSpan: 0.2, digits: 3,
+    series: [{ label: "p_A", color: COLORS.pa, scale: 1e-5 }, { label: "p_B", color: COLORS.pb, scale: 1e-5 }],
+  }),
+};
+
+// ---------------------------------------------------------------- the seesaw drawing
+const seesaw = {
+  canvas: $("seesaw"),
+  // geometry in metres (566 x 18 mm plate, Table I); the cart block is drawn 50 x 28 mm
+  beam: 0.566, thick: 0.018, cartW: 0.05, cartH: 0.028, stroke: 0.12,
+  scale: 0, px: 0, py: 0,
+  tilt() { return Number($("tilt-scale").value) || 1; },
+  draw() {
+    const c = this.canvas, dpr = window.devicePixelRatio || 1;
+    const w = Math.max(100, Math.round(c.clientWidth * dpr)), h = Math.round(w * 300 / 560);
+    if (c.width !== w || c.height !== h) { c.width = w; c.height = h; }
+    const ctx = c.getContext("2d");
+    ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
+    const W = w / dpr, H = h / dpr;
+    ctx.clearRect(0, 0, W, H);
+    const s = (W * 0.86) / this.beam;  // px per metre
+    this.scale = s; this.px = W / 2; this.py = H * 0.54;
+    const st = lab.last || { r: 0, theta: 0, r_ref: 0, force: 0, tau_d: 0, cart_push: 0 };
+    const th = st.theta * this.tilt();
+    const M = (x, y) => [this.px + s * (x * Math.cos(th) - y * Math.sin(th)), this.py - s * (x * Math.sin(th) + y * Math.cos(th))];
+    // floor and stand
+    ctx.fillStyle = "#0a0f15"; ctx.fillRect(0, H * 0.86, W, H * 0.14);
+    ctx.strokeStyle = "#2a3a4f"; ctx.beginPath(); ctx.moveTo(0, H * 0.86 + 0.5); ctx.lineTo(W, H * 0.86 + 0.5); ctx.stroke();
+    ctx.fillStyle = "#324357";
+    ctx.beginPath(); ctx.moveTo(this.px, this.py + 4); ctx.lineTo(this.px - 34, H * 0.86); ctx.lineTo(this.px + 34, H * 0.86); ctx.closePath(); ctx.fill();
+    // angle scale
+    ctx.strokeStyle = "#1e2b3b"; ctx.fillStyle = "#5b6b80"; ctx.font = "10px ui-monospace, DejaVu Sans Mono, monospace";
+    ctx.textAlign = "center";
+    for (const deg of [-4, -2, 0, 2, 4]) {
+      const a = deg * DEG * this.tilt();
+      const rr = this.beam / 2 * s + 8;
+      const x = this.px + rr * Math.cos(a), y = this.py - rr * Math.sin(a);
+      ctx.beginPath(); ctx.moveTo(x - 4 * Math.cos(a), y + 4 * Math.sin(a)); ctx.lineTo(x + 4 * Math.cos(a), y - 4 * Math.sin(a)); ctx.stroke();
+      if (Math.abs(deg) === 4) ctx.fillText((deg > 0 ? "+" : "") + deg + "\u00b0", x + 14, y - 2);
+    }
+    // beam
+    const half = this.beam / 2, t2 = this.thick / 2;
+    ctx.fillStyle = "#8fa3ba"; ctx.strokeStyle = "#c7d4e2"; ctx.lineWidth = 1;
+    poly(ctx, [M(-half, -t2), M(half, -t2), M(half, t2), M(-half, t2)]); ctx.fill(); ctx.stroke();
+    // cylinder rail and stroke ends
+    ctx.strokeStyle = "#46576c"; ctx.lineWidth = 4;
+    line(ctx, M(-this.stroke - this.cartW / 2, t2 + 0.004), M(this.stroke + this.cartW / 2, t2 + 0.004));
+    ctx.fillStyle = "#5d6f86";
+    for (const e of [-1, 1]) { poly(ctx, [M(e * (this.stroke + this.cartW / 2), t2), M(e * (this.stroke + this.cartW / 2 + 0.01), t2), M(e * (this.stroke + this.cartW / 2 + 0.01), t2 + 0.02), M(e * (this.stroke + this.cartW / 2), t2 + 0.02)]); ctx.fill(); }
+    // stroke ticks every 20 mm
+    ctx.strokeStyle = "#3b4d63"; ctx.lineWidth = 1;
+    for (let mm = -120; mm <= 120; mm += 20) {
+      const a = M(mm * MM, -t2), b = M(mm * MM, -t2 - (mm % 60 === 0 ? 0.008 : 0.004));
+      line(ctx, a, b);
+    }
+    // set point marker
+    const rr = st.r_ref;
+    ctx.fillStyle = COLORS.ref;
+    const m0 = M(rr, t2 + this.cartH + 0.016), m1 = M(rr - 0.006, t2 + this.cartH + 0.028), m2 = M(rr + 0.006, t2 + this.cartH + 0.028);
+    poly(ctx, [m0, m1, m2]); ctx.fill();
+    ctx.strokeStyle = COLORS.ref; ctx.setLineDash([3, 3]); line(ctx, M(rr, t2), M(rr, t2 + this.cartH + 0.016)); ctx.setLineDash([]);
+    // cart
+    const r = st.r, cw = this.cartW / 2;
+    const grad = ctx.createLinearGradient(0, 0, 0, H);
+    grad.addColorStop(0, "#fbbf24"); grad.addColorStop(1, "#b45309");
+    ctx.fillStyle = grad; ctx.strokeStyle = "#fde68a";
+    poly(ctx, [M(r - cw, t2 + 0.002), M(r + cw, t2 + 0.002), M(r + cw, t2 + this.cartH), M(r - cw, t2 + this.cartH)]); ctx.fill(); ctx.stroke();
+    // force arrow on the cart (scaled: 1 N = 40 mm, capped)
+    const f = st.force + (st.cart_push || 0);
+    if (Math.abs(f) > 0.005) {
+      const len = Math.sign(f) * Math.min(0.09, 0.012 + Math.abs(f) * 0.04);
+      ctx.strokeStyle = COLORS.force; ctx.fillStyle = COLORS.force; ctx.lineWidth = 2.5;
+      arrow(ctx, M(r, t2 + this.cartH / 2), M(r + len, t2 + this.cartH / 2));
+    }
+    // load torque arc at the pivot
+    if (Math.abs(st.tau_d) > 1e-6) {
+      ctx.strokeStyle = "#f87171"; ctx.lineWidth = 2;
+      const ccw = st.tau_d > 0;
+      ctx.beginPath(); ctx.arc(this.px, this.py, 26, ccw ? -0.4 : Math.PI + 0.4, ccw ? -Math.PI + 0.4 : 0.4, ccw); ctx.stroke();
+      ctx.fillStyle = "#f87171"; ctx.font = "11px system-ui, DejaVu Sans, sans-serif";
+      ctx.fillText("\u03c4_d " + fmtSigned(st.tau_d, 2) + " N\u00b7m", this.px, this.py - 36);
+    }
+    // pivot
+    ctx.fillStyle = "#0b1017"; ctx.strokeStyle = "#c7d4e2"; ctx.lineWidth = 1.5;
+    ctx.beginPath(); ctx.arc(this.px, this.py, 5, 0, 2 * Math.PI); ctx.fill(); ctx.stroke();
+    // labels
+    ctx.fillStyle = COLORS.axis; ctx.font = "11px system-ui, DejaVu Sans, sans-serif"; ctx.textAlign = "left";
+    ctx.fillText("to scale: 566 mm beam" + (this.tilt() > 1 ? ", tilt \u00d7" + this.tilt() : ""), 10, 16);
+    if (lab.state && lab.state.estop) {
+      ctx.fillStyle = "#ef4444"; ctx.font = "700 16px system-ui, DejaVu Sans, sans-serif"; ctx.textAlign = "center";
+      ctx.fillText("E-STOP \u2014 actuator safe, zero force", W / 2, 24);
+    } else if (lab.state && lab.state.paused) {
+      ctx.fillStyle = "#eab308"; ctx.font = "700 15px system-ui, DejaVu Sans, sans-serif"; ctx.textAlign = "center";
+      ctx.fillText("PAUSED", W / 2, 24);
+    }
+  },
+  rFromEvent(ev) {
+    const rect = this.canvas.getBoundingClientRect();
+    const x = (ev.clientX - rect.left) * (this.canvas.width / (window.devicePixelRatio || 1)) / rect.width;
+    const th = (lab.last ? lab.last.theta : 0) * this.tilt();
+    return (x - this.px) / this.scale / Math.cos(th);
+  },
+};
+function poly(ctx, pts) { ctx.beginPath(); ctx.moveTo(pts[0][0], pts[0][1]); for (const p of pts.slice(1)) ctx.lineTo(p[0], p[1]); ctx.closePath(); }
+function line(ctx, a, b) { ctx.beginPath(); ctx.moveTo(a[0], a[1]); ctx.lineTo(b[0], b[1]); ctx.stroke(); }
+function arrow(ctx, a, b) {
+  line(ctx, a, b);
+  const ang = Math.atan2(b[1] - a[1], b[0] - a[0]);
+  ctx.beginPath(); ctx.moveTo(b[0], b[1]);
+  ctx.lineTo(b[0] - 8 * Math.cos(ang - 0.4), b[1] - 8 * Math.sin(ang - 0.4));
+  ctx.lineTo(b[0] - 8 * Math.cos(ang + 0.4), b[1] - 8 * Math.sin(ang + 0.4));
+  ctx.closePath(); ctx.fill();
+}
+
+// ---------------------------------------------------------------- messages to the operator
+function notify(text, kind) {
+  const box = $("messages");
+  const div = document.createElement("div");
+  div.className = "msg" + (kind ? " " + kind : "");
+  div.textContent = text;
+  box.appendChild(div);
+  while (box.children.length > 4) box.removeChild(box.firstChild);
+  setTimeout(() => div.remove(), kind === "error" ? 7000 : 3000);
+}
+
+// ---------------------------------------------------------------- connection
+function send(obj) {
+  if (lab.ws && lab.ws.readyState === WebSocket.OPEN) lab.ws.send(JSON.stringify(obj));
+}
+
+function connect() {
+  const ws = new WebSocket((location.protocol === "https:" ? "wss://" : "ws://") + location.host + "/ws");
+  lab.ws = ws;
+  ws.onopen = () => { $("conn").textContent = "connected"; $("conn-lamp").className = "lamp on"; };
+  ws.onclose = () => {
+    $("conn").textContent = "disconnected"; $("conn-lamp").className = "lamp off";
+    if (!lab.refused) setTimeout(connect, 2000);
+  };
+  ws.onmessage = (ev) => {
+    lab.stats.messages++;
+    let msg;
+    try { msg = JSON.parse(ev.data); } catch (e) { return; }
+    const h = handlers[msg.type];
+    if (h) h(msg);
+  };
+}
+
+const handlers = {
+  config(msg) {
+    const firstConfig = !lab.config || lab.config.session !== msg.session;
+    const rigChanged = lab.config && lab.config.rig !== msg.rig;
+    lab.config = msg;
+    if (firstConfig || rigChanged) Object.values(charts).forEach((c) => c.clear());
+    $("rig-name").textContent = msg.rig + (msg.noise ? " + noise" : "");
+    $("ctl-name").textContent = msg.controller;
+    $("chart-p-wrap").hidden = !msg.actuator_states.includes("p_a");
+    fillRigSelect(msg);
+    $("noise-on").checked = msg.noise;
+    if (firstConfig) loadInfo(msg);
+    else { $("ctl-select").value = msg.controller; renderSettings(msg.controller, msg.settings); }
+    renderRecordings(msg.recordings);
+    applyState(msg.state);
+  },
+  telemetry(msg) {
+    const st = lab.stats;
+    st.telemetry++;
+    const now = performance.now();
+    if (st.first === null) st.first = now;
+    st.last = now;
+    const n = msg.t.length;
+    st.samples += n;
+    if (n) {
+      if (lab.last && msg.t[0] < lab.last.t - 1e-9) Object.values(charts).forEach((c) => c.clear());
+      charts.r.push(msg.t, [msg.r, msg.r_ref]);
+      charts.theta.push(msg.t, [msg.theta, msg.theta_ref]);
+      charts.force.push(msg.t, [msg.force, msg.tau_d]);
+      if (msg.p_a) charts.p.push(msg.t, [msg.p_a, msg.p_b]);
+      const i = n - 1;
+      lab.last = {
+        t: msg.t[i], r: msg.r[i], theta: msg.theta[i], force: msg.force[i], r_ref: msg.r_ref[i],
+        theta_ref: msg.theta_ref[i], tau_d: msg.tau_d[i], cart_push: msg.cart_push[i],
+        mode: modeOf(msg, i),
+      };
+      const tr = lab.trace;
+      for (const k of Object.keys(tr)) for (let j = 0; j < n; j++) tr[k].push(msg[k][j]);
+      if (tr.t.length > TRACE_CAP) for (const k of Object.keys(tr)) tr[k].splice(0, tr.t.length - TRACE_CAP);
+    }
+    applyState(msg.state);
+    st.updates = st.telemetry;
+  },
+  design(msg) { lab.design = msg; renderDesign(msg); },
+  lqr(msg) { lab.lqr = msg; renderLqr(msg); },
+  recordings(msg) { renderRecordings(msg.items); },
+  event(msg) { if (msg.state) applyState(msg.state); },
+  pong() {},
+  error(msg) {
+    lab.stats.errors++;
+    lab.errors.push(msg.message);
+    notify(msg.message, "error");
+  },
+  refused(msg) {
+    lab.refused = true;
+    $("refused-text").textContent = msg.message;
+    $("refused").hidden = false;
+  },
+};
+
+function modeOf(msg, i) {
+  const cfg = lab.config;
+  if (!cfg) return null;
+  const key = cfg.logs.find((k) => /mode|supervis|active/i.test(k));
+  return key && msg[key] ? msg[key][i] : null;
+}
+
+function applyState(st) {
+  if (!st) return;
+  lab.state = st;
+  const badge = $("runstate");
+  const kind = st.estop ? "estop" : st.paused ? "paused" : "running";
+  badge.className = "badge " + kind;
+  badge.textContent = st.estop ? "E-STOP" : st.paused ? "PAUSED" : "RUNNING";
+  $("btn-estop").classList.toggle("latched", st.estop);
+  $("simtime").textContent = st.t.toFixed(2) + " s";
+  $("ro-rec").textContent = st.recording ? "\u25cf " + st.recording_s.toFixed(1) + " s" : "\u2014";
+  $("rec-status").textContent = st.recording ? "recording run " + st.recording + ": " + st.recording_s.toFixed(1) + " s" : "";
+  if (document.activeElement !== $("sp-slider") && !st.sequence) {
+    const v = Math.round(st.setpoint / MM);
+    if (Number($("sp-slider").value) !== v) { $("sp-slider").value = v; $("sp-value").textContent = v + " mm"; }
+  }
+}
+
+// ---------------------------------------------------------------- controls
+let catalogue = [];
+async function loadInfo(cfg) {
+  try {
+    const info = await (await fetch("/api/info")).json();
+    catalogue = info.controllers;
+  } catch (e) { catalogue = []; }
+  const sel = $("ctl-select");
+  sel.innerHTML = "";
+  for (const c of catalogue) {
+    const o = document.createElement("option"); o.value = c.name; o.textContent = c.name; sel.appendChild(o);
+  }
+  sel.value = cfg.controller;
+  renderSettings(cfg.controller, cfg.settings);
+  requestLqr();
+  requestDesign();
+}
+
+function fillRigSelect(cfg) {
+  const sel = $("rig-select");
+  const names = cfg.rigs;
+  if (sel.options.length !== names.length) {
+    sel.innerHTML = "";
+    for (const n of ["ideal", "pneumatic"]) {
+      const o = document.createElement("option"); o.value = n;
+      o.textContent = n === "ideal" ? "ideal force actuator (paper)" : "pneumatic cylinder + valves";
+      o.disabled = !names.includes(n);
+      sel.appendChild(o);
+    }
+  }
+  sel.value = cfg.rig;
+}
+
+function renderSettings(name, settings) {
+  const spec = catalogue.find((c) => c.name === name);
+  $("ctl-summary").textContent = spec ? spec.summary : "";
+  const box = $("ctl-settings");
+  box.innerHTML = "";
+  const values = settings || (spec ? spec.settings : {});
+  for (const [key, value] of Object.entries(values)) {
+    const row = document.createElement("div"); row.className = "setting";
+    const lab_ = document.createElement("span"); lab_.textContent = key; lab_.title = key; row.appendChild(lab_);
+    row.appendChild(editorFor(key, value));
+    box.appendChild(row);
+  }
+}
+
+function editorFor(key, value) {
+  if (typeof value === "boolean") {
+    const i = document.createElement("input"); i.type = "checkbox"; i.checked = value; i.dataset.key = key; i.dataset.kind = "bool";
+    return i;
+  }
+  if (Array.isArray(value)) {
+    const wrap = document.createElement("div"); wrap.className = "vec"; wrap.dataset.key = key;
+    wrap.dataset.kind = Array.isArray(value[0]) ? "matrix" : "vector";
+    const flat = wrap.dataset.kind === "matrix" ? value.flat() : value;
+    wrap.dataset.cols = wrap.dataset.kind === "matrix" ? String(value[0].length) : "0";
+    flat.forEach((v, i) => {
+      const inp = document.createElement("input"); inp.type = "number"; inp.step = "any"; inp.value = v; inp.dataset.index = i;
+      wrap.appendChild(inp);
+    });
+    return wrap;
+  }
+  if (typeof value === "number" || value === null) {
+    const i = document.createElement("input"); i.type = "number"; i.step = "any"; i.value = value === null ? "" : value;
+    i.dataset.key = key; i.dataset.kind = "number";
+    return i;
+  }
+  const i = document.createElement("input"); i.type = "text"; i.value = String(value); i.disabled = true;
+  i.dataset.key = key; i.dataset.kind = "fixed";
+  return i;
+}
+
+function readSettings() {
+  const out = {};
+  let ok = true;
+  for (const el of $("ctl-settings").querySelectorAll("[data-key]")) {
+    const key = el.dataset.key, kind = el.dataset.kind;
+    if (kind === "bool") out[key] = el.checked;
+    else if (kind === "number") {
+      const v = Number(el.value); el.classList.toggle("invalid", el.value === "" || !Number.isFinite(v));
+      if (el.value === "" || !Number.isFinite(v)) ok = false; else out[key] = v;
+    } else if (kind === "vector" || kind === "matrix") {
+      const vals = [...el.querySelectorAll("input")].map((i) => {
+        const v = Number(i.value); const bad = i.value === "" || !Number.isFinite(v);
+        i.classList.toggle("invalid", bad); if (bad) ok = false; return v;
+      });
+      if (kind === "matrix") {
+        const cols = Number(el.dataset.cols); const m = [];
+        for (let r = 0; r < vals.length / cols; r++) m.push(vals.slice(r * cols, (r + 1) * cols));
+        out[key] = m;
+      } else out[key] = vals;
+    }
+  }
+  return ok ? out : null;
+}
+
+function debounce(fn, ms) { let h = null; return (...a) => { clearTimeout(h); h = setTimeout(() => fn(...a), ms); }; }
+
+function readQ() {
+  const q = [0, 1, 2, 3].map((i) => Number($("q" + i).value));
+  const r = Number($("q-r").value);
+  const bad = q.some((v) => !Number.isFinite(v) || v < 0) || !(r > 0);
+  [0, 1, 2, 3].forEach((i) => $("q" + i).classList.toggle("invalid", !(Number($("q" + i).value) >= 0)));
+  $("q-r").classList.toggle("invalid", !(r > 0));
+  return bad ? null : { q, r };
+}
+const requestLqr = debounce(() => {
+  const v = readQ(); if (!v) return;
+  send({ type: "lqr", q: v.q, r: v.r, r_mm: Number($("des-r").value) || 0 });
+}, 120);
+
+function renderLqr(msg) {
+  msg.gains.forEach((k, i) => { const td = $("k" + i); td.textContent = k.toPrecision(5); td.dataset.value = String(k); });
+  $("lqr-poles").textContent = msg.closed_loop.map(fmtPole).join("  ");
+}
+function fmtPole(p) {
+  const re = p[0].toFixed(3), im = Math.abs(p[1]) > 1e-9 ? (p[1] >= 0 ? "+" : "\u2212") + Math.abs(p[1]).toFixed(3) + "j" : "";
+  return re + im;
+}
+
+const requestDesign = debounce(() => {
+  const settings = readSettings();
+  if (!settings) return;
+  send({
+    type: "design", name: $("ctl-select").value, settings,
+    r_mm: Number($("des-r").value) || 0, step_mm: Number($("des-step").value) || 0,
+  });
+}, 200);
+
+function renderDesign(msg) {
+  const op = msg.operating_point;
+  $("des-op").textContent =
+    "r* = " + fmtSigned(op.r / MM, 1) + " mm   \u03b8* = " + fmtSigned(op.theta / DEG, 3) + " deg   \u03c4* = " + fmtSigned(op.tau, 4) + " N";
+  const A = msg.A.map((row) => row.map((v) => v.toFixed(3).padStart(9)).join(" "));
+  $("des-ab").textContent = "A =\n" + A.join("\n") + "\nB = [" + msg.B.map((v) => v.toFixed(4)).join(", ") + "]\u1d40";
+  drawPoles(msg);
+  drawPreview(msg.preview);
+  const p = msg.preview;
+  let txt = msg.gains ? "K = [" + msg.gains.map((k) => k.toPrecision(4)).join(", ") + "]  " : "no linear gain to analyse  ";
+  txt += msg.stable === null ? "" : msg.stable ? "closed loop stable. " : "closed loop UNSTABLE. ";
+  txt += p.status === "ok" ? "Final error " + (p.final_error_mm === null ? "\u2014" : fmtSigned(p.final_error_mm, 2)) + " mm after 5 s." : p.status;
+  $("des-summary").textContent = txt;
+}
+
+function drawPoles(msg) {
+  const c = $("polemap"), ctx = c.getContext("2d"), W = c.width, H = c.height;
+  ctx.clearRect(0, 0, W, H);
+  const pts = msg.open_loop.concat(msg.closed_loop || []);
+  let re = 1, im = 1;
+  for (const p of pts) { re = Math.max(re, Math.abs(p[0])); im = Math.max(im, Math.abs(p[1])); }
+  re *= 1.15; im *= 1.2;
+  const X = (x) => W / 2 + (x / re) * (W / 2 - 20), Y = (y) => H / 2 - (y / im) * (H / 2 - 16);
+  ctx.fillStyle = "#10231a"; ctx.fillRect(20, 16, W / 2 - 20, H - 32);
+  ctx.strokeStyle = COLORS.grid; ctx.beginPath(); ctx.moveTo(20, H / 2); ctx.lineTo(W - 20, H / 2); ctx.moveTo(W / 2, 16); ctx.lineTo(W / 2, H - 16); ctx.stroke();
+  ctx.fillStyle = COLORS.axis; ctx.font = "10px ui-monospace, DejaVu Sans Mono, monospace"; ctx.textAlign = "center";
+  ctx.fillText("Re [1/s]  \u00b1" + re.toFixed(1), W - 60, H / 2 - 6);
+  ctx.fillText("Im \u00b1" + im.toFixed(1), W / 2 + 34, 12);
+  ctx.fillText("stable", 48, H - 20);
+  ctx.lineWidth = 2;
+  for (const p of msg.open_loop) {
+    const x = X(p[0]), y = Y(p[1]); ctx.strokeStyle = "#f87171";
+    ctx.beginPath(); ctx.moveTo(x - 5, y - 5); ctx.lineTo(x + 5, y + 5); ctx.moveTo(x + 5, y - 5); ctx.lineTo(x - 5, y + 5); ctx.stroke();
+  }
+  for (const p of msg.closed_loop || []) {
+    ctx.strokeStyle = COLORS.r; ctx.beginPath(); ctx.arc(X(p[0]), Y(p[1]), 5, 0, 2 * Math.PI); ctx.stroke();
+  }
+}
+
+function drawXY(canvas, curves, opts) {
+  const ctx = canvas.getContext("2d"), W = canvas.width, H = canvas.height;
+  ctx.clearRect(0, 0, W, H);
+  const L = 48, R = 10, T = 14, B = 20;
+  let tmax = 0, lo = Infinity, hi = -Infinity;
+  for (const c of curves) c.t.forEach((t, i) => {
+    const v = c.y[i]; if (v === null || !Number.isFinite(v)) return;
+    tmax = Math.max(tmax, t); lo = Math.min(lo, v * c.scale); hi = Math.max(hi, v * c.scale);
+  });
+  if (!Number.isFinite(lo)) { lo = -1; hi = 1; }
+  if (hi - lo < 1) { const m = (hi + lo) / 2; lo = m - 0.5; hi = m + 0.5; }
+  const pad = (hi - lo) * 0.1; lo -= pad; hi += pad; tmax = tmax || 1;
+  const X = (t) => L + (t / tmax) * (W - L - R), Y = (v) => T + (1 - (v - lo) / (hi - lo)) * (H - T - B);
+  ctx.strokeStyle = COLORS.grid; ctx.fillStyle = COLORS.axis; ctx.font = "10px ui-monospace, DejaVu Sans Mono, monospace";
+  const step = niceStep((hi - lo) / 4);
+  ctx.textAlign = "right"; ctx.textBaseline = "middle";
+  for (let v = Math.ceil(lo / step) * step; v <= hi; v += step) {
+    const y = Math.round(Y(v)) + 0.5; ctx.beginPath(); ctx.moveTo(L, y); ctx.lineTo(W - R, y); ctx.stroke(); ctx.fillText(fmtTick(v, step), L - 5, y);
+  }
+  ctx.textAlign = "center"; ctx.textBaseline = "top";
+  const ts = niceStep(tmax / 5);
+  for (let t = 0; t <= tmax + 1e-9; t += ts) { const x = X(t); ctx.fillText(fmtTick(t, ts) + " s", x, H - B + 4); }
+  for (const c of curves) {
+    ctx.strokeStyle = c.color; ctx.lineWidth = c.width || 1.6; ctx.setLineDash(c.dash || []); ctx.beginPath();
+    let pen = false;
+    c.t.forEach((t, i) => {
+      const v = c.y[i]; if (v === null || !Number.isFinite(v)) { pen = false; return; }
+      const x = X(t), y = Y(v * c.scale); if (pen) ctx.lineTo(x, y); else { ctx.moveTo(x, y); pen = true; }
+    });
+    ctx.stroke(); ctx.setLineDash([]);
+  }
+  ctx.textAlign = "left"; ctx.textBaseline = "top"; ctx.font = "11px system-ui, DejaVu Sans, sans-serif";
+  let x = L + 4;
+  for (const c of curves) {
+    ctx.fillStyle = c.color; ctx.fillText(c.label, x, 2); x += ctx.measureText(c.label).width + 14;
+  }
+  if (opts && opts.unit) { ctx.fillStyle = COLORS.axis; ctx.textAlign = "right"; ctx.fillText(opts.unit, W - R, 2); }
+}
+
+function drawPreview(p) {
+  drawXY($("preview"), [
+    { t: p.t, y: p.r_ref, scale: 1 / MM, color: COLORS.ref, label: "r*", dash: [5, 4], width: 1.2 },
+    { t: p.t, y: p.r, scale: 1 / MM, color: COLORS.r, label: "r [mm]" },
+    { t: p.t, y: p.theta, scale: 1 / DEG * 10, color: COLORS.theta, label: "\u03b8 [deg \u00d710]" },
+  ], { unit: "mm" });
+}
+
+// ---------------------------------------------------------------- recordings
+const overlaySel = new Set();
+function renderRecordings(items) {
+  lab.recordings = items;
+  const body = $("rec-list");
+  body.innerHTML = "";
+  for (const it of items.slice().reverse()) {
+    const tr = document.createElement("tr");
+    const sid = lab.config ? lab.config.session : "";
+    const href = "/api/sessions/" + encodeURIComponent(sid) + "/recordings/" + it.id + ".csv";
+    tr.innerHTML =
+      '<td><input type="checkbox" data-rec="' + it.id + '"' + (overlaySel.has(it.id) ? " checked" : "") + "></td>" +
+      "<td>run " + it.id + "</td><td>" + escapeHtml(it.controller) + " \u00b7 " + escapeHtml(it.rig) + "</td>" +
+      '<td class="mono">' + it.duration.toFixed(2) + " s</td>" +
+      "<td>" + (it.finished ? '<a download href="' + href + '" data-download="' + it.id + '">CSV \u2193</a>' : '<span class="muted">recording\u2026</span>') + "</td>";
+    body.appendChild(tr);
+  }
+  for (const cb of body.querySelectorAll("input[data-rec]")) {
+    cb.addEventListener("change", () => {
+      const id = Number(cb.dataset.rec);
+      if (cb.checked) { overlaySel.add(id); while (overlaySel.size > 2) overlaySel.delete(overlaySel.values().next().value); }
+      else overlaySel.delete(id);
+      renderRecordings(lab.recordings);
+      drawOverlay();
+    });
+  }
+}
+function escapeHtml(s) { return String(s).replace(/[&<>"']/g, (c) => ({ "&": "&amp;", "<": "&lt;", ">": "&gt;", '"': "&quot;", "'": "&#39;" })[c]); }
+
+async function drawOverlay() {
+  const sid = lab.config ? lab.config.session : "";
+  const colors = [COLORS.r, "#f472b6"];
+  const curves = [];
+  let i = 0;
+  for (const id of overlaySel) {
+    try {
+      const d = await (await fetch("/api/sessions/" + encodeURIComponent(sid) + "/recordings/" + id + ".json")).json();
+      curves.push({ t: d.t, y: d.r, scale: 1 / MM, color: colors[i % 2], label: "run " + id + " (" + d.controller + ")" });
+      curves.push({ t: d.t, y: d.r_ref, scale: 1 / MM, color: colors[i % 2], label: "", dash: [4, 4], width: 1 });
+    } catch (e) { /* a recording dropped meanwhile */ }
+    i++;
+  }
+  drawXY($("overlay"), curves, { unit: "mm" });
+}
+
+// ---------------------------------------------------------------- wiring
+function wire() {
+  $("btn-pause").onclick = () => send({ type: "run", action: "pause" });
+  $("btn-resume").onclick = () => send({ type: "run", action: "resume" });
+  $("btn-reset").onclick = () => send({ type: "run", action: "reset" });
+  $("btn-estop").onclick = () => send({ type: "run", action: "estop" });
+  const slider = $("sp-slider");
+  slider.oninput = () => { $("sp-value").textContent = slider.value + " mm"; send({ type: "setpoint", r_mm: Number(slider.value) }); };
+  seesaw.canvas.addEventListener("click", (ev) => {
+    const r = Math.max(-110, Math.min(110, Math.round(seesaw.rFromEvent(ev) / MM)));
+    slider.value = r; $("sp-value").textContent = r + " mm";
+    send({ type: "setpoint", r_mm: r });
+  });
+  for (const b of document.querySelectorAll(".tab")) {
+    b.onclick = () => {
+      document.querySelectorAll(".tab").forEach((x) => x.classList.toggle("active", x === b));
+      document.querySelectorAll(".tab-body").forEach((x) => { x.hidden = x.id !== "tab-" + b.dataset.tab; });
+      if (b.dataset.tab === "design") requestDesign();
+    };
+  }
+  $("ctl-select").onchange = () => {
+    const spec = catalogue.find((c) => c.name === $("ctl-select").value);
+    renderSettings($("ctl-select").value, spec ? spec.settings : {});
+    requestDesign();
+  };
+  $("ctl-settings").addEventListener("input", requestDesign);
+  $("ctl-apply").onclick = () => {
+    const settings = readSettings();
+    if (!settings) { notify("fix the highlighted settings first", "error"); return; }
+    send({ type: "controller", name: $("ctl-select").value, settings });
+  };
+  for (const id of ["q0", "q1", "q2", "q3", "q-r"]) $(id).addEventListener("input", requestLqr);
+  $("lqr-use").onclick = () => {
+    if (!lab.lqr) return;
+    const gains = lab.lqr.gains;
+    if (catalogue.some((c) => c.name === "state-feedback")) {
+      send({ type: "controller", name: "state-feedback", settings: { gains, feedforward: true } });
+    }
+  };
+  const sup = () => send({
+    type: "supervisor", enabled: $("sup-on").checked,
+    band_mm: Number($("sup-band").value) || 0, k_i: Number($("sup-ki").value) || 0,
+  });
+  $("sup-on").onchange = sup;
+  $("sup-band").onchange = () => { if ($("sup-on").checked) sup(); };
+  $("sup-ki").onchange = () => { if ($("sup-on").checked) sup(); };
+  $("rig-select").onchange = () => send({ type: "rig", name: $("rig-select").value });
+  $("noise-on").onchange = () => send({ type: "rig", noise: $("noise-on").checked });
+  const num = (id) => Number($(id).value);
+  $("dist-step").onclick = () => send({ type: "disturb", kind: "torque_step", value: num("dist-torque") });
+  $("dist-pulse").onclick = () => send({ type: "disturb", kind: "torque_pulse", value: num("dist-torque"), duration_ms: num("dist-pulse-ms") });
+  $("dist-clear").onclick = () => send({ type: "disturb", kind: "clear" });
+  $("push").onclick = () => send({ type: "disturb", kind: "push", value: num("push-force"), duration_ms: num("push-ms") });
+  $("seq-run").onclick = () => send({ type: "sequence", name: "fig11" });
+  $("seq-stop").onclick = () => send({ type: "sequence", name: "stop" });
+  $("des-run").onclick = requestDesign;
+  $("des-r").addEventListener("input", () => { requestDesign(); requestLqr(); });
+  $("des-step").addEventListener("input", requestDesign);
+  $("des-apply").onclick = () => $("ctl-apply").click();
+  $("rec-start").onclick = () => send({ type: "record", action: "start" });
+  $("rec-stop").onclick = () => send({ type: "record", action: "stop" });
+  $("exp-run").onclick = () => send({ type: "experiments", action: "run" });
+  $("tilt-scale").onchange = () => seesaw.draw();
+  window.addEventListener("resize", () => Object.values(charts).forEach((c) => { c.dirty = true; }));
+}
+
+// ---------------------------------------------------------------- animation loop
+let rateWindow = [];
+function frame() {
+  let drew = false;
+  for (const c of Object.values(charts)) if (c.canvas.offsetParent !== null && c.draw()) drew = true;
+  if (drew) lab.stats.redraws++;
+  seesaw.draw();
+  const l = lab.last;
+  if (l) {
+    $("ro-r").textContent = fmtSigned(l.r / MM, 2);
+    $("ro-theta").textContent = fmtSigned(l.theta / DEG, 3);
+    $("ro-force").textContent = fmtSigned(l.force, 3);
+    $("ro-ref").textContent = fmtSigned(l.r_ref / MM, 2);
+    $("ro-err").textContent = fmtSigned((l.r - l.r_ref) / MM, 2);
+    $("ro-tau").textContent = fmtSigned(l.tau_d, 3);
+    $("ro-mode").textContent = l.mode === null || l.mode === undefined ? "off" : Number(l.mode) > 0.5 ? "INTEGRAL ON" : "observing";
+  }
+  const now = performance.now();
+  rateWindow.push([now, lab.stats.telemetry]);
+  while (rateWindow.length && rateWindow[0][0] < now - 2000) rateWindow.shift();
+  if (rateWindow.length > 1) {
+    const a = rateWindow[0], b = rateWindow[rateWindow.length - 1];
+    if (b[0] > a[0]) $("rate").textContent = ((b[1] - a[1]) / ((b[0] - a[0]) / 1000)).toFixed(0) + " msg/s";
+  }
+  requestAnimationFrame(frame);
+}
+
+wire();
+connect();
+requestAnimationFrame(frame);
