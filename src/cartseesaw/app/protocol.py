@@ -163,7 +163,7 @@ def validate_message(data: Any) -> dict[str, Any]:
         if not isinstance(key, str) or key not in fields:
             valid = ", ".join(fields) or "none"
             raise ProtocolError(
-                f"{kind}.{_short(key, 40)}: unknown field, expected one of: {valid}", str(key)
+                f"{kind}: got the unknown field {_short(key, 40)}, expected only: {valid}", str(key)
             )
         out[key] = _check(f"{kind}.{key}", value, fields[key])
     for key, spec in fields.items():

@@ -1,0 +1,172 @@
+"""The lab's HTTP and websocket protocol, through starlette's TestClient (no browser)."""
+
+import io
+import json
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+
+from cartseesaw.app.server import create_app
+from cartseesaw.app.session import LabConfig
+from tests.labtools import TestClient
+from tests.unit.test_app_protocol import schema_messages
+
+
+def receive_until(ws, kind, limit=500):
+    for _ in range(limit):
+        msg = ws.receive_json()
+        if msg["type"] == kind:
+            return msg
+    raise AssertionError(f"no {kind!r} message in {limit} messages")
+
+
+@pytest.fixture
+def client():
+    with TestClient(create_app(LabConfig(max_sessions=3))) as c:
+        yield c
+
+
+def test_session_starts_with_config_then_streams_telemetry(client):
+    with client.websocket_connect("/ws") as ws:
+        cfg = ws.receive_json()
+        assert cfg["type"] == "config" and len(cfg["session"]) >= 20
+        first = receive_until(ws, "telemetry")
+        later = [receive_until(ws, "telemetry") for _ in range(10)][-1]
+        assert later["state"]["t"] > first["state"]["t"]
+        assert set(later) >= {"t", "r", "theta", "force", "r_ref", "theta_ref", "tau_d", "state"}
+
+
+def test_a_bad_message_gets_an_error_and_the_session_keeps_running(client):
+    with client.websocket_connect("/ws") as ws:
+        ws.receive_json()
+        ws.send_text('{"type": "setpoint", "r_mm": "fifty"}')
+        err = receive_until(ws, "error")
+        assert err["field"] == "setpoint.r_mm" and "fifty" in err["message"]
+        ws.send_text("{not json")
+        assert "JSON" in receive_until(ws, "error")["message"]
+        ws.send_bytes(b"\x00\x01")
+        assert receive_until(ws, "error")["field"] == "message"
+        ws.send_text(json.dumps({"type": "setpoint", "r_mm": 40}))
+        for _ in range(200):
+            msg = receive_until(ws, "telemetry")
+            if msg["state"]["setpoint"] == pytest.approx(0.04):
+                break
+        else:
+            raise AssertionError("the valid set point after the bad ones was not applied")
+
+
+def test_the_session_limit_refuses_politely():
+    with TestClient(create_app(LabConfig(max_sessions=1))) as c:
+        with c.websocket_connect("/ws") as ws1:
+            ws1.receive_json()
+            with c.websocket_connect("/ws") as ws2:
+                msg = ws2.receive_json()
+                assert msg["type"] == "refused" and "try again" in msg["message"]
+        with c.websocket_connect("/ws") as ws3:  # the first left: room again
+            assert ws3.receive_json()["type"] == "config"
+
+
+def test_floods_are_rate_limited(client):
+    with client.websocket_connect("/ws") as ws:
+        ws.receive_json()
+        for _ in range(150):
+            ws.send_text('{"type": "ping"}')
+        err = receive_until(ws, "error", limit=2000)
+        assert err["field"] == "rate" and "dropped" in err["message"]
+        assert receive_until(ws, "telemetry")["state"]["running"]
+
+
+def test_recording_downloads_only_from_its_own_session(client):
+    with client.websocket_connect("/ws") as ws, client.websocket_connect("/ws") as other:
+        sid = ws.receive_json()["session"]
+        other_sid = other.receive_json()["session"]
+        ws.send_text('{"type": "record", "action": "start"}')
+        receive_until(ws, "recordings")
+        for _ in range(10):
+            receive_until(ws, "telemetry")
+        ws.send_text('{"type": "record", "action": "stop"}')
+        items = receive_until(ws, "recordings")["items"]
+        assert items[0]["finished"] and items[0]["samples"] > 50
+        resp = client.get(f"/api/sessions/{sid}/recordings/1.csv")
+        assert resp.status_code == 200 and resp.headers["content-type"].startswith("text/csv")
+        table = np.loadtxt(io.StringIO(resp.text), delimiter=",", skiprows=1)
+        assert table.shape[0] == items[0]["samples"]
+        assert client.get(f"/api/sessions/{other_sid}/recordings/1.csv").status_code == 404
+        assert client.get(f"/api/sessions/{sid}/recordings/2.csv").status_code == 404
+        overlay = client.get(f"/api/sessions/{sid}/recordings/1.json").json()
+        assert overlay["t"][0] == 0.0 and len(overlay["r"]) == len(overlay["t"])
+    # the session is gone with its websocket, and so are its recordings
+    assert client.get(f"/api/sessions/{sid}/recordings/1.csv").status_code == 404
+
+
+@pytest.mark.parametrize(
+    "path",
+    [
+        "/static/../server.py",
+        "/static/%2e%2e/server.py",
+        "/static/..%2f..%2fpyproject.toml",
+        "/api/sessions/../../etc/passwd",
+        "/etc/passwd",
+        "/docs",
+        "/openapi.json",
+    ],
+)
+def test_nothing_outside_the_front_end_is_served(client, path):
+    resp = client.get(path)
+    assert resp.status_code == 404 or "cartseesaw lab" in resp.text
+    assert "import" not in resp.text and "root:" not in resp.text
+
+
+def test_front_end_and_info_are_served(client):
+    assert "cartseesaw lab" in client.get("/").text
+    assert client.get("/static/app.js").status_code == 200
+    info = client.get("/api/info").json()
+    assert "state-feedback" in [c["name"] for c in info["controllers"]]
+    assert "setpoint" in info["schema"]
+
+
+def test_design_and_lqr_replies(client):
+    with client.websocket_connect("/ws") as ws:
+        ws.receive_json()
+        ws.send_text(json.dumps({"type": "lqr", "q": [100, 1, 10, 100], "r": 1}))
+        lqr = receive_until(ws, "lqr")
+        assert len(lqr["gains"]) == 4 and all(p[0] < 0 for p in lqr["closed_loop"])
+        ws.send_text(
+            json.dumps({"type": "design", "name": "state-feedback", "settings": {}, "step_mm": 30})
+        )
+        des = receive_until(ws, "design")
+        assert des["stable"] is True and des["preview"]["status"] == "ok"
+        assert des["gains"] == [6.73, 2.23, -0.38, -0.16]
+
+
+@pytest.fixture(scope="module")
+def fuzz_ws():
+    app = create_app(LabConfig(max_sessions=2, rate_limit_per_s=1e6, rate_burst=1e6))
+    with TestClient(app) as c, c.websocket_connect("/ws") as ws:
+        ws.receive_json()
+        yield ws
+
+
+@given(msg=schema_messages())
+@settings(
+    max_examples=60,
+    deadline=None,
+    suppress_health_check=[HealthCheck.function_scoped_fixture],
+)
+def test_fuzzed_messages_never_break_the_session(fuzz_ws, msg):
+    try:
+        raw = json.dumps(msg)
+    except ValueError:
+        return
+    fuzz_ws.send_text(raw)
+    fuzz_ws.send_text('{"type": "ping"}')
+    for _ in range(500):
+        reply = fuzz_ws.receive_json()
+        if reply["type"] == "error":
+            assert reply["message"] and "\n" not in reply["message"]
+        if reply["type"] == "pong":
+            break
+    else:
+        raise AssertionError("the session stopped answering")
+    fuzz_ws.send_text('{"type": "run", "action": "reset"}')

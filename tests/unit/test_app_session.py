@@ -1,0 +1,115 @@
+import io
+
+import numpy as np
+import pytest
+from numpy.testing import assert_array_equal
+
+from cartseesaw.app.protocol import ProtocolError
+from cartseesaw.app.session import LabConfig, LabSession, recording_csv, recording_result
+from cartseesaw.controllers.registry import make_controller
+from cartseesaw.io.runfolder import trace_table
+from cartseesaw.params import preset
+from cartseesaw.sim.sampled_data import Timing, simulate
+from cartseesaw.trajectories import SetPoint
+
+
+@pytest.fixture
+def session():
+    s = LabSession("test", LabConfig(), seed=1)
+    s.set_controller("state-feedback", {"feedforward": True})
+    return s
+
+
+def test_session_loop_equals_simulate_bit_for_bit(session):
+    """The lab composes the package's physics; it must reproduce simulate() exactly."""
+    session.set_setpoint(0.05)
+    session.start_recording()
+    session.advance(1500)
+    session.stop_recording()
+    rec = recording_result(session.recordings[0], session)
+    rig = preset("paper")
+    ref = simulate(
+        rig,
+        make_controller("state-feedback", rig, {"feedforward": True}),
+        reference=SetPoint(0.05),
+        duration=1.499,
+        timing=Timing(n_sub=session.config.n_sub),
+    )
+    assert_array_equal(rec.time, ref.time)
+    assert_array_equal(rec.states, ref.states)
+    assert_array_equal(rec.force, ref.force)
+    assert_array_equal(rec.reference, ref.reference)
+
+
+def test_recording_csv_has_the_trace_csv_columns(session):
+    session.start_recording()
+    session.advance(50)
+    session.stop_recording()
+    text = recording_csv(session.recordings[0], session)
+    header = text.splitlines()[0].split(",")
+    rig = preset("paper")
+    ref = simulate(rig, make_controller("state-feedback", rig), duration=0.01)
+    assert header == trace_table(ref)[0]
+    table = np.loadtxt(io.StringIO(text), delimiter=",", skiprows=1)
+    assert table.shape == (50, len(header))
+
+
+def test_telemetry_is_decimated_and_in_si(session):
+    batch = session.advance(20)
+    assert batch["t"] == pytest.approx([0.0, 0.005, 0.01, 0.015])
+    assert batch["state"]["t"] == pytest.approx(0.02)
+
+
+def test_torque_step_moves_the_seesaw(session):
+    session.advance(100)
+    session.disturb("torque_step", 0.3, None)
+    batch = session.advance(300)
+    assert max(abs(v) for v in batch["theta"]) > 1e-3
+
+
+def test_push_is_a_pulse_on_the_cart(session):
+    session.disturb("push", 2.0, 0.05)
+    batch = session.advance(100)
+    assert batch["cart_push"][0] == 2.0
+    assert batch["cart_push"][-1] == 0.0
+    assert max(batch["r"]) > 0.0
+
+
+def test_estop_zeroes_the_force_and_latches(session):
+    session.set_setpoint(0.05)
+    session.advance(200)
+    session.run_action("estop")
+    batch = session.advance(200)
+    assert all(f == 0.0 for f in batch["force"])
+    assert all(f == 0.0 for f in batch["force_cmd"])
+    with pytest.raises(ProtocolError, match="reset"):
+        session.run_action("resume")
+    session.run_action("reset")
+    assert not session.estop and session.t == 0.0
+
+
+def test_pause_freezes_simulated_time(session):
+    session.advance(10)
+    session.run_action("pause")
+    batch = session.advance(50)
+    assert batch["t"] == [] and session.t == pytest.approx(0.01)
+
+
+def test_a_bad_controller_setting_keeps_the_old_controller(session):
+    with pytest.raises(ValueError, match="gains"):
+        session.set_controller("state-feedback", {"gains": [1.0, 2.0]})
+    assert session.controller_name == "state-feedback"
+    session.advance(10)
+
+
+def test_fig11_sequence_steps_the_set_point(session):
+    session.start_sequence(((0.0, 0.0), (0.05, 30.0)))
+    session.advance(100)
+    assert session.setpoint == pytest.approx(0.03)
+
+
+def test_recording_stops_itself_at_the_limit():
+    s = LabSession("x", LabConfig(max_record_s=0.05))
+    s.start_recording()
+    s.advance(100)
+    assert s.recording is None and len(s.recordings[0].rows) == 50
