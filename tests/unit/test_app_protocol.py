@@ -36,7 +36,8 @@ def test_valid_setpoint_is_returned_as_float():
         ('{"type": "lqr", "q": [1, 2, 3], "r": 1}', "lqr.q: got [1, 2, 3]"),
         ('{"type": "lqr", "q": [1, 2, 3, -4], "r": 1}', "lqr.q"),
         ('{"type": "controller", "name": "../etc"}', "controller.name"),
-        ('{"type": "controller", "name": "lqr", "settings": {"q": "x"}}', "controller.settings.q"),
+        ('{"type": "controller", "name": "lqr", "settings": {"q": "x y"}}', "settings.q"),
+        ('{"type": "controller", "name": "lqr", "settings": {"q": null}}', "controller.settings.q"),
         ('{"type": "setpoint", "r_mm": ' + "9" * 400 + "}", "setpoint.r_mm"),
     ],
 )

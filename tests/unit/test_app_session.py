@@ -5,7 +5,13 @@ import pytest
 from numpy.testing import assert_array_equal
 
 from cartseesaw.app.protocol import ProtocolError
-from cartseesaw.app.session import LabConfig, LabSession, recording_csv, recording_result
+from cartseesaw.app.session import (
+    LabConfig,
+    LabSession,
+    recording_csv,
+    recording_result,
+    rig_params,
+)
 from cartseesaw.controllers.registry import make_controller
 from cartseesaw.io.runfolder import trace_table
 from cartseesaw.params import preset
@@ -20,25 +26,35 @@ def session():
     return s
 
 
-def test_session_loop_equals_simulate_bit_for_bit(session):
+@pytest.mark.parametrize("rig_name", ["ideal", "pneumatic"])
+def test_session_loop_equals_simulate_bit_for_bit(rig_name):
     """The lab composes the package's physics; it must reproduce simulate() exactly."""
+    session = LabSession("test", LabConfig(), seed=1)
+    session.set_rig(rig_name, noise=False)
+    session.set_controller("lqr-ff", {})
     session.set_setpoint(0.05)
     session.start_recording()
     session.advance(1500)
     session.stop_recording()
     rec = recording_result(session.recordings[0], session)
-    rig = preset("paper")
+    rig = rig_params(rig_name, noise=False)
     ref = simulate(
         rig,
-        make_controller("state-feedback", rig, {"feedforward": True}),
+        make_controller("lqr-ff", rig, {}),
         reference=SetPoint(0.05),
         duration=1.499,
         timing=Timing(n_sub=session.config.n_sub),
     )
     assert_array_equal(rec.time, ref.time)
     assert_array_equal(rec.states, ref.states)
+    assert_array_equal(rec.actuator_states, ref.actuator_states)
     assert_array_equal(rec.force, ref.force)
+    assert_array_equal(rec.inputs, ref.inputs)
     assert_array_equal(rec.reference, ref.reference)
+    assert_array_equal(rec.measurements, ref.measurements)
+    assert list(rec.columns()) == list(ref.columns())
+    for name, values in ref.controller_log.items():
+        assert_array_equal(rec.controller_log[name], values)
 
 
 def test_recording_csv_has_the_trace_csv_columns(session):

@@ -25,25 +25,17 @@ PREVIEW_POINTS = 250
 """Points per preview curve sent to the browser."""
 
 
-def design_lqr_gains(rig: RigParams, q: list[float], r: float, r_star: float = 0.0) -> np.ndarray:
+def design_lqr_gains(
+    rig: RigParams, q: list[float], r: float, r_star: float = 0.0
+) -> np.ndarray:
     """LQR gain K (4,) at the operating point ``r_star`` for Q = diag(q) and R = r.
 
-    Uses :func:`cartseesaw.controllers.lqr.design_lqr` when the package has it, so the lab's K is
-    the CLI's ``cartseesaw design lqr`` K; otherwise SciPy's Riccati solver on the same
-    linearisation.
+    This is :func:`cartseesaw.controllers.lqr.design_lqr`, the function behind the ``lqr`` and
+    ``lqr-ff`` controllers and ``cartseesaw design lqr``, so the three show the same K.
     """
-    try:
-        from ..controllers.lqr import design_lqr  # type: ignore[attr-defined]
-    except ImportError:
-        design_lqr = None
-    if design_lqr is not None:
-        return np.asarray(design_lqr(rig, q=np.diag(q), r=r, r_star=r_star).gains, dtype=float)
-    from scipy.linalg import solve_continuous_are
+    from ..controllers.lqr import design_lqr
 
-    a, b = CartSeesawPlant(rig.seesaw).linearize(r_star)
-    bb = b.reshape(4, 1)
-    p = solve_continuous_are(a, bb, np.diag(q), np.array([[r]]))
-    return (bb.T @ p / r).ravel()
+    return np.asarray(design_lqr(rig, q, r, r_star=r_star).K, dtype=float)
 
 
 def _poles(matrix: np.ndarray) -> list[list[float]]:
@@ -54,6 +46,9 @@ def _poles(matrix: np.ndarray) -> list[list[float]]:
 
 def controller_gains(controller: Any) -> np.ndarray | None:
     """The state-feedback gain K of a controller, if it has one."""
+    design = getattr(controller, "design", None)
+    if design is not None and getattr(design, "K", None) is not None:
+        return np.asarray(design.K, dtype=float)
     for attr in ("gains", "K", "k"):
         k = getattr(controller, attr, None)
         if k is not None:

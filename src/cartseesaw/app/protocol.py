@@ -65,8 +65,8 @@ class Field:
         if self.kind == "numbers":
             return f"a list of {self.length} finite numbers in [{self.lo:g}, {self.hi:g}]"
         return (
-            f"a table of at most {MAX_SETTING_KEYS} settings (numbers, true/false, or lists "
-            f"of at most {MAX_LIST_LENGTH} numbers or of such lists)"
+            f"a table of at most {MAX_SETTING_KEYS} settings (numbers, true/false, short names, "
+            f"or lists of at most {MAX_LIST_LENGTH} numbers or of such lists)"
         )
 
 
@@ -102,6 +102,7 @@ SCHEMA: dict[str, dict[str, Field]] = {
     },
     "supervisor": {
         "enabled": Field("bool"),
+        "variant": Field("enum", required=False, choices=("paper", "smooth")),
         "band_mm": Field("number", required=False, lo=0.0, hi=100.0),
         "k_i": Field("number", required=False, lo=0.0, hi=1000.0),
     },
@@ -246,6 +247,12 @@ def _setting_value(name: str, item: Any, spec: Field, depth: int) -> Any:
         return item
     if _is_number(item):
         return float(item) if isinstance(item, float) else int(item)
+    if (
+        isinstance(item, str)
+        and 0 < len(item) <= MAX_NAME_LENGTH
+        and all(c.isalnum() or c in "-_." for c in item)
+    ):
+        return item
     if isinstance(item, list) and len(item) <= MAX_LIST_LENGTH and depth < 2:
         return [_setting_value(name, v, spec, depth + 1) for v in item]
     raise _fail(name, item, spec)

@@ -34,7 +34,6 @@ from ..units import MM
 from . import design
 from .protocol import SCHEMA, ProtocolError, parse_message
 from .session import (
-    SUPERVISORY_CONTROLLER,
     LabConfig,
     LabSession,
     _plain,
@@ -366,37 +365,49 @@ def _experiments_note() -> str:
     return "experiments: the paper's experiments are not available in this build"
 
 
+SUPERVISORS = {"paper": "paper-supervisory", "smooth": "supervisory-smooth"}
+"""Supervisor variant -> controller: Eq. (12) literally, or the improved smooth blend."""
+LQR_FAMILY = ("lqr", "lqr-ff", "supervisory-smooth")
+"""Controllers whose LQR weights (q, r, at) carry over into the smooth supervisor."""
+
+
 def _supervisor(session: LabSession, msg: dict[str, Any]) -> dict[str, Any]:
-    """Toggle the supervisory integral: switch to the supervisory controller with M_x and k_I."""
+    """Toggle the supervisory integral, with M_x and k_I.
+
+    On: the ``paper`` variant runs ``paper-supervisory`` (band M_x, k_I, the printed gains); the
+    ``smooth`` variant runs ``supervisory-smooth`` with full integration inside M_x, fading out
+    by 2.5 M_x, and the current LQR weights. Off: back to the controller that ran before.
+    """
+    from .session import default_controller
+
+    current = session.controller_name
     if not msg["enabled"]:
-        from .session import default_controller
-
-        name, settings = default_controller()
-        session.set_controller(name, settings)
+        previous = getattr(session, "pre_supervisor", None) or default_controller()
+        session.set_controller(*previous)
+        session.pre_supervisor = None
         return session.describe()
-    if SUPERVISORY_CONTROLLER not in controller_names():
+    variant = msg.get("variant", "smooth")
+    name = SUPERVISORS[variant]
+    if name not in controller_names():
         raise ProtocolError(
-            f"supervisor.enabled: got true, expected false (the controller "
-            f"'{SUPERVISORY_CONTROLLER}' is not in this build)",
-            "enabled",
+            f"supervisor.variant: got {variant!r}, but '{name}' is not in this build", "variant"
         )
-    spec = controller_spec(SUPERVISORY_CONTROLLER)
+    base = dict(session.controller_settings)
+    band = msg.get("band_mm", 2.0) * MM
     settings: dict[str, Any] = {}
-    for key, value in (("band_mm", msg.get("band_mm")), ("k_i", msg.get("k_i"))):
-        if value is None:
-            continue
-        target = _supervisor_key(key, spec.settings)
-        settings[target] = value * MM if key == "band_mm" else value
-    session.set_controller(SUPERVISORY_CONTROLLER, settings)
+    if variant == "paper":
+        settings = {"band": band, "k_i": msg.get("k_i", 1.0)}
+        if "gains" in base:
+            settings["gains"] = base["gains"]
+    else:
+        settings = {
+            "band_in": band,
+            "band_out": max(2.5 * band, band + 1e-3),
+            "k_i": msg.get("k_i", 10.0),
+        }
+        if current in LQR_FAMILY:
+            settings.update({k: base[k] for k in ("q", "r", "at") if k in base})
+    if current not in SUPERVISORS.values():
+        session.pre_supervisor = (current, dict(session.controller_settings))
+    session.set_controller(name, settings)
     return session.describe()
-
-
-def _supervisor_key(key: str, settings: dict[str, Any]) -> str:
-    candidates = {
-        "band_mm": ("band", "m_x", "mx", "band_width"),
-        "k_i": ("k_i", "ki", "integral_gain"),
-    }[key]
-    for c in candidates:
-        if c in settings:
-            return c
-    raise ProtocolError(f"supervisor.{key}: the supervisory controller has no such setting", key)

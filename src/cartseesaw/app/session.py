@@ -23,10 +23,12 @@ from typing import Any
 
 import numpy as np
 
+from ..controllers.force_adapter import ForceAdapter
 from ..controllers.registry import controller_names, controller_spec, make_controller
 from ..errors import CartSeesawError
 from ..params import RigParams, preset, preset_names, with_overrides
-from ..sensors import N_MEAS, measure
+from ..pneumatics import delay_samples
+from ..sensors import N_MEAS, measure, measure_pressures
 from ..sim.model import A_FORCE_LIMIT, build_model
 from ..sim.model import advance as advance_rig
 from ..sim.result import SimResult
@@ -47,8 +49,8 @@ FIG11_POINTS_MM = ((0.0, 0.0), (3.0, 50.0), (8.0, -50.0), (13.0, 80.0), (18.0, 0
 """Default set-point-to-point sequence (t [s] from start, r [mm]); Fig. 11's shape."""
 DEFAULT_CONTROLLERS = (("lqr-ff", {}), ("state-feedback", {"feedforward": True}))
 """First registered wins: the controller a new session starts with."""
-SUPERVISORY_CONTROLLER = "supervisory-smooth"
-"""The controller the supervisor toggle switches to."""
+STREAMED_ACTUATOR_STATES = ("p_a", "p_b")
+"""Actuator states streamed to the panel (recordings keep all of them)."""
 
 
 @dataclass
@@ -117,7 +119,10 @@ def rig_params(rig: str, noise: bool) -> RigParams:
     if noise and s.position_noise_std == 0.0 and s.angle_noise_std == 0.0:
         params = with_overrides(params, LAB_NOISE)
     if not noise:
-        params = with_overrides(params, {"position_noise_std": 0.0, "angle_noise_std": 0.0})
+        params = with_overrides(
+            params,
+            {"position_noise_std": 0.0, "angle_noise_std": 0.0, "pressure_noise_std": 0.0},
+        )
     return params
 
 
@@ -172,6 +177,7 @@ class LabSession:
         self.rig_name = config.default_rig
         self.noise = False
         self.controller_name, self.controller_settings = default_controller()
+        self.pre_supervisor: tuple[str, dict[str, Any]] | None = None
         self.recordings: list[Recording] = []
         self.recording: Recording | None = None
         self._next_recording_id = 1
@@ -190,6 +196,14 @@ class LabSession:
         self.force_limit = float(self.model.pa[A_FORCE_LIMIT])
         self.controller = make_controller(self.controller_name, self.rig, self.controller_settings)
         self._log_names = tuple(self.controller.log_names)
+        # The pneumatic rig's command path, exactly as in simulate(): force -> adapter -> valve
+        # voltages -> tube delay line (whole samples).
+        self.adapter = ForceAdapter(self.rig) if self.model.is_pneumatic else None
+        self.use_pressure = bool(self.rig.sensors.pressure_sensors)
+        self.friction_on = bool(self.rig.friction.enabled)
+        names = self.model.actuator_state_names
+        self._streamed = tuple(i for i, n in enumerate(names) if n in STREAMED_ACTUATOR_STATES)
+        self._streamed_names = tuple(names[i] for i in self._streamed)
 
     def reset(self) -> None:
         """Back to the start: cart at rest at the pivot, set point 0, no disturbance, t = 0."""
@@ -209,6 +223,18 @@ class LabSession:
         self.dist_times = np.zeros(1)
         self.dist_values = np.zeros((1, 2))
         self.u = np.zeros(self.model.nu)
+        if self.adapter is not None:
+            pn = self.rig.pneumatic
+            self.neutral = np.array([0.5 * pn.valve_voltage_max] * 2 + [0.0])
+            self.neutral[2] = self.adapter.regulator_volts
+            self.exhaust = np.array([0.0, 0.0, self.adapter.regulator_volts])
+            self.a_state = self.adapter.initial_state()
+            self.a_values: tuple[float, ...] = (math.nan,) * len(self.adapter.log_names)
+            self.tube = delay_samples(pn, self.timing.dt)
+            self.delay_line = np.tile(self.neutral, (max(self.tube, 1), 1))
+            self.slot = 0
+            self.p_meas = np.zeros(2)
+            self.u = self.neutral.copy()
         self.force = 0.0
         self.force_cmd = 0.0
         self._zero_noise = np.zeros(2)
@@ -242,13 +268,18 @@ class LabSession:
         self._log_names = tuple(controller.log_names)
 
     def set_rig(self, name: str | None, noise: bool | None) -> None:
-        """Switch the rig or the sensor noise; the run resets."""
+        """Switch the rig or the sensor noise; the run resets.
+
+        The pneumatic rig comes with its preset's sensor noise on unless ``noise`` says otherwise.
+        """
         if name is not None:
             rigs = available_rigs()
             if name not in rigs:
                 raise ProtocolError(
                     f"rig.name: got {name!r}, expected one of {', '.join(rigs)}", "name"
                 )
+            if name != self.rig_name and noise is None:
+                noise = name == "pneumatic"
             self.rig_name = name
         if noise is not None:
             self.noise = noise
@@ -317,10 +348,14 @@ class LabSession:
             self.emergency_stop("e-stop pressed")
 
     def emergency_stop(self, why: str) -> None:
-        """Latch the e-stop: zero force from now on, the controller no longer runs."""
+        """Latch the e-stop: the actuator's safe state from now on, the controller stops.
+
+        The ideal actuator gives zero force; the pneumatic one exhausts both chambers (both
+        valves at 0 V), so its force decays to zero as the chambers vent.
+        """
         self.estop = True
         self.status = why
-        self.u[:] = 0.0
+        self.u[:] = 0.0 if self.adapter is None else self.exhaust
         self.force_cmd = 0.0
 
     # -- recording ----------------------------------------------------------------------------
@@ -330,7 +365,7 @@ class LabSession:
             self.stop_recording()
         rec = Recording(
             id=self._next_recording_id,
-            log_names=self._log_names,
+            log_names=self._record_log_names(),
             actuator_state_names=self.model.actuator_state_names,
             input_names=self.model.input_names,
             controller=self.controller_name,
@@ -342,6 +377,15 @@ class LabSession:
         while len(self.recordings) > self.config.max_recordings:
             self.recordings.pop(0)
         return rec
+
+    def _record_log_names(self) -> tuple[str, ...]:
+        """Log columns in simulate()'s order: controller, adapter, friction."""
+        names = list(self._log_names)
+        if self.adapter is not None:
+            names += [n for n in self.adapter.log_names if n not in names]
+        if self.friction_on and "friction" not in names:
+            names.append("friction")
+        return tuple(names)
 
     def stop_recording(self) -> Recording | None:
         """Stop recording; the recording stays available for download."""
@@ -370,39 +414,46 @@ class LabSession:
     def advance(self, n: int) -> dict[str, Any]:
         """Advance ``n`` samples (unless paused) and return the telemetry of the batch.
 
+        Each sample is :func:`cartseesaw.sim.simulate`'s, in the same order (a test checks the
+        two bit for bit): measure, step the controller, saturate, [pneumatic: adapter and tube
+        delay], record row k, advance the rig over [t_k, t_k+1).
+
         Returns
         -------
         dict
             Lists of every ``decimation``-th sample's signals (SI) and the session state.
         """
-        out: dict[str, list[float]] = {
-            name: []
-            for name in (
-                "t",
-                "r",
-                "r_dot",
-                "theta",
-                "theta_dot",
-                "force",
-                "force_cmd",
-                "r_ref",
-                "theta_ref",
-                "tau_d",
-                "cart_push",
-                *self.model.actuator_state_names,
-                *self._log_names,
-            )
-        }
+        names = (
+            "t",
+            "r",
+            "r_dot",
+            "theta",
+            "theta_dot",
+            "force",
+            "force_cmd",
+            "r_ref",
+            "theta_ref",
+            "tau_d",
+            "cart_push",
+            *self._streamed_names,
+            *self._log_names,
+        )
+        out: dict[str, list[float]] = {name: [] for name in names}
+        columns = list(out.values())
         if self.paused:
             n = 0
         dt, n_sub = self.timing.dt, self.timing.n_sub
         dec = self.config.decimation
-        noisy = self.noise
-        noise = self.rng.standard_normal((n, 2)) if noisy and n else None
+        noise = self.rng.standard_normal((n, 2)) if self.noise and n else None
+        p_noise = (
+            self.rng.standard_normal((n, 2)) if self.noise and self.use_pressure and n else None
+        )
         model, pp, pa, ps = self.model, self.model.pp, self.model.pa, self.model.ps
         limit = self.force_limit
         controller = self.controller
-        n_act = len(model.actuator_state_names)
+        adapter = self.adapter
+        streamed = self._streamed
+        zero = self._zero_noise
         for i in range(n):
             t = self.k * dt
             while self.sequence and self.sequence[0][0] <= t + 1e-12:
@@ -413,7 +464,7 @@ class LabSession:
             tau_d, push = self._disturbance_at(t)
             self.dist_values[0, 0], self.dist_values[0, 1] = tau_d, push
             x = self.x
-            measure(x, noise[i] if noise is not None else self._zero_noise, ps, self.y)
+            measure(x, noise[i] if noise is not None else zero, ps, self.y, t)
             x_hat = np.array([self.y[0], x[1], self.y[1], x[3]])
             if self.estop:
                 cmd = 0.0
@@ -424,11 +475,29 @@ class LabSession:
                     self.emergency_stop(f"controller returned a non-finite force at t = {t:g} s")
                     cmd = 0.0
             self.force_cmd = cmd
-            self.u[0] = min(max(cmd, -limit), limit)
+            u_force = min(max(cmd, -limit), limit)
+            if adapter is None:
+                self.u[0] = u_force
+            elif self.estop:
+                self.u = self.exhaust.copy()
+            else:
+                if self.use_pressure:
+                    measure_pressures(
+                        x[4], x[5], p_noise[i] if p_noise is not None else zero, ps, self.p_meas
+                    )
+                volts, self.a_values, self.a_state = adapter.step(
+                    self.a_state, u_force, x_hat, self.p_meas if self.use_pressure else None, dt
+                )
+                if self.tube:
+                    self.u = self.delay_line[self.slot].copy()
+                    self.delay_line[self.slot] = volts
+                    self.slot = (self.slot + 1) % self.tube
+                else:
+                    self.u = volts
             self.force = model.force_from(x, self.u)
             logs = controller.log_values(self.c_state) if self._log_names else ()
             if self.recording is not None:
-                self._record(t, x, x_hat, tau_d, push, logs, n_act)
+                self._record(t, x, x_hat, tau_d, push, logs)
             if self.k % dec == 0:
                 vals = (
                     t,
@@ -442,10 +511,10 @@ class LabSession:
                     self.ref_row[2],
                     tau_d,
                     push,
-                    *x[4 : 4 + n_act],
+                    *(x[j] for j in streamed),
                     *logs,
                 )
-                for lst, v in zip(out.values(), vals, strict=True):
+                for lst, v in zip(columns, vals, strict=True):
                     lst.append(float(v))
             x_next = advance_rig(x, self.u, t, dt, n_sub, pp, pa, self.dist_times, self.dist_values)
             self.k += 1
@@ -461,15 +530,16 @@ class LabSession:
                 break
         return {"type": "telemetry", **out, "state": self.state()}
 
-    def _record(self, t, x, x_hat, tau_d, push, logs, n_act) -> None:
+    def _record(self, t, x, x_hat, tau_d, push, logs) -> None:
         rec = self.recording
         if rec is None:
             return
-        if logs and self._log_names != rec.log_names:
-            by_name = dict(zip(self._log_names, logs, strict=True))
-            logs = tuple(by_name.get(name, math.nan) for name in rec.log_names)
-        elif not logs:
-            logs = (math.nan,) * len(rec.log_names)
+        values = dict(zip(self._log_names, logs, strict=True))
+        if self.adapter is not None:
+            values.update(zip(self.adapter.log_names, self.a_values, strict=True))
+        if self.friction_on:
+            values["friction"] = self.model.friction_from(x)[0]
+        n_act = len(rec.actuator_state_names)
         rec.rows.append(
             (
                 t,
@@ -483,7 +553,7 @@ class LabSession:
                 push,
                 *self.y,
                 *x_hat,
-                *logs,
+                *(values.get(name, math.nan) for name in rec.log_names),
             )
         )
         if len(rec.rows) * self.timing.dt >= self.config.max_record_s:
@@ -521,7 +591,7 @@ class LabSession:
             "settings": _plain({**spec.settings, **self.controller_settings}),
             "half_stroke": self.half_stroke,
             "force_limit": self.force_limit if math.isfinite(self.force_limit) else None,
-            "actuator_states": list(self.model.actuator_state_names),
+            "actuator_states": list(self._streamed_names),
             "logs": list(self._log_names),
             "recordings": [r.summary() for r in self.recordings],
             "seesaw": {
