@@ -43,3 +43,10 @@ POLE_ATOL = 1e-6
 PAPER_GAIN_RTOL = 0.01
 """The paper prints its gains to three significant digits and its Q not at all; MODEL.md's
 Q ≈ diag(27.1, 0.108, 0, 0) (itself rounded) reproduces them to about 0.4 %."""
+
+LAB_MIN_UPDATE_RATE = 40.0
+"""Web lab: telemetry messages and chart redraws per second in the browser (issue 7's floor; the
+server sends 50/s, so 40 leaves room for a busy 2-core machine)."""
+LAB_RESPONSE_THETA_DEG = 0.05
+"""A 0.3 N·m load-torque step deflects the seesaw about 1.9° quasi-statically (0.3 / k); 0.05°
+is far above round-off and far below the response, so the test sees a response, not noise."""

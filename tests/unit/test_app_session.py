@@ -129,3 +129,11 @@ def test_recording_stops_itself_at_the_limit():
     s.start_recording()
     s.advance(100)
     assert s.recording is None and len(s.recordings[0].rows) == 50
+
+
+def test_pneumatic_telemetry_streams_chamber_pressures():
+    s = LabSession("p", LabConfig(), seed=0)
+    s.set_rig("pneumatic", noise=False)
+    batch = s.advance(20)
+    assert batch["p_a"][0] == s.model.initial_state([0, 0, 0, 0])[4]
+    assert 1e5 < batch["p_a"][-1] < 8e5 and 1e5 < batch["p_b"][-1] < 8e5

@@ -49,6 +49,8 @@ FIG11_POINTS_MM = ((0.0, 0.0), (3.0, 50.0), (8.0, -50.0), (13.0, 80.0), (18.0, 0
 """Default set-point-to-point sequence (t [s] from start, r [mm]); Fig. 11's shape."""
 DEFAULT_CONTROLLERS = (("lqr-ff", {}), ("state-feedback", {"feedforward": True}))
 """First registered wins: the controller a new session starts with."""
+N_MECH_STATES = 4
+"""[r, r_dot, theta, theta_dot] come first in the full rig state."""
 STREAMED_ACTUATOR_STATES = ("p_a", "p_b")
 """Actuator states streamed to the panel (recordings keep all of them)."""
 
@@ -202,8 +204,9 @@ class LabSession:
         self.use_pressure = bool(self.rig.sensors.pressure_sensors)
         self.friction_on = bool(self.rig.friction.enabled)
         names = self.model.actuator_state_names
-        self._streamed = tuple(i for i, n in enumerate(names) if n in STREAMED_ACTUATOR_STATES)
-        self._streamed_names = tuple(names[i] for i in self._streamed)
+        picked = [i for i, n in enumerate(names) if n in STREAMED_ACTUATOR_STATES]
+        self._streamed = tuple(N_MECH_STATES + i for i in picked)  # indices into the full state
+        self._streamed_names = tuple(names[i] for i in picked)
 
     def reset(self) -> None:
         """Back to the start: cart at rest at the pivot, set point 0, no disturbance, t = 0."""

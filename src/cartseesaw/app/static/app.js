@@ -180,7 +180,11 @@ const charts = {
   }),
   force: new StripChart($("chart-force"), {
     title: "force on the cart F", unit: "N", minSpan: 0.2, digits: 3,
-    series: [{ label: "F", color: COLORS.force, scale: 1 }, { label: "\u03c4_d [N\u00b7m]", color: "#f87171", scale: 1, width: 1.2 }],
+    series: [
+      { label: "F", color: COLORS.force, scale: 1 },
+      { label: "push", color: "#fbbf24", scale: 1, width: 1.2 },
+      { label: "\u03c4_d [N\u00b7m]", color: "#f87171", scale: 1, width: 1.2 },
+    ],
   }),
   p: new StripChart($("chart-p"), {
     title: "chamber pressures", unit: "bar", minSpan: 0.2, digits: 3,
@@ -344,6 +348,7 @@ const handlers = {
     if (firstConfig) loadInfo(msg);
     else { $("ctl-select").value = msg.controller; renderSettings(msg.controller, msg.settings); }
     renderRecordings(msg.recordings);
+    syncDesigner(msg);
     applyState(msg.state);
   },
   telemetry(msg) {
@@ -358,7 +363,7 @@ const handlers = {
       if (lab.last && msg.t[0] < lab.last.t - 1e-9) Object.values(charts).forEach((c) => c.clear());
       charts.r.push(msg.t, [msg.r, msg.r_ref]);
       charts.theta.push(msg.t, [msg.theta, msg.theta_ref]);
-      charts.force.push(msg.t, [msg.force, msg.tau_d]);
+      charts.force.push(msg.t, [msg.force, msg.cart_push, msg.tau_d]);
       if (msg.p_a) charts.p.push(msg.t, [msg.p_a, msg.p_b]);
       const i = n - 1;
       lab.last = {
@@ -393,8 +398,15 @@ const handlers = {
 function modeOf(msg, i) {
   const cfg = lab.config;
   if (!cfg) return null;
-  const key = cfg.logs.find((k) => /mode|supervis|active/i.test(k));
+  const key = cfg.logs.find((k) => k === "mode");
   return key && msg[key] ? msg[key][i] : null;
+}
+
+function modeText(mode) {
+  if (mode === null || mode === undefined) return "off";
+  const paper = lab.config && lab.config.controller.startsWith("paper");
+  if (paper) return mode > 0.5 ? "I* = 1 acting" : "I* = 0 observing";
+  return "\u03c3 = " + Number(mode).toFixed(2) + (mode > 0.01 ? " acting" : " observing");
 }
 
 function applyState(st) {
@@ -430,6 +442,18 @@ async function loadInfo(cfg) {
   renderSettings(cfg.controller, cfg.settings);
   requestLqr();
   requestDesign();
+}
+
+function syncDesigner(cfg) {
+  const s = cfg.settings || {};
+  if (Array.isArray(s.q) && s.q.length === 4 && !Array.isArray(s.q[0]) && typeof s.r === "number") {
+    s.q.forEach((v, i) => { $("q" + i).value = v; });
+    $("q-r").value = s.r;
+    requestLqr();
+  }
+  const supervised = /supervis/.test(cfg.controller);
+  $("sup-on").checked = supervised;
+  if (supervised) $("sup-variant").value = cfg.controller.startsWith("paper") ? "paper" : "smooth";
 }
 
 function fillRigSelect(cfg) {
@@ -480,10 +504,11 @@ function editorFor(key, value) {
   if (typeof value === "number" || value === null) {
     const i = document.createElement("input"); i.type = "number"; i.step = "any"; i.value = value === null ? "" : value;
     i.dataset.key = key; i.dataset.kind = "number";
+    if (value === null) { i.placeholder = "\u221e"; i.dataset.optional = "1"; i.title = "empty: unlimited (the default)"; }
     return i;
   }
-  const i = document.createElement("input"); i.type = "text"; i.value = String(value); i.disabled = true;
-  i.dataset.key = key; i.dataset.kind = "fixed";
+  const i = document.createElement("input"); i.type = "text"; i.value = String(value);
+  i.dataset.key = key; i.dataset.kind = "text";
   return i;
 }
 
@@ -493,7 +518,9 @@ function readSettings() {
   for (const el of $("ctl-settings").querySelectorAll("[data-key]")) {
     const key = el.dataset.key, kind = el.dataset.kind;
     if (kind === "bool") out[key] = el.checked;
+    else if (kind === "text") out[key] = el.value.trim();
     else if (kind === "number") {
+      if (el.value === "" && el.dataset.optional) { el.classList.remove("invalid"); continue; }
       const v = Number(el.value); el.classList.toggle("invalid", el.value === "" || !Number.isFinite(v));
       if (el.value === "" || !Number.isFinite(v)) ok = false; else out[key] = v;
     } else if (kind === "vector" || kind === "matrix") {
@@ -559,9 +586,20 @@ function renderDesign(msg) {
   $("des-summary").textContent = txt;
 }
 
-function drawPoles(msg) {
-  const c = $("polemap"), ctx = c.getContext("2d"), W = c.width, H = c.height;
+// Size a canvas to its displayed width in device pixels; return its context in CSS pixels.
+function fit(canvas) {
+  if (!canvas.dataset.aspect) canvas.dataset.aspect = String(canvas.height / canvas.width);
+  const dpr = window.devicePixelRatio || 1;
+  const W = Math.max(100, canvas.clientWidth || canvas.width), H = Math.round(W * Number(canvas.dataset.aspect));
+  if (canvas.width !== Math.round(W * dpr)) { canvas.width = Math.round(W * dpr); canvas.height = Math.round(H * dpr); }
+  const ctx = canvas.getContext("2d");
+  ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
   ctx.clearRect(0, 0, W, H);
+  return { ctx, W, H };
+}
+
+function drawPoles(msg) {
+  const { ctx, W, H } = fit($("polemap"));
   const pts = msg.open_loop.concat(msg.closed_loop || []);
   let re = 1, im = 1;
   for (const p of pts) { re = Math.max(re, Math.abs(p[0])); im = Math.max(im, Math.abs(p[1])); }
@@ -570,9 +608,9 @@ function drawPoles(msg) {
   ctx.fillStyle = "#10231a"; ctx.fillRect(20, 16, W / 2 - 20, H - 32);
   ctx.strokeStyle = COLORS.grid; ctx.beginPath(); ctx.moveTo(20, H / 2); ctx.lineTo(W - 20, H / 2); ctx.moveTo(W / 2, 16); ctx.lineTo(W / 2, H - 16); ctx.stroke();
   ctx.fillStyle = COLORS.axis; ctx.font = "10px ui-monospace, DejaVu Sans Mono, monospace"; ctx.textAlign = "center";
-  ctx.fillText("Re [1/s]  \u00b1" + re.toFixed(1), W - 60, H / 2 - 6);
-  ctx.fillText("Im \u00b1" + im.toFixed(1), W / 2 + 34, 12);
-  ctx.fillText("stable", 48, H - 20);
+  ctx.textAlign = "right"; ctx.fillText("Re [1/s], \u00b1" + re.toFixed(1), W - 22, H - 22);
+  ctx.textAlign = "left"; ctx.fillText("Im [rad/s], \u00b1" + im.toFixed(1), W / 2 + 6, 26);
+  ctx.fillText("stable half-plane", 26, H - 22);
   ctx.lineWidth = 2;
   for (const p of msg.open_loop) {
     const x = X(p[0]), y = Y(p[1]); ctx.strokeStyle = "#f87171";
@@ -584,8 +622,7 @@ function drawPoles(msg) {
 }
 
 function drawXY(canvas, curves, opts) {
-  const ctx = canvas.getContext("2d"), W = canvas.width, H = canvas.height;
-  ctx.clearRect(0, 0, W, H);
+  const { ctx, W, H } = fit(canvas);
   const L = 48, R = 10, T = 14, B = 20;
   let tmax = 0, lo = Infinity, hi = -Infinity;
   for (const c of curves) c.t.forEach((t, i) => {
@@ -708,19 +745,20 @@ function wire() {
   };
   for (const id of ["q0", "q1", "q2", "q3", "q-r"]) $(id).addEventListener("input", requestLqr);
   $("lqr-use").onclick = () => {
-    if (!lab.lqr) return;
-    const gains = lab.lqr.gains;
-    if (catalogue.some((c) => c.name === "state-feedback")) {
-      send({ type: "controller", name: "state-feedback", settings: { gains, feedforward: true } });
-    }
+    const v = readQ(); if (!v) { notify("Q and R must be >= 0 and > 0", "error"); return; }
+    send({ type: "controller", name: "lqr-ff", settings: { q: v.q, r: v.r, at: (Number($("des-r").value) || 0) * MM } });
   };
   const sup = () => send({
-    type: "supervisor", enabled: $("sup-on").checked,
+    type: "supervisor", enabled: $("sup-on").checked, variant: $("sup-variant").value,
     band_mm: Number($("sup-band").value) || 0, k_i: Number($("sup-ki").value) || 0,
   });
   $("sup-on").onchange = sup;
   $("sup-band").onchange = () => { if ($("sup-on").checked) sup(); };
   $("sup-ki").onchange = () => { if ($("sup-on").checked) sup(); };
+  $("sup-variant").onchange = () => {
+    $("sup-ki").value = $("sup-variant").value === "paper" ? 1 : 10;
+    if ($("sup-on").checked) sup();
+  };
   $("rig-select").onchange = () => send({ type: "rig", name: $("rig-select").value });
   $("noise-on").onchange = () => send({ type: "rig", noise: $("noise-on").checked });
   const num = (id) => Number($(id).value);
@@ -756,7 +794,7 @@ function frame() {
     $("ro-ref").textContent = fmtSigned(l.r_ref / MM, 2);
     $("ro-err").textContent = fmtSigned((l.r - l.r_ref) / MM, 2);
     $("ro-tau").textContent = fmtSigned(l.tau_d, 3);
-    $("ro-mode").textContent = l.mode === null || l.mode === undefined ? "off" : Number(l.mode) > 0.5 ? "INTEGRAL ON" : "observing";
+    $("ro-mode").textContent = modeText(l.mode);
   }
   const now = performance.now();
   rateWindow.push([now, lab.stats.telemetry]);

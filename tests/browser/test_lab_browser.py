@@ -1,0 +1,208 @@
+"""The web lab in real headless Chromium (Debian's /usr/bin/chromium through Playwright)."""
+
+import io
+import shutil
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tests.labtools import ROOT, lab_server
+from tests.tolerances import LAB_MIN_UPDATE_RATE, LAB_RESPONSE_THETA_DEG
+
+pytestmark = [pytest.mark.browser, pytest.mark.slow]
+
+CHROMIUM = "/usr/bin/chromium"
+CHROMIUM_ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+]
+ARTIFACTS = ROOT / "test-artifacts"
+VIEWPORT = {"width": 1600, "height": 1000}
+
+
+@pytest.fixture(scope="module")
+def server():
+    with lab_server("--max-sessions", "6") as url:
+        yield url
+
+
+@pytest.fixture(scope="module")
+def browser():
+    if not Path(CHROMIUM).exists() or shutil.which(CHROMIUM) is None:
+        pytest.fail(f"{CHROMIUM} is missing: apt-get install -y chromium (.ci/run does this)")
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=CHROMIUM_ARGS)
+        yield b
+        b.close()
+
+
+class Page:
+    """A lab page with its console errors collected."""
+
+    def __init__(self, context, url):
+        self.page = context.new_page()
+        self.errors = []
+        self.page.on(
+            "console", lambda m: self.errors.append(m.text) if m.type == "error" else None
+        )
+        self.page.on("pageerror", lambda e: self.errors.append(str(e)))
+        self.page.goto(url)
+        self.page.wait_for_function("window.lab && window.lab.stats.telemetry > 5", timeout=30000)
+
+    def js(self, expr, *args):
+        return self.page.evaluate(expr, *args)
+
+    def shot(self, name):
+        ARTIFACTS.mkdir(exist_ok=True)
+        self.page.screenshot(path=str(ARTIFACTS / name))
+
+
+@pytest.fixture
+def lab(browser, server):
+    context = browser.new_context(viewport=VIEWPORT, accept_downloads=True)
+    page = Page(context, server)
+    yield page
+    context.close()
+
+
+def test_page_loads_without_console_errors(lab):
+    lab.page.wait_for_timeout(2000)
+    lab.page.locator("#sp-slider").fill("60")
+    lab.page.wait_for_timeout(3000)
+    lab.shot("lab.png")
+    assert lab.errors == []
+    assert lab.page.locator("#runstate").inner_text() == "RUNNING"
+    assert lab.page.locator("#conn").inner_text() == "connected"
+
+
+def test_charts_receive_at_least_40_updates_per_second(lab):
+    start = lab.js("[performance.now(), lab.stats.telemetry, lab.stats.redraws]")
+    lab.page.wait_for_timeout(5000)
+    end = lab.js("[performance.now(), lab.stats.telemetry, lab.stats.redraws]")
+    seconds = (end[0] - start[0]) / 1000
+    assert (end[1] - start[1]) / seconds >= LAB_MIN_UPDATE_RATE
+    assert (end[2] - start[2]) / seconds >= LAB_MIN_UPDATE_RATE
+
+
+def test_the_disturbance_button_produces_a_response(lab):
+    lab.page.wait_for_timeout(500)
+    n0 = lab.js("lab.trace.t.length")
+    lab.page.click("[data-tab=disturb]")
+    lab.page.fill("#dist-torque", "0.3")
+    lab.page.click("#dist-step")
+    lab.page.wait_for_timeout(2000)
+    trace = lab.js("({theta: lab.trace.theta, tau: lab.trace.tau_d})")
+    before = np.array(trace["theta"][:n0])
+    after = np.array(trace["theta"][n0:])
+    assert max(trace["tau"][n0:]) == pytest.approx(0.3)
+    deviation = np.max(np.abs(after - before[-50:].mean()))
+    assert np.degrees(deviation) > LAB_RESPONSE_THETA_DEG
+    lab.shot("lab-disturbance.png")
+
+
+def test_editing_q_shows_the_cli_design_lqr_gain(lab):
+    from cartseesaw.controllers.lqr import design_lqr
+    from cartseesaw.params import preset
+
+    lab.page.fill("#q0", "50")
+    lab.page.fill("#q2", "20")
+    lab.page.wait_for_function(
+        "lab.lqr && lab.lqr.q[0] === 50 && lab.lqr.q[2] === 20", timeout=10000
+    )
+    shown = [float(lab.page.get_attribute(f"#k{i}", "data-value")) for i in range(4)]
+    expected = design_lqr(preset("paper"), [50, 1, 20, 100], 1.0).K
+    np.testing.assert_array_equal(shown, expected)
+    lab.page.click("[data-tab=design]")
+    lab.page.wait_for_function("lab.design !== null", timeout=10000)
+    lab.page.wait_for_timeout(800)
+    lab.shot("lab-design.png")
+
+
+def test_estop_stops_the_rig(lab):
+    lab.page.locator("#sp-slider").fill("50")
+    lab.page.wait_for_timeout(1000)
+    lab.page.click("#btn-estop")
+    lab.page.wait_for_function("lab.state.estop === true", timeout=5000)
+    t_stop = lab.js("lab.state.t")
+    lab.page.wait_for_timeout(1000)
+    trace = lab.js("({t: lab.trace.t, f: lab.trace.force, c: lab.trace.force_cmd})")
+    t = np.array(trace["t"])
+    later = t > t_stop
+    assert later.sum() > 100
+    assert np.all(np.array(trace["f"])[later] == 0.0)
+    assert np.all(np.array(trace["c"])[later] == 0.0)
+    assert lab.page.locator("#runstate").inner_text() == "E-STOP"
+    lab.shot("lab-estop.png")
+    lab.page.click("#btn-reset")
+    lab.page.wait_for_function("lab.state.estop === false", timeout=5000)
+
+
+def test_downloaded_csv_parses_and_matches_the_run(lab):
+    lab.page.click("[data-tab=record]")
+    lab.page.click("#rec-start")
+    lab.page.locator("#sp-slider").fill("-40")
+    lab.page.wait_for_timeout(2000)
+    lab.page.click("#rec-stop")
+    link = lab.page.locator("a[data-download]").first
+    link.wait_for(timeout=5000)
+    with lab.page.expect_download() as info:
+        link.click()
+    text = Path(info.value.path()).read_text()
+    header = text.splitlines()[0].split(",")
+    assert header[:6] == ["t", "r", "r_dot", "theta", "theta_dot", "force"]
+    table = np.loadtxt(io.StringIO(text), delimiter=",", skiprows=1)
+    assert table.shape[0] > 1500
+    csv_t = table[:, 0]
+    assert np.all(np.diff(csv_t) > 0)
+    trace = lab.js("({t: lab.trace.t, r: lab.trace.r, force: lab.trace.force})")
+    t = np.array(trace["t"])
+    inside = (t >= csv_t[0]) & (t <= csv_t[-1])
+    rows = np.searchsorted(csv_t, t[inside])
+    assert inside.sum() > 200
+    np.testing.assert_array_equal(csv_t[rows], t[inside])
+    np.testing.assert_array_equal(table[rows, header.index("r")], np.array(trace["r"])[inside])
+    np.testing.assert_array_equal(
+        table[rows, header.index("force")], np.array(trace["force"])[inside]
+    )
+    lab.page.locator("input[data-rec]").first.check()
+    lab.page.wait_for_timeout(500)
+    lab.shot("lab-record.png")
+
+
+def test_two_tabs_have_independent_sessions(browser, server):
+    context = browser.new_context(viewport=VIEWPORT)
+    try:
+        one, two = Page(context, server), Page(context, server)
+        assert one.js("lab.config.session") != two.js("lab.config.session")
+        one.page.locator("#sp-slider").fill("80")
+        two.page.click("#btn-estop")
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline:
+            if one.js("lab.state.setpoint") == pytest.approx(0.08) and two.js("lab.state.estop"):
+                break
+            one.page.wait_for_timeout(100)
+        assert one.js("lab.state.setpoint") == pytest.approx(0.08)
+        assert not one.js("lab.state.estop")
+        assert two.js("lab.state.setpoint") == 0.0
+        assert two.js("lab.state.estop")
+        assert one.errors == [] and two.errors == []
+    finally:
+        context.close()
+
+
+def test_a_bad_value_shows_an_error_and_the_session_keeps_running(lab):
+    lab.js("lab.ws.send(JSON.stringify({type: 'setpoint', r_mm: 1e9}))")
+    lab.page.locator(".msg.error").first.wait_for(timeout=5000)
+    assert "setpoint.r_mm" in lab.page.locator(".msg.error").first.inner_text()
+    n = lab.js("lab.stats.telemetry")
+    lab.page.wait_for_timeout(500)
+    assert lab.js("lab.stats.telemetry") > n + 10
