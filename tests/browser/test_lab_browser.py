@@ -51,9 +51,7 @@ class Page:
     def __init__(self, context, url):
         self.page = context.new_page()
         self.errors = []
-        self.page.on(
-            "console", lambda m: self.errors.append(m.text) if m.type == "error" else None
-        )
+        self.page.on("console", lambda m: self.errors.append(m.text) if m.type == "error" else None)
         self.page.on("pageerror", lambda e: self.errors.append(str(e)))
         self.page.goto(url)
         self.page.wait_for_function("window.lab && window.lab.stats.telemetry > 5", timeout=30000)

@@ -25,9 +25,7 @@ PREVIEW_POINTS = 250
 """Points per preview curve sent to the browser."""
 
 
-def design_lqr_gains(
-    rig: RigParams, q: list[float], r: float, r_star: float = 0.0
-) -> np.ndarray:
+def design_lqr_gains(rig: RigParams, q: list[float], r: float, r_star: float = 0.0) -> np.ndarray:
     """LQR gain K (4,) at the operating point ``r_star`` for Q = diag(q) and R = r.
 
     This is :func:`cartseesaw.controllers.lqr.design_lqr`, the function behind the ``lqr`` and
