@@ -45,6 +45,8 @@ from .session import (
 STATIC_DIR = Path(__file__).parent / "static"
 OVERLAY_POINTS = 2000
 """Points per signal of a recording sent for the overlay chart."""
+MAX_TICK_BACKLOG = 50
+"""Ticks (1 s) a late stream catches up on, so a short stall keeps 50 messages/s on average."""
 ERROR_INTERVAL = 1.0
 """At most one rate-limit error per this many seconds [s]."""
 
@@ -129,6 +131,23 @@ def create_app(config: LabConfig | None = None) -> FastAPI:
     @app.get("/favicon.ico", include_in_schema=False)
     async def favicon() -> Response:
         return FileResponse(STATIC_DIR / "favicon.svg", media_type="image/svg+xml")
+
+    @app.get("/api/stats")
+    async def stats() -> JSONResponse:
+        now = time.monotonic()
+        return JSONResponse(
+            {
+                "sessions": [
+                    {
+                        "messages_sent": s.messages_sent,
+                        "uptime": now - s.opened,
+                        "t": s.t,
+                        "samples": s.samples_total,
+                    }
+                    for s in manager.sessions.values()
+                ]
+            }
+        )
 
     @app.get("/api/info")
     async def info() -> JSONResponse:
@@ -221,8 +240,13 @@ async def _serve(ws: WebSocket, session: LabSession, config: LabConfig) -> None:
     lock = asyncio.Lock()
 
     async def send(obj: dict[str, Any]) -> None:
+        try:
+            text = _dumps(obj)
+        except ValueError:  # a NaN log value or an infinite limit: send null instead
+            text = _dumps(_finite(obj))
         async with lock:
-            await ws.send_text(_dumps(_finite(obj)))
+            await ws.send_text(text)
+        session.messages_sent += 1
 
     await send(session.describe())
     ticker = asyncio.create_task(_tick(session, config, send))
@@ -235,25 +259,24 @@ async def _serve(ws: WebSocket, session: LabSession, config: LabConfig) -> None:
 
 
 async def _tick(session: LabSession, config: LabConfig, send) -> None:
-    """Advance the session in wall-clock time and stream one telemetry batch per tick."""
+    """Advance the session in wall-clock time and stream one telemetry batch per tick.
+
+    Every tick advances exactly one period of samples (20 at 50 Hz and 1 ms), so simulated time
+    is ticks × period. A tick that comes late is followed at once by the ones it missed: after a
+    short stall of the server the stream catches up and keeps its rate on average. A stall longer
+    than :data:`MAX_TICK_BACKLOG` ticks is skipped; simulated time then falls behind wall time.
+    """
     loop = asyncio.get_running_loop()
     period = 1.0 / config.telemetry_hz
-    dt = session.timing.dt
-    last = loop.time()
-    owed = 0.0  # simulated time due but not yet advanced [s]
-    next_tick = last + period
+    per_tick = max(1, round(period / session.timing.dt))
+    next_tick = loop.time() + period
     while True:
         await asyncio.sleep(max(0.0, next_tick - loop.time()))
-        now = loop.time()
         next_tick += period
-        if now - next_tick > period:  # fell far behind: do not try to catch up in a burst
+        now = loop.time()
+        if now - next_tick > MAX_TICK_BACKLOG * period:
             next_tick = now + period
-        owed = 0.0 if session.paused else owed + (now - last)
-        last = now
-        n = min(int(owed / dt + 1e-9), config.max_batch)
-        owed = min(owed - n * dt, config.max_batch * dt)
-        batch = session.advance(n)
-        await send(batch)
+        await send(session.advance(per_tick))
 
 
 async def _read(ws: WebSocket, session: LabSession, config: LabConfig, send) -> None:

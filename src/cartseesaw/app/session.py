@@ -75,8 +75,6 @@ class LabConfig:
     """Recordings kept per session (oldest dropped)."""
     default_rig: str = "ideal"
     """Rig a new session starts on."""
-    max_batch: int = 100
-    """Most samples advanced in one tick; a server that falls further behind runs slower."""
     dt: float = 1e-3
     """Sample period [s]."""
     n_sub: int = 4
@@ -183,7 +181,8 @@ class LabSession:
         self.recordings: list[Recording] = []
         self.recording: Recording | None = None
         self._next_recording_id = 1
-        self.created = time.time()
+        self.opened = time.monotonic()
+        self.messages_sent = 0
         self.samples_total = 0
         self.status = "ok"
         self._build_rig()
@@ -225,6 +224,8 @@ class LabSession:
         self.pulses: list[tuple[int, float, float]] = []  # (channel, end time, value)
         self.dist_times = np.zeros(1)
         self.dist_values = np.zeros((1, 2))
+        self._dist_now = (0.0, 0.0)
+        self._x_hat = np.zeros(4)
         self.u = np.zeros(self.model.nu)
         if self.adapter is not None:
             pn = self.rig.pneumatic
@@ -457,6 +458,9 @@ class LabSession:
         adapter = self.adapter
         streamed = self._streamed
         zero = self._zero_noise
+        y = self.y
+        x_hat = self._x_hat
+        dist_values = self.dist_values
         for i in range(n):
             t = self.k * dt
             while self.sequence and self.sequence[0][0] <= t + 1e-12:
@@ -465,10 +469,12 @@ class LabSession:
                 if not self.sequence:
                     self.sequence_name = ""
             tau_d, push = self._disturbance_at(t)
-            self.dist_values[0, 0], self.dist_values[0, 1] = tau_d, push
+            if tau_d != self._dist_now[0] or push != self._dist_now[1]:
+                dist_values[0, 0], dist_values[0, 1] = tau_d, push
+                self._dist_now = (tau_d, push)
             x = self.x
-            measure(x, noise[i] if noise is not None else zero, ps, self.y, t)
-            x_hat = np.array([self.y[0], x[1], self.y[1], x[3]])
+            measure(x, noise[i] if noise is not None else zero, ps, y, t)
+            x_hat[0], x_hat[1], x_hat[2], x_hat[3] = y[0], x[1], y[1], x[3]
             if self.estop:
                 cmd = 0.0
             else:
@@ -519,10 +525,10 @@ class LabSession:
                 )
                 for lst, v in zip(columns, vals, strict=True):
                     lst.append(float(v))
-            x_next = advance_rig(x, self.u, t, dt, n_sub, pp, pa, self.dist_times, self.dist_values)
+            x_next = advance_rig(x, self.u, t, dt, n_sub, pp, pa, self.dist_times, dist_values)
             self.k += 1
             self.samples_total += 1
-            if not np.all(np.isfinite(x_next)):
+            if not math.isfinite(x_next.sum()):  # NaN and inf propagate through the sum
                 self.emergency_stop(f"the simulation diverged at t = {t + dt:.3f} s; reset")
                 self.paused = True
                 break

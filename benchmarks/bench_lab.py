@@ -1,0 +1,166 @@
+"""Load benchmark of the web lab: N concurrent websocket sessions against a real server.
+
+Starts ``cartseesaw lab`` on 127.0.0.1, then in one run measures a single session and N
+concurrent ones (no browser: plain websocket clients that also move the set point every 2 s).
+Per phase it reports telemetry messages per second per session (the target is 50), the
+real-time factor (simulated seconds per wall second), and the server's CPU use from
+/proc/<pid>/stat, as a share of one core.
+
+    PYTHONPATH=src python3 benchmarks/bench_lab.py --sessions 10 --duration 30
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import os
+import statistics
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from tests.labtools import lab_server  # noqa: E402
+
+
+def cpu_seconds(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+WARMUP = 2.0
+"""Seconds of each phase not measured (connection set-up, first ticks)."""
+
+
+async def client(url: str, duration: float, index: int) -> dict:
+    import websockets
+
+    async with websockets.connect(url, max_size=2**22) as ws:
+        cfg = json.loads(await ws.recv())
+        assert cfg["type"] == "config", cfg
+        n_msgs = n_samples = 0
+        t_first = t_last = None
+        sim_first = sim_last = 0.0
+        start = time.monotonic()
+        next_cmd = start + 2.0
+        sign = 1
+        while time.monotonic() - start < duration + WARMUP:
+            msg = json.loads(await ws.recv())
+            if msg["type"] != "telemetry":
+                continue
+            now = time.monotonic()
+            if now - start < WARMUP:
+                continue
+            if t_first is None:
+                t_first, sim_first = now, msg["state"]["t"]
+            t_last, sim_last = now, msg["state"]["t"]
+            n_msgs += 1
+            n_samples += len(msg["t"])
+            if now >= next_cmd:
+                sign = -sign
+                await ws.send(json.dumps({"type": "setpoint", "r_mm": sign * (20 + index)}))
+                next_cmd += 2.0
+        wall = t_last - t_first
+        return {
+            "rate": (n_msgs - 1) / wall,
+            "samples_per_s": n_samples / wall,
+            "realtime": (sim_last - sim_first) / wall,
+        }
+
+
+async def phase(url: str, sessions: int, duration: float) -> list[dict]:
+    return await asyncio.gather(*(client(url, duration, i) for i in range(sessions)))
+
+
+def server_stats(http_url: str) -> list[dict]:
+    import urllib.request
+
+    with urllib.request.urlopen(http_url + "api/stats", timeout=5) as resp:
+        return json.load(resp)["sessions"]
+
+
+async def phase_with_stats(url: str, http_url: str, sessions: int, duration: float):
+    tasks = [asyncio.create_task(client(url, duration, i)) for i in range(sessions)]
+    await asyncio.sleep(WARMUP)
+    first = await asyncio.to_thread(server_stats, http_url)
+    c0, w0, p0 = cpu_seconds(PID), time.monotonic(), time.process_time()
+    await asyncio.sleep(duration)
+    last = await asyncio.to_thread(server_stats, http_url)
+    wall = time.monotonic() - w0
+    cpu = (cpu_seconds(PID) - c0) / wall
+    client_cpu = (time.process_time() - p0) / wall
+    results = await asyncio.gather(*tasks)
+    sent = sorted(s["messages_sent"] for s in last)
+    sent0 = sorted(s["messages_sent"] for s in first)
+    sent_rates = [(b - a) / wall for a, b in zip(sent0, sent, strict=True)]
+    return results, cpu, client_cpu, sent_rates
+
+
+PID = 0
+
+
+def run_phase(url: str, pid: int, sessions: int, duration: float) -> dict:
+    global PID
+    PID = pid
+    load0 = os.getloadavg()[0]
+    http_url = url.replace("ws://", "http://")[: -len("ws")]
+    results, cpu, client_cpu, sent_rates = asyncio.run(
+        phase_with_stats(url, http_url, sessions, duration)
+    )
+    rates = [r["rate"] for r in results]
+    return {
+        "sessions": sessions,
+        "sent_min": min(sent_rates),
+        "min_rate": min(rates),
+        "mean_rate": statistics.mean(rates),
+        "min_realtime": min(r["realtime"] for r in results),
+        "samples_per_s": statistics.mean(r["samples_per_s"] for r in results),
+        "cpu": cpu,
+        "client_cpu": client_cpu,
+        "load": max(load0, os.getloadavg()[0]),
+    }
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sessions", type=int, default=10)
+    parser.add_argument("--duration", type=float, default=30.0)
+    args = parser.parse_args()
+    import subprocess
+
+    with lab_server("--max-sessions", str(args.sessions + 2)) as url:
+        pid = int(
+            subprocess.run(
+                ["pgrep", "-n", "-f", f"cartseesaw lab --port {url.rsplit(':', 1)[1][:-1]}"],
+                capture_output=True,
+                text=True,
+                check=True,
+            ).stdout.split()[0]
+        )
+        ws_url = url.replace("http://", "ws://") + "ws"
+        time.sleep(1.0)
+        rows = [
+            run_phase(ws_url, pid, 1, min(10.0, args.duration)),
+            run_phase(ws_url, pid, args.sessions, args.duration),
+        ]
+    base = rows[0]["cpu"]
+    print(f"machine: {os.cpu_count()} cores; {args.duration:g} s with {args.sessions} sessions")
+    print(
+        "| sessions | sent by server, msg/s per session (min) "
+        "| received, msg/s per session (min / mean) | real-time factor (min) "
+        "| samples/s streamed per session | server CPU (one core = 100 %) | CPU vs 1 session "
+        "| client CPU | load average |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        print(
+            f"| {r['sessions']} | {r['sent_min']:.1f} | {r['min_rate']:.1f} / {r['mean_rate']:.1f} "
+            f"| {r['min_realtime']:.3f} | {r['samples_per_s']:.0f} | {100 * r['cpu']:.1f} % "
+            f"| {r['cpu'] / base:.1f}x | {100 * r['client_cpu']:.0f} % | {r['load']:.1f} |"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
