@@ -31,7 +31,7 @@ from fastapi.staticfiles import StaticFiles
 from ..controllers.registry import controller_names, controller_spec
 from ..errors import CartSeesawError
 from ..units import MM
-from . import design
+from . import design, experiments
 from .protocol import SCHEMA, ProtocolError, parse_message
 from .session import (
     LabConfig,
@@ -87,8 +87,10 @@ class SessionManager:
         return session
 
     def close(self, session: LabSession) -> None:
-        """Forget a session and its recordings."""
+        """Forget a session, its recordings and its experiment report."""
         self.sessions.pop(session.id, None)
+        if session.experiments is not None:
+            session.experiments.close()
 
 
 def _dumps(obj: Any) -> str:
@@ -162,6 +164,7 @@ def create_app(config: LabConfig | None = None) -> FastAPI:
                     "sessions": len(manager.sessions),
                     "max_sessions": config.max_sessions,
                     "telemetry_hz": config.telemetry_hz,
+                    "experiments": experiments.available(),
                     "schema": {
                         kind: {
                             name: {"kind": f.kind, "required": f.required, "accepts": f.describe()}
@@ -210,6 +213,15 @@ def create_app(config: LabConfig | None = None) -> FastAPI:
         }
         return JSONResponse(_finite(body), headers={"Cache-Control": "no-store"})
 
+    @app.get("/api/sessions/{sid}/report/{path:path}")
+    async def report_file(sid: str, path: str) -> FileResponse:
+        session = manager.sessions.get(sid)
+        job = session.experiments if session is not None else None
+        found = job.file(path) if job is not None else None
+        if found is None:
+            raise HTTPException(status_code=404, detail="no such report file in this session")
+        return FileResponse(found, headers={"Cache-Control": "no-store"})
+
     @app.websocket("/ws")
     async def websocket_endpoint(ws: WebSocket) -> None:
         await ws.accept()
@@ -248,6 +260,7 @@ async def _serve(ws: WebSocket, session: LabSession, config: LabConfig) -> None:
             await ws.send_text(text)
         session.messages_sent += 1
 
+    session.notify = send
     await send(session.describe())
     ticker = asyncio.create_task(_tick(session, config, send))
     try:
@@ -380,12 +393,16 @@ async def handle(session: LabSession, msg: dict[str, Any]) -> list[dict[str, Any
             {"type": "recordings", "items": [r.summary() for r in session.recordings]},
         ]
     if kind == "experiments":
-        return [{"type": "error", "field": "experiments", "message": _experiments_note()}]
+        if not experiments.available():
+            raise ProtocolError(
+                "experiments.action: 'cartseesaw reproduce' is not in this build", "action"
+            )
+        if session.experiments is None:
+            session.experiments = experiments.ExperimentJob()
+        if msg["action"] == "run":
+            session.experiments.start(session.notify)
+        return [session.experiments.status()]
     raise ProtocolError(f"type: got {kind!r}, expected a known message type", "type")
-
-
-def _experiments_note() -> str:
-    return "experiments: the paper's experiments are not available in this build"
 
 
 SUPERVISORS = {"paper": "paper-supervisory", "smooth": "supervisory-smooth"}
@@ -416,7 +433,7 @@ def _supervisor(session: LabSession, msg: dict[str, Any]) -> dict[str, Any]:
             f"supervisor.variant: got {variant!r}, but '{name}' is not in this build", "variant"
         )
     base = dict(session.controller_settings)
-    band = msg.get("band_mm", 2.0) * MM
+    band = msg.get("band_mm", 2.0 if variant == "paper" else 20.0) * MM
     settings: dict[str, Any] = {}
     if variant == "paper":
         settings = {"band": band, "k_i": msg.get("k_i", 1.0)}

@@ -178,6 +178,8 @@ class LabSession:
         self.noise = False
         self.controller_name, self.controller_settings = default_controller()
         self.pre_supervisor: tuple[str, dict[str, Any]] | None = None
+        self.experiments: Any = None  # an app.experiments.ExperimentJob once asked for
+        self.notify: Any = None  # the server's send coroutine, for messages outside a reply
         self.recordings: list[Recording] = []
         self.recording: Recording | None = None
         self._next_recording_id = 1

@@ -201,22 +201,22 @@ const seesaw = {
   tilt() { return Number($("tilt-scale").value) || 1; },
   draw() {
     const c = this.canvas, dpr = window.devicePixelRatio || 1;
-    const w = Math.max(100, Math.round(c.clientWidth * dpr)), h = Math.round(w * 300 / 560);
+    const w = Math.max(100, Math.round(c.clientWidth * dpr)), h = Math.round(w * 270 / 560);
     if (c.width !== w || c.height !== h) { c.width = w; c.height = h; }
     const ctx = c.getContext("2d");
     ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
     const W = w / dpr, H = h / dpr;
     ctx.clearRect(0, 0, W, H);
     const s = (W * 0.86) / this.beam;  // px per metre
-    this.scale = s; this.px = W / 2; this.py = H * 0.54;
+    this.scale = s; this.px = W / 2; this.py = H * 0.55;
     const st = lab.last || { r: 0, theta: 0, r_ref: 0, force: 0, tau_d: 0, cart_push: 0 };
     const th = st.theta * this.tilt();
     const M = (x, y) => [this.px + s * (x * Math.cos(th) - y * Math.sin(th)), this.py - s * (x * Math.sin(th) + y * Math.cos(th))];
     // floor and stand
-    ctx.fillStyle = "#0a0f15"; ctx.fillRect(0, H * 0.86, W, H * 0.14);
-    ctx.strokeStyle = "#2a3a4f"; ctx.beginPath(); ctx.moveTo(0, H * 0.86 + 0.5); ctx.lineTo(W, H * 0.86 + 0.5); ctx.stroke();
+    ctx.fillStyle = "#0a0f15"; ctx.fillRect(0, H * 0.88, W, H * 0.12);
+    ctx.strokeStyle = "#2a3a4f"; ctx.beginPath(); ctx.moveTo(0, H * 0.88 + 0.5); ctx.lineTo(W, H * 0.88 + 0.5); ctx.stroke();
     ctx.fillStyle = "#324357";
-    ctx.beginPath(); ctx.moveTo(this.px, this.py + 4); ctx.lineTo(this.px - 34, H * 0.86); ctx.lineTo(this.px + 34, H * 0.86); ctx.closePath(); ctx.fill();
+    ctx.beginPath(); ctx.moveTo(this.px, this.py + 4); ctx.lineTo(this.px - 34, H * 0.88); ctx.lineTo(this.px + 34, H * 0.88); ctx.closePath(); ctx.fill();
     // angle scale
     ctx.strokeStyle = "#1e2b3b"; ctx.fillStyle = "#5b6b80"; ctx.font = "10px ui-monospace, DejaVu Sans Mono, monospace";
     ctx.textAlign = "center";
@@ -381,6 +381,18 @@ const handlers = {
   design(msg) { lab.design = msg; renderDesign(msg); },
   lqr(msg) { lab.lqr = msg; renderLqr(msg); },
   recordings(msg) { renderRecordings(msg.items); },
+  experiments(msg) {
+    lab.experiments = msg;
+    const box = $("exp-status");
+    box.textContent = msg.message;
+    if (msg.report && lab.config) {
+      const a = document.createElement("a");
+      a.href = "/api/sessions/" + encodeURIComponent(lab.config.session) + "/report/" + msg.report;
+      a.target = "_blank"; a.rel = "noopener"; a.textContent = " open the report \u2197"; a.id = "exp-link";
+      box.appendChild(a);
+    }
+    $("exp-run").disabled = msg.state === "running";
+  },
   event(msg) { if (msg.state) applyState(msg.state); },
   pong() {},
   error(msg) {
@@ -405,8 +417,8 @@ function modeOf(msg, i) {
 function modeText(mode) {
   if (mode === null || mode === undefined) return "off";
   const paper = lab.config && lab.config.controller.startsWith("paper");
-  if (paper) return mode > 0.5 ? "I* = 1 acting" : "I* = 0 observing";
-  return "\u03c3 = " + Number(mode).toFixed(2) + (mode > 0.01 ? " acting" : " observing");
+  if (paper) return mode > 0.5 ? "I* 1 acting" : "I* 0 idle";
+  return "\u03c3 " + Number(mode).toFixed(2) + (mode > 0.01 ? " acting" : " idle");
 }
 
 function applyState(st) {
@@ -420,7 +432,7 @@ function applyState(st) {
   $("simtime").textContent = st.t.toFixed(2) + " s";
   $("ro-rec").textContent = st.recording ? "\u25cf " + st.recording_s.toFixed(1) + " s" : "\u2014";
   $("rec-status").textContent = st.recording ? "recording run " + st.recording + ": " + st.recording_s.toFixed(1) + " s" : "";
-  if (document.activeElement !== $("sp-slider") && !st.sequence) {
+  if (document.activeElement !== $("sp-slider") || st.sequence) {
     const v = Math.round(st.setpoint / MM);
     if (Number($("sp-slider").value) !== v) { $("sp-slider").value = v; $("sp-value").textContent = v + " mm"; }
   }
@@ -432,6 +444,10 @@ async function loadInfo(cfg) {
   try {
     const info = await (await fetch("/api/info")).json();
     catalogue = info.controllers;
+    if (!info.experiments) {
+      $("exp-run").disabled = true;
+      $("exp-status").textContent = "needs 'cartseesaw reproduce' (not in this build)";
+    }
   } catch (e) { catalogue = []; }
   const sel = $("ctl-select");
   sel.innerHTML = "";
@@ -756,7 +772,9 @@ function wire() {
   $("sup-band").onchange = () => { if ($("sup-on").checked) sup(); };
   $("sup-ki").onchange = () => { if ($("sup-on").checked) sup(); };
   $("sup-variant").onchange = () => {
-    $("sup-ki").value = $("sup-variant").value === "paper" ? 1 : 10;
+    const paper = $("sup-variant").value === "paper";
+    $("sup-ki").value = paper ? 1 : 10;
+    $("sup-band").value = paper ? 2 : 20;
     if ($("sup-on").checked) sup();
   };
   $("rig-select").onchange = () => send({ type: "rig", name: $("rig-select").value });

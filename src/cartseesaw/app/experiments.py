@@ -1,0 +1,111 @@
+"""Run the paper's experiments from the lab and serve their report to the session that asked.
+
+The job is ``cartseesaw reproduce --out DIR`` in a child process (at low priority, so the live
+sessions keep their pace), with DIR a fresh temporary folder owned by the session. The report is
+served from that folder only, to that session only, and the folder is deleted with the session.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import importlib.util
+import os
+import shutil
+import sys
+import tempfile
+from collections.abc import Awaitable, Callable
+from pathlib import Path
+from typing import Any
+
+REPRODUCE_MODULE = "cartseesaw.cli.reproduce"
+"""The CLI module of ``cartseesaw reproduce``; the lab offers experiments when it exists."""
+REPORT_NAME = "report.html"
+NICENESS = 10
+"""Scheduling priority of the experiments (nice value): below the live sessions."""
+
+
+def available() -> bool:
+    """Whether this install has ``cartseesaw reproduce``."""
+    try:
+        return importlib.util.find_spec(REPRODUCE_MODULE) is not None
+    except ImportError:
+        return False
+
+
+class ExperimentJob:
+    """One ``cartseesaw reproduce`` run for one session."""
+
+    def __init__(self) -> None:
+        self.folder = Path(tempfile.mkdtemp(prefix="cartseesaw-lab-experiments-"))
+        self.out = self.folder / "report"
+        self.state = "idle"
+        self.message = ""
+        self.proc: asyncio.subprocess.Process | None = None
+        self.task: asyncio.Task | None = None
+
+    def status(self) -> dict[str, Any]:
+        """What the panel shows."""
+        return {
+            "type": "experiments",
+            "state": self.state,
+            "message": self.message,
+            "report": REPORT_NAME if self.state == "done" else None,
+        }
+
+    def start(self, notify: Callable[[dict[str, Any]], Awaitable[None]]) -> None:
+        """Start the run in the background; ``notify`` gets the status when it ends."""
+        if self.state == "running":
+            return
+        self.state, self.message = "running", "running the paper's experiments..."
+        self.task = asyncio.create_task(self._run(notify))
+
+    async def _run(self, notify: Callable[[dict[str, Any]], Awaitable[None]]) -> None:
+        shutil.rmtree(self.out, ignore_errors=True)
+        env = dict(os.environ)
+        src = str(Path(__file__).resolve().parents[2])
+        env["PYTHONPATH"] = src + os.pathsep + env.get("PYTHONPATH", "")
+        self.proc = await asyncio.create_subprocess_exec(
+            sys.executable,
+            "-m",
+            "cartseesaw",
+            "reproduce",
+            "--out",
+            str(self.out),
+            stdout=asyncio.subprocess.DEVNULL,
+            stderr=asyncio.subprocess.PIPE,
+            env=env,
+        )
+        with contextlib.suppress(OSError):
+            os.setpriority(os.PRIO_PROCESS, self.proc.pid, NICENESS)
+        _, err = await self.proc.communicate()
+        if self.proc.returncode == 0 and (self.out / REPORT_NAME).is_file():
+            self.state, self.message = "done", "the report is ready"
+        else:
+            lines = err.decode(errors="replace").strip().splitlines()
+            self.state = "failed"
+            self.message = lines[-1] if lines else f"exit code {self.proc.returncode}"
+        with contextlib.suppress(Exception):
+            await notify(self.status())
+
+    def file(self, relative: str) -> Path | None:
+        """A file of the finished report, or None for anything outside it."""
+        if self.state != "done":
+            return None
+        root = self.out.resolve()
+        try:
+            path = (root / relative).resolve()
+        except (OSError, ValueError):
+            return None
+        if not path.is_relative_to(root) or not path.is_file():
+            return None
+        return path
+
+    def close(self) -> None:
+        """Stop a running job and delete the folder."""
+        if self.proc is not None and self.proc.returncode is None:
+            with contextlib.suppress(ProcessLookupError):
+                self.proc.kill()
+        if self.task is not None:
+            self.task.cancel()
+        shutil.rmtree(self.folder, ignore_errors=True)

@@ -1,0 +1,23 @@
+from cartseesaw.app.experiments import REPORT_NAME, ExperimentJob
+
+
+def test_report_files_are_confined_to_the_jobs_folder(tmp_path):
+    job = ExperimentJob()
+    try:
+        job.out.mkdir(parents=True)
+        (job.out / REPORT_NAME).write_text("<html></html>")
+        (job.out / "figs").mkdir()
+        (job.out / "figs" / "fig9.png").write_bytes(b"png")
+        secret = job.folder / "secret.txt"
+        secret.write_text("no")
+        assert job.file(REPORT_NAME) is None  # not finished yet
+        job.state = "done"
+        assert job.file(REPORT_NAME) == (job.out / REPORT_NAME).resolve()
+        assert job.file("figs/fig9.png") is not None
+        for bad in ("../secret.txt", "/etc/passwd", "figs/../../secret.txt", "figs", "nope.html"):
+            assert job.file(bad) is None, bad
+        (job.out / "link").symlink_to(secret)
+        assert job.file("link") is None
+    finally:
+        job.close()
+    assert not job.folder.exists()
