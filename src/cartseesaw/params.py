@@ -178,9 +178,13 @@ class SensorParams:
     offset error survives calibration, as the paper's "sensor system must adapt" suggests).
     """
 
-    position_noise_std: float = _p(0.0, "m", "ideal in the paper preset", lo=0.0)
+    position_noise_std: float = _p(
+        0.0, "m", "paper: 0; pneumatic preset: 0.02 mm (assumed: ~1 mV pot noise)", lo=0.0
+    )
     """Standard deviation of the cart-position noise [m]."""
-    angle_noise_std: float = _p(0.0, "rad", "ideal in the paper preset", lo=0.0)
+    angle_noise_std: float = _p(
+        0.0, "rad", "paper: 0; pneumatic preset: 2e-5 rad (assumed: ~0.6 mV pot noise)", lo=0.0
+    )
     """Standard deviation of the seesaw-angle noise [rad]."""
     adc_bits: int = 0
     """ADC resolution [bits]; 0 is no quantisation. The NI PCI-MIO-16E-4 has 12."""
@@ -341,9 +345,9 @@ class PneumaticParams:
     heat_ratio_chamber: float = _p(1.2, "1", "Richer & Hurmuzlu (2000)", lo=1.0)
     """α: polytropic coefficient of the volume-change term."""
     valve_sonic_conductance: float = _p(
-        2.0e-8,
+        1.0e-8,
         "m^3/(s*Pa)",
-        "assumed: SMC VEF3121 class, ~2 dm^3/(s*bar)",
+        "assumed: SMC VEF3121 class, ~1 dm^3/(s*bar) (effective area ~5 mm^2)",
         lo=0.0,
         lo_open=True,
         assumed=True,
@@ -525,6 +529,14 @@ class FrictionParams:
         0.5, "N*m*s/rad", "assumed: light damping of the stuck seesaw", lo=0.0, assumed=True
     )
     """Bristle damping of the pivot model [N·m·s/rad]."""
+    bristle_rate_limit: float = _p(
+        1e4,
+        "1/s",
+        "numerical: caps the LuGre relaxation rate for fixed-step RK4 (docs/pneumatic.md)",
+        lo=0.0,
+        lo_open=True,
+    )
+    """Largest relaxation rate σ0|v|/g of the bristle states [1/s] (0.1 ms time constant)."""
 
     def __post_init__(self) -> None:
         validate_fields(self)
