@@ -33,12 +33,17 @@ WARMUP = 2.0
 """Seconds of each phase not measured (connection set-up, first ticks)."""
 
 
+RIG = "ideal"
+
+
 async def client(url: str, duration: float, index: int) -> dict:
     import websockets
 
     async with websockets.connect(url, max_size=2**22) as ws:
         cfg = json.loads(await ws.recv())
         assert cfg["type"] == "config", cfg
+        if RIG != cfg["rig"]:
+            await ws.send(json.dumps({"type": "rig", "name": RIG}))
         n_msgs = n_samples = 0
         t_first = t_last = None
         sim_first = sim_last = 0.0
@@ -126,7 +131,10 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sessions", type=int, default=10)
     parser.add_argument("--duration", type=float, default=30.0)
+    parser.add_argument("--rig", choices=["ideal", "pneumatic"], default="ideal")
     args = parser.parse_args()
+    global RIG
+    RIG = args.rig
     import subprocess
 
     with lab_server("--max-sessions", str(args.sessions + 2)) as url:
@@ -145,7 +153,10 @@ def main() -> int:
             run_phase(ws_url, pid, args.sessions, args.duration),
         ]
     base = rows[0]["cpu"]
-    print(f"machine: {os.cpu_count()} cores; {args.duration:g} s with {args.sessions} sessions")
+    print(
+        f"machine: {os.cpu_count()} cores; {args.duration:g} s with {args.sessions} sessions "
+        f"on the {args.rig} rig"
+    )
     print(
         "| sessions | sent by server, msg/s per session (min) "
         "| received, msg/s per session (min / mean) | real-time factor (min) "
