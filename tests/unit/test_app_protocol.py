@@ -12,6 +12,7 @@ from cartseesaw.app.protocol import (
     parse_message,
     validate_message,
 )
+from cartseesaw.controllers.registry import controller_names, controller_spec
 
 
 def test_valid_setpoint_is_returned_as_float():
@@ -90,11 +91,12 @@ def _field_value(spec):
     elif spec.kind == "enum":
         good = st.sampled_from(spec.choices)
     elif spec.kind == "name":
-        good = st.sampled_from(["state-feedback", "none", "ideal", "lqr"])
+        good = st.sampled_from([*controller_names(), "ideal", "pneumatic"])
     elif spec.kind == "numbers":
         good = st.lists(st.floats(min_value=0, max_value=100), min_size=4, max_size=4)
     else:
-        good = st.dictionaries(st.sampled_from(["gains", "feedforward", "force"]), json_values)
+        keys = sorted({k for n in controller_names() for k in controller_spec(n).settings})
+        good = st.dictionaries(st.sampled_from(keys), json_values, max_size=4)
     return st.one_of(good, json_values)
 
 

@@ -128,7 +128,7 @@ def test_recording_stops_itself_at_the_limit():
     s = LabSession("x", LabConfig(max_record_s=0.05))
     s.start_recording()
     s.advance(100)
-    assert s.recording is None and len(s.recordings[0].rows) == 50
+    assert s.recording is None and s.recordings[0].count == 50
 
 
 def test_pneumatic_telemetry_streams_chamber_pressures():

@@ -20,6 +20,7 @@ import contextlib
 import json
 import math
 import secrets
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -267,6 +268,8 @@ async def _serve(ws: WebSocket, session: LabSession, config: LabConfig) -> None:
         await _read(ws, session, config, send)
     finally:
         ticker.cancel()
+        if session.design_task is not None:
+            session.design_task.cancel()
         with contextlib.suppress(asyncio.CancelledError, Exception):
             await ticker
 
@@ -331,11 +334,58 @@ async def _read(ws: WebSocket, session: LabSession, config: LabConfig, send) -> 
         except ProtocolError as exc:
             await send({"type": "error", "field": exc.field, "message": str(exc)})
             continue
-        except (CartSeesawError, ValueError) as exc:
-            await send({"type": "error", "field": "", "message": str(exc).splitlines()[0]})
+        except (CartSeesawError, ValueError, TypeError, ArithmeticError) as exc:
+            text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            await send({"type": "error", "field": "", "message": text})
             continue
         for item in reply:
             await send(item)
+
+
+DESIGN_WORKERS = threading.BoundedSemaphore(2)
+"""Design previews computed at once, all sessions together (each is a 5 s simulation)."""
+
+
+def _limited(fn, *args):
+    with DESIGN_WORKERS:
+        return fn(*args)
+
+
+def _design_call(session: LabSession, msg: dict[str, Any]):
+    if msg["type"] == "lqr":
+        return design.lqr_view, (session.rig, msg["q"], msg["r"], msg.get("r_mm", 0.0) * MM)
+    return design.design_view, (
+        session.rig,
+        msg["name"],
+        msg.get("settings") or {},
+        msg.get("r_mm", 0.0) * MM,
+        msg.get("step_mm", 50.0) * MM,
+    )
+
+
+def _start_design(session: LabSession, msg: dict[str, Any]) -> None:
+    """Compute a design reply in the background; while one runs, only the latest request waits.
+
+    The reader keeps reading meanwhile, so an e-stop is never queued behind a preview.
+    """
+    pending = session.design_pending
+    pending[msg["type"]] = msg
+    if session.design_task is None or session.design_task.done():
+        session.design_task = asyncio.create_task(_design_worker(session))
+
+
+async def _design_worker(session: LabSession) -> None:
+    pending = session.design_pending
+    while pending:
+        kind = next(iter(pending))
+        msg = pending.pop(kind)
+        fn, args = _design_call(session, msg)
+        try:
+            reply = await asyncio.to_thread(_limited, fn, *args)
+        except (CartSeesawError, ValueError, TypeError, ArithmeticError) as exc:
+            reply = {"type": "error", "field": kind, "message": str(exc).splitlines()[0]}
+        if session.notify is not None:
+            await session.notify(reply)
 
 
 async def handle(session: LabSession, msg: dict[str, Any]) -> list[dict[str, Any]]:
@@ -349,23 +399,9 @@ async def handle(session: LabSession, msg: dict[str, Any]) -> list[dict[str, Any
     if kind == "controller":
         session.set_controller(msg["name"], msg.get("settings"))
         return [session.describe()]
-    if kind == "design":
-        r_star = msg.get("r_mm", 0.0) * MM
-        step = msg.get("step_mm", 50.0) * MM
-        result = await asyncio.to_thread(
-            design.design_view,
-            session.rig,
-            msg["name"],
-            msg.get("settings") or {},
-            r_star,
-            step,
-        )
-        return [result]
-    if kind == "lqr":
-        result = await asyncio.to_thread(
-            design.lqr_view, session.rig, msg["q"], msg["r"], msg.get("r_mm", 0.0) * MM
-        )
-        return [result]
+    if kind in ("design", "lqr"):
+        _start_design(session, msg)
+        return []
     if kind == "disturb":
         duration = msg.get("duration_ms")
         session.disturb(msg["kind"], msg.get("value"), duration * 1e-3 if duration else None)

@@ -126,9 +126,13 @@ def rig_params(rig: str, noise: bool) -> RigParams:
     return params
 
 
+RECORD_BLOCK = 4096
+"""Rows per storage block of a recording (blocks are allocated as the recording grows)."""
+
+
 @dataclass
 class Recording:
-    """A recorded stretch of a session, every 1 ms sample."""
+    """A recorded stretch of a session, every 1 ms sample, in float64 blocks."""
 
     id: int
     log_names: tuple[str, ...]
@@ -136,13 +140,37 @@ class Recording:
     input_names: tuple[str, ...]
     controller: str
     rig: str
-    rows: list[tuple[float, ...]] = field(default_factory=list)
     finished: bool = False
+    blocks: list[np.ndarray] = field(default_factory=list)
+    count: int = 0
+
+    @property
+    def width(self) -> int:
+        """Values per row (t, states, forces, inputs, reference, disturbance, y, x̂, logs)."""
+        na, nu, nl = len(self.actuator_state_names), len(self.input_names), len(self.log_names)
+        return 1 + 4 + na + 2 + nu + 5 + 2 + 2 + 4 + nl
+
+    def append(self, row: tuple[float, ...]) -> None:
+        """Store one row."""
+        i = self.count % RECORD_BLOCK
+        if i == 0:
+            self.blocks.append(np.empty((RECORD_BLOCK, self.width)))
+        self.blocks[-1][i] = row
+        self.count += 1
+
+    def table(self) -> np.ndarray:
+        """All rows, shape (count, width)."""
+        if not self.blocks:
+            return np.zeros((0, self.width))
+        return np.concatenate(self.blocks)[: self.count]
+
+    def _time(self, k: int) -> float:
+        return float(self.blocks[k // RECORD_BLOCK][k % RECORD_BLOCK, 0])
 
     @property
     def duration(self) -> float:
         """Recorded time [s]."""
-        return self.rows[-1][0] - self.rows[0][0] if len(self.rows) > 1 else 0.0
+        return self._time(self.count - 1) - self._time(0) if self.count > 1 else 0.0
 
     def summary(self) -> dict[str, Any]:
         """What the recordings list shows."""
@@ -151,7 +179,7 @@ class Recording:
             "controller": self.controller,
             "rig": self.rig,
             "duration": self.duration,
-            "samples": len(self.rows),
+            "samples": self.count,
             "finished": self.finished,
         }
 
@@ -180,6 +208,8 @@ class LabSession:
         self.pre_supervisor: tuple[str, dict[str, Any]] | None = None
         self.experiments: Any = None  # an app.experiments.ExperimentJob once asked for
         self.notify: Any = None  # the server's send coroutine, for messages outside a reply
+        self.design_pending: dict[str, dict[str, Any]] = {}  # latest design request per type
+        self.design_task: Any = None
         self.recordings: list[Recording] = []
         self.recording: Recording | None = None
         self._next_recording_id = 1
@@ -551,7 +581,7 @@ class LabSession:
         if self.friction_on:
             values["friction"] = self.model.friction_from(x)[0]
         n_act = len(rec.actuator_state_names)
-        rec.rows.append(
+        rec.append(
             (
                 t,
                 *x[:4],
@@ -567,7 +597,7 @@ class LabSession:
                 *(values.get(name, math.nan) for name in rec.log_names),
             )
         )
-        if len(rec.rows) * self.timing.dt >= self.config.max_record_s:
+        if rec.count * self.timing.dt >= self.config.max_record_s:
             self.stop_recording()
 
     def state(self) -> dict[str, Any]:
@@ -616,10 +646,7 @@ class LabSession:
 
 def recording_result(rec: Recording, session: LabSession) -> SimResult:
     """A recording as a :class:`SimResult`, so it has exactly the columns of ``trace.csv``."""
-    if not rec.rows:
-        table = np.zeros((0, _row_width(rec)))
-    else:
-        table = np.asarray(rec.rows, dtype=float)
+    table = rec.table()
     na, nu, nl = len(rec.actuator_state_names), len(rec.input_names), len(rec.log_names)
     c = 0
 
@@ -656,21 +683,6 @@ def recording_result(rec: Recording, session: LabSession) -> SimResult:
         input_names=rec.input_names,
         params=session.rig,
         info={"controller": rec.controller, "rig": rec.rig, "source": "cartseesaw lab"},
-    )
-
-
-def _row_width(rec: Recording) -> int:
-    return (
-        1
-        + 4
-        + len(rec.actuator_state_names)
-        + 2
-        + len(rec.input_names)
-        + 5
-        + 2
-        + 2
-        + 4
-        + (len(rec.log_names))
     )
 
 
