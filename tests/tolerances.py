@@ -78,3 +78,10 @@ server sends 50/s, so 40 leaves room for a busy 2-core machine)."""
 LAB_RESPONSE_THETA_DEG = 0.05
 """A 0.3 N·m load-torque step deflects the seesaw about 1.9° quasi-statically (0.3 / k); 0.05°
 is far above round-off and far below the response, so the test sees a response, not noise."""
+EQ6_RESIDUAL = 1e-6
+"""Eq. (6) residual [N·m] of the nominal transfer, by central differences of the dense DOP853
+solution at rtol 1e-10 on a 1 ms grid: the difference quotient errs ~h²·θ⁗ ~ 1e-7."""
+TRANSFER_END = 1e-9
+"""How close [rad, rad/s] the shooting puts θ*, θ̇* on the final equilibrium (root xtol 1e-12)."""
+OFFSET_REMOVED = 1e-6
+"""A steady-state error [m] below 1 µm counts as removed (the acceptance threshold of findings)."""
