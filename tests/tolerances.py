@@ -71,13 +71,10 @@ POLE_ATOL = 1e-6
 PAPER_GAIN_RTOL = 0.01
 """The paper prints its gains to three significant digits and its Q not at all; MODEL.md's
 Q ≈ diag(27.1, 0.108, 0, 0) (itself rounded) reproduces them to about 0.4 %."""
+MASS_BALANCE_RTOL = 1e-4
+"""Chamber mass change against the trapezoid integral of the valve's mass flow, sampled at 0.1 ms:
+the flows vary on a ~20 ms scale, so the quadrature error is ~(0.1/20)^2/12 ~ 2e-6; 1e-4 margin."""
 
-LAB_MIN_UPDATE_RATE = 40.0
-"""Web lab: telemetry messages and chart redraws per second in the browser (issue 7's floor; the
-server sends 50/s, so 40 leaves room for a busy 2-core machine)."""
-LAB_RESPONSE_THETA_DEG = 0.05
-"""A 0.3 N·m load-torque step deflects the seesaw about 1.9° quasi-statically (0.3 / k); 0.05°
-is far above round-off and far below the response, so the test sees a response, not noise."""
 EQ6_RESIDUAL = 1e-6
 """Eq. (6) residual [N·m] of the nominal transfer, by central differences of the dense DOP853
 solution at rtol 1e-10 on a 1 ms grid: the difference quotient errs ~h²·θ⁗ ~ 1e-7."""
@@ -85,3 +82,10 @@ TRANSFER_END = 1e-9
 """How close [rad, rad/s] the shooting puts θ*, θ̇* on the final equilibrium (root xtol 1e-12)."""
 OFFSET_REMOVED = 1e-6
 """A steady-state error [m] below 1 µm counts as removed (the acceptance threshold of findings)."""
+
+LAB_MIN_UPDATE_RATE = 40.0
+"""Web lab: telemetry messages and chart redraws per second in the browser (issue 7's floor; the
+server sends 50/s, so 40 leaves room for a busy 2-core machine)."""
+LAB_RESPONSE_THETA_DEG = 0.05
+"""A 0.3 N·m load-torque step deflects the seesaw about 1.9° quasi-statically (0.3 / k); 0.05°
+is far above round-off and far below the response, so the test sees a response, not noise."""
