@@ -1,7 +1,11 @@
 """The web lab in real headless Chromium (Debian's /usr/bin/chromium through Playwright)."""
 
 import io
+import json
+import os
 import shutil
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -108,17 +112,22 @@ def test_the_disturbance_button_produces_a_response(lab):
 
 
 def test_editing_q_shows_the_cli_design_lqr_gain(lab):
-    from cartseesaw.controllers.lqr import design_lqr
-    from cartseesaw.params import preset
-
     lab.page.fill("#q0", "50")
     lab.page.fill("#q2", "20")
     lab.page.wait_for_function(
         "lab.lqr && lab.lqr.q[0] === 50 && lab.lqr.q[2] === 20", timeout=10000
     )
     shown = [float(lab.page.get_attribute(f"#k{i}", "data-value")) for i in range(4)]
-    expected = design_lqr(preset("paper"), [50, 1, 20, 100], 1.0).K
-    np.testing.assert_array_equal(shown, expected)
+    cli = subprocess.run(
+        [sys.executable, "-m", "cartseesaw", "design", "lqr", "--q", "50,1,20,100", "--r", "1"]
+        + ["--json"],
+        capture_output=True,
+        text=True,
+        check=True,
+        env={**os.environ, "PYTHONPATH": str(ROOT / "src")},
+        timeout=120,
+    )
+    assert shown == json.loads(cli.stdout)["K"]
     lab.page.click("[data-tab=design]")
     lab.page.wait_for_function("lab.design !== null", timeout=10000)
     lab.page.wait_for_timeout(800)

@@ -170,3 +170,27 @@ def test_fuzzed_messages_never_break_the_session(fuzz_ws, msg):
     else:
         raise AssertionError("the session stopped answering")
     fuzz_ws.send_text('{"type": "run", "action": "reset"}')
+
+
+@pytest.mark.slow
+def test_experiments_run_and_their_report_is_served_to_that_session_only():
+    app = create_app(LabConfig(max_sessions=3, experiments_only=("fig9",)))
+    with (
+        TestClient(app) as c,
+        c.websocket_connect("/ws") as ws,
+        c.websocket_connect("/ws") as other,
+    ):
+        sid = ws.receive_json()["session"]
+        other_sid = other.receive_json()["session"]
+        assert c.get("/api/info").json()["experiments"] is True
+        ws.send_text('{"type": "experiments", "action": "run"}')
+        assert receive_until(ws, "experiments")["state"] == "running"
+        assert c.get(f"/api/sessions/{sid}/report/report.html").status_code == 404
+        done = receive_until(ws, "experiments", limit=50 * 300)
+        assert done["state"] == "done", done["message"]
+        resp = c.get(f"/api/sessions/{sid}/report/{done['report']}")
+        assert resp.status_code == 200 and "fig9" in resp.text
+        assert c.get(f"/api/sessions/{other_sid}/report/report.html").status_code == 404
+        assert c.get(f"/api/sessions/{sid}/report/../meta.json").status_code == 404
+        folder = app.state.manager.sessions[sid].experiments.folder
+    assert not folder.exists()  # deleted with the session

@@ -119,7 +119,7 @@ def test_a_bad_controller_setting_keeps_the_old_controller(session):
 
 
 def test_fig11_sequence_steps_the_set_point(session):
-    session.start_sequence(((0.0, 0.0), (0.05, 30.0)))
+    session.start_sequence(((0.0, 0.0), (0.05, 0.03)))
     session.advance(100)
     assert session.setpoint == pytest.approx(0.03)
 
@@ -137,3 +137,11 @@ def test_pneumatic_telemetry_streams_chamber_pressures():
     batch = s.advance(20)
     assert batch["p_a"][0] == s.model.initial_state([0, 0, 0, 0])[4]
     assert 1e5 < batch["p_a"][-1] < 8e5 and 1e5 < batch["p_b"][-1] < 8e5
+
+
+def test_the_fig11_button_runs_the_fig11_experiments_set_points(session):
+    from cartseesaw.experiments import load_experiment
+
+    session.start_sequence()
+    points = load_experiment("fig11").scenario.reference.points
+    assert [row[1][0] for row in session.sequence] == [r for _, r in points]

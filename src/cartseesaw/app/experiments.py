@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import importlib.util
+import functools
 import os
 import shutil
 import sys
@@ -18,25 +18,29 @@ from collections.abc import Awaitable, Callable
 from pathlib import Path
 from typing import Any
 
-REPRODUCE_MODULE = "cartseesaw.cli.reproduce"
-"""The CLI module of ``cartseesaw reproduce``; the lab offers experiments when it exists."""
 REPORT_NAME = "report.html"
 NICENESS = 10
 """Scheduling priority of the experiments (nice value): below the live sessions."""
 
 
+@functools.cache
 def available() -> bool:
-    """Whether this install has ``cartseesaw reproduce``."""
-    try:
-        return importlib.util.find_spec(REPRODUCE_MODULE) is not None
-    except ImportError:
-        return False
+    """Whether this install's command line has ``cartseesaw reproduce``."""
+    import argparse
+
+    from ..cli import build_parser
+
+    for action in build_parser()._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            return "reproduce" in action.choices
+    return False
 
 
 class ExperimentJob:
     """One ``cartseesaw reproduce`` run for one session."""
 
-    def __init__(self) -> None:
+    def __init__(self, only: tuple[str, ...] = ()) -> None:
+        self.only = tuple(only)
         self.folder = Path(tempfile.mkdtemp(prefix="cartseesaw-lab-experiments-"))
         self.out = self.folder / "report"
         self.state = "idle"
@@ -72,6 +76,7 @@ class ExperimentJob:
             "reproduce",
             "--out",
             str(self.out),
+            *(arg for name in self.only for arg in ("--only", name)),
             stdout=asyncio.subprocess.DEVNULL,
             stderr=asyncio.subprocess.PIPE,
             env=env,

@@ -434,7 +434,7 @@ async def handle(session: LabSession, msg: dict[str, Any]) -> list[dict[str, Any
                 "experiments.action: 'cartseesaw reproduce' is not in this build", "action"
             )
         if session.experiments is None:
-            session.experiments = experiments.ExperimentJob()
+            session.experiments = experiments.ExperimentJob(session.config.experiments_only)
         if msg["action"] == "run":
             session.experiments.start(session.notify)
         return [session.experiments.status()]

@@ -45,8 +45,16 @@ PUSH_FORCE = 2.0
 """Default push on the cart [N] ("push the cart")."""
 PUSH_DURATION = 0.1
 """Default push length [s]."""
-FIG11_POINTS_MM = ((0.0, 0.0), (3.0, 50.0), (8.0, -50.0), (13.0, 80.0), (18.0, 0.0))
-"""Default set-point-to-point sequence (t [s] from start, r [mm]); Fig. 11's shape."""
+
+
+def fig11_sequence() -> tuple[tuple[tuple[float, float], ...], str]:
+    """The Fig. 11 set points ((t [s], r [m]), ...) and summary, from the ``fig11`` experiment."""
+    from ..experiments import load_experiment
+
+    spec = load_experiment("fig11")
+    return tuple(spec.scenario.reference.points), spec.summary
+
+
 DEFAULT_CONTROLLERS = (("lqr-ff", {}), ("state-feedback", {"feedforward": True}))
 """First registered wins: the controller a new session starts with."""
 N_MECH_STATES = 4
@@ -75,6 +83,8 @@ class LabConfig:
     """Recordings kept per session (oldest dropped)."""
     default_rig: str = "ideal"
     """Rig a new session starts on."""
+    experiments_only: tuple[str, ...] = ()
+    """Experiments the lab's button runs (empty: all of ``cartseesaw reproduce``)."""
     dt: float = 1e-3
     """Sample period [s]."""
     n_sub: int = 4
@@ -333,10 +343,12 @@ class LabSession:
         self.setpoint = r
         self.ref_row = self._reference_row(r)
 
-    def start_sequence(self, points_mm: tuple[tuple[float, float], ...] = FIG11_POINTS_MM) -> None:
-        """Step through set points starting now (the Fig. 11 set-point-to-point run)."""
+    def start_sequence(self, points: tuple[tuple[float, float], ...] | None = None) -> None:
+        """Step through set points ((t [s], r [m]), ...) from now; default: the Fig. 11 run."""
+        if points is None:
+            points = fig11_sequence()[0]
         t0 = self.t
-        self.sequence = [(t0 + t, self._reference_row(r * MM)) for t, r in points_mm]
+        self.sequence = [(t0 + t, self._reference_row(r)) for t, r in points]
         self.sequence_name = "fig11"
 
     def stop_sequence(self) -> None:
@@ -635,6 +647,7 @@ class LabSession:
             "actuator_states": list(self._streamed_names),
             "logs": list(self._log_names),
             "recordings": [r.summary() for r in self.recordings],
+            "fig11": fig11_sequence()[1],
             "seesaw": {
                 "length": 0.566,
                 "thickness": 0.018,

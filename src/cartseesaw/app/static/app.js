@@ -344,6 +344,7 @@ const handlers = {
     $("ctl-name").textContent = msg.controller;
     $("chart-p-wrap").hidden = !msg.actuator_states.includes("p_a");
     fillRigSelect(msg);
+    if (msg.fig11) $("seq-desc").textContent = "the fig11 experiment: " + msg.fig11;
     $("noise-on").checked = msg.noise;
     if (firstConfig) loadInfo(msg);
     else { $("ctl-select").value = msg.controller; renderSettings(msg.controller, msg.settings); }
