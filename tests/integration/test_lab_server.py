@@ -194,3 +194,35 @@ def test_experiments_run_and_their_report_is_served_to_that_session_only():
         assert c.get(f"/api/sessions/{sid}/report/../meta.json").status_code == 404
         folder = app.state.manager.sessions[sid].experiments.folder
     assert not folder.exists()  # deleted with the session
+
+
+def test_a_controller_that_raises_trips_the_estop_and_the_session_survives(client):
+    with client.websocket_connect("/ws") as ws:
+        ws.receive_json()
+        session = next(iter(client.app.state.manager.sessions.values()))
+
+        class Broken:
+            name = "broken"
+            log_names = ()
+
+            def initial_state(self):
+                return None
+
+            def step(self, state, measurement, reference, t):
+                raise RuntimeError("sensor bus fault")
+
+            def log_values(self, state):
+                return ()
+
+        session.controller = Broken()
+        err = receive_until(ws, "error")
+        assert err["field"] == "controller" and "sensor bus fault" in err["message"]
+        state = receive_until(ws, "telemetry")["state"]
+        assert state["estop"] and not state["running"]
+        ws.send_text('{"type": "controller", "name": "lqr-ff"}')
+        ws.send_text('{"type": "run", "action": "reset"}')
+        for _ in range(100):
+            state = receive_until(ws, "telemetry")["state"]
+            if state["running"]:
+                break
+        assert state["running"]

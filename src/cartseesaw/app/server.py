@@ -292,7 +292,14 @@ async def _tick(session: LabSession, config: LabConfig, send) -> None:
         now = loop.time()
         if now - next_tick > MAX_TICK_BACKLOG * period:
             next_tick = now + period
-        await send(session.advance(per_tick))
+        try:
+            batch = session.advance(per_tick)
+        except Exception as exc:  # a controller that raises: safe state, tell the operator
+            session.emergency_stop(f"the controller failed: {exc}".splitlines()[0])
+            session.paused = True
+            batch = session.advance(0)
+            await send({"type": "error", "field": "controller", "message": session.status})
+        await send(batch)
 
 
 async def _read(ws: WebSocket, session: LabSession, config: LabConfig, send) -> None:

@@ -572,11 +572,21 @@ const requestLqr = debounce(() => {
 
 function renderLqr(msg) {
   msg.gains.forEach((k, i) => { const td = $("k" + i); td.textContent = k.toPrecision(5); td.dataset.value = String(k); });
-  $("lqr-poles").textContent = msg.closed_loop.map(fmtPole).join("  ");
+  $("lqr-poles").textContent = fmtPoles(msg.closed_loop);
 }
-function fmtPole(p) {
-  const re = p[0].toFixed(3), im = Math.abs(p[1]) > 1e-9 ? (p[1] >= 0 ? "+" : "\u2212") + Math.abs(p[1]).toFixed(3) + "j" : "";
-  return re + im;
+// Poles as text, a conjugate pair as "re \u00b1 im j".
+function fmtPoles(poles) {
+  const out = [];
+  const used = new Set();
+  poles.forEach((p, i) => {
+    if (used.has(i)) return;
+    const re = fmtSigned(p[0], 3);
+    if (Math.abs(p[1]) < 1e-9) { out.push(re); return; }
+    const j = poles.findIndex((q, k) => k !== i && !used.has(k) && Math.abs(q[0] - p[0]) < 1e-9 && Math.abs(q[1] + p[1]) < 1e-9);
+    if (j >= 0) { used.add(j); out.push(re + " \u00b1 " + Math.abs(p[1]).toFixed(3) + "j"); }
+    else out.push(re + (p[1] >= 0 ? " + " : " \u2212 ") + Math.abs(p[1]).toFixed(3) + "j");
+  });
+  return out.join(",  ") + "  [1/s]";
 }
 
 const requestDesign = debounce(() => {
