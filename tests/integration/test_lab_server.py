@@ -2,6 +2,7 @@
 
 import io
 import json
+import time
 
 import numpy as np
 import pytest
@@ -142,7 +143,9 @@ def test_design_and_lqr_replies(client):
 
 @pytest.fixture(scope="module")
 def fuzz_ws():
-    app = create_app(LabConfig(max_sessions=2, rate_limit_per_s=1e6, rate_burst=1e6))
+    app = create_app(
+        LabConfig(max_sessions=2, rate_limit_per_s=1e6, rate_burst=1e6, experiments=False)
+    )
     with TestClient(app) as c, c.websocket_connect("/ws") as ws:
         ws.receive_json()
         yield ws
@@ -226,3 +229,18 @@ def test_a_controller_that_raises_trips_the_estop_and_the_session_survives(clien
             if state["running"]:
                 break
         assert state["running"]
+
+
+def test_a_running_experiments_job_ends_with_its_session():
+    app = create_app(LabConfig(max_sessions=2, experiments_only=("fig9",)))
+    with TestClient(app) as c:
+        with c.websocket_connect("/ws") as ws:
+            sid = ws.receive_json()["session"]
+            ws.send_text('{"type": "experiments", "action": "run"}')
+            assert receive_until(ws, "experiments")["state"] == "running"
+            job = app.state.manager.sessions[sid].experiments
+        for _ in range(200):
+            if not job.folder.exists():
+                break
+            time.sleep(0.05)
+        assert job.proc.returncode is not None and not job.folder.exists()

@@ -19,5 +19,5 @@ def test_report_files_are_confined_to_the_jobs_folder(tmp_path):
         (job.out / "link").symlink_to(secret)
         assert job.file("link") is None
     finally:
-        job.close()
+        job.close()  # no process was started
     assert not job.folder.exists()

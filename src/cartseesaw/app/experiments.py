@@ -12,6 +12,7 @@ import contextlib
 import functools
 import os
 import shutil
+import subprocess
 import sys
 import tempfile
 from collections.abc import Awaitable, Callable
@@ -45,7 +46,7 @@ class ExperimentJob:
         self.out = self.folder / "report"
         self.state = "idle"
         self.message = ""
-        self.proc: asyncio.subprocess.Process | None = None
+        self.proc: subprocess.Popen | None = None
         self.task: asyncio.Task | None = None
 
     def status(self) -> dict[str, Any]:
@@ -69,21 +70,18 @@ class ExperimentJob:
         env = dict(os.environ)
         src = str(Path(__file__).resolve().parents[2])
         env["PYTHONPATH"] = src + os.pathsep + env.get("PYTHONPATH", "")
-        self.proc = await asyncio.create_subprocess_exec(
-            sys.executable,
-            "-m",
-            "cartseesaw",
-            "reproduce",
-            "--out",
-            str(self.out),
-            *(arg for name in self.only for arg in ("--only", name)),
-            stdout=asyncio.subprocess.DEVNULL,
-            stderr=asyncio.subprocess.PIPE,
+        only = [arg for name in self.only for arg in ("--only", name)]
+        # A plain Popen (reaped by its own wait), not asyncio's subprocess: a session that ends
+        # while the event loop is shutting down must still leave no child behind.
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "cartseesaw", "reproduce", "--out", str(self.out), *only],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
             env=env,
         )
         with contextlib.suppress(OSError):
             os.setpriority(os.PRIO_PROCESS, self.proc.pid, NICENESS)
-        _, err = await self.proc.communicate()
+        _, err = await asyncio.to_thread(self.proc.communicate)
         if self.proc.returncode == 0 and (self.out / REPORT_NAME).is_file():
             self.state, self.message = "done", "the report is ready"
         else:
@@ -106,11 +104,18 @@ class ExperimentJob:
             return None
         return path
 
-    def close(self) -> None:
-        """Stop a running job and delete the folder."""
-        if self.proc is not None and self.proc.returncode is None:
+    async def aclose(self) -> None:
+        """Stop a running job, reap it and delete the folder."""
+        proc = self.proc
+        if proc is not None and proc.poll() is None:
             with contextlib.suppress(ProcessLookupError):
-                self.proc.kill()
-        if self.task is not None:
+                proc.kill()
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                proc.wait(timeout=5)
+        if self.task is not None and not self.task.done():
             self.task.cancel()
+        self.close()
+
+    def close(self) -> None:
+        """Delete the folder (the job must have ended; see :meth:`aclose`)."""
         shutil.rmtree(self.folder, ignore_errors=True)

@@ -87,11 +87,11 @@ class SessionManager:
         self.sessions[sid] = session
         return session
 
-    def close(self, session: LabSession) -> None:
+    async def close(self, session: LabSession) -> None:
         """Forget a session, its recordings and its experiment report."""
         self.sessions.pop(session.id, None)
         if session.experiments is not None:
-            session.experiments.close()
+            await session.experiments.aclose()
 
 
 def _dumps(obj: Any) -> str:
@@ -165,7 +165,7 @@ def create_app(config: LabConfig | None = None) -> FastAPI:
                     "sessions": len(manager.sessions),
                     "max_sessions": config.max_sessions,
                     "telemetry_hz": config.telemetry_hz,
-                    "experiments": experiments.available(),
+                    "experiments": config.experiments and experiments.available(),
                     "schema": {
                         kind: {
                             name: {"kind": f.kind, "required": f.required, "accepts": f.describe()}
@@ -244,7 +244,7 @@ def create_app(config: LabConfig | None = None) -> FastAPI:
         try:
             await _serve(ws, session, config)
         finally:
-            manager.close(session)
+            await manager.close(session)
 
     return app
 
@@ -436,7 +436,7 @@ async def handle(session: LabSession, msg: dict[str, Any]) -> list[dict[str, Any
             {"type": "recordings", "items": [r.summary() for r in session.recordings]},
         ]
     if kind == "experiments":
-        if not experiments.available():
+        if not (session.config.experiments and experiments.available()):
             raise ProtocolError(
                 "experiments.action: 'cartseesaw reproduce' is not in this build", "action"
             )

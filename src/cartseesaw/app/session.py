@@ -83,6 +83,8 @@ class LabConfig:
     """Recordings kept per session (oldest dropped)."""
     default_rig: str = "ideal"
     """Rig a new session starts on."""
+    experiments: bool = True
+    """Whether the panel may run the paper's experiments (``cartseesaw reproduce``)."""
     experiments_only: tuple[str, ...] = ()
     """Experiments the lab's button runs (empty: all of ``cartseesaw reproduce``)."""
     dt: float = 1e-3
