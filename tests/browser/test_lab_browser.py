@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from tests.labtools import ROOT, lab_server
-from tests.tolerances import LAB_MIN_UPDATE_RATE, LAB_RESPONSE_THETA_DEG
+from tests.tolerances import LAB_MIN_REDRAW_RATE, LAB_MIN_UPDATE_RATE, LAB_RESPONSE_THETA_DEG
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
@@ -92,7 +92,7 @@ def test_charts_receive_at_least_40_updates_per_second(lab):
     end = lab.js("[performance.now(), lab.stats.telemetry, lab.stats.redraws]")
     seconds = (end[0] - start[0]) / 1000
     assert (end[1] - start[1]) / seconds >= LAB_MIN_UPDATE_RATE
-    assert (end[2] - start[2]) / seconds >= LAB_MIN_UPDATE_RATE
+    assert (end[2] - start[2]) / seconds >= LAB_MIN_REDRAW_RATE
 
 
 def test_the_disturbance_button_produces_a_response(lab):

@@ -45,8 +45,9 @@ def run(args: argparse.Namespace) -> int:
         raise field_error("--max-sessions", args.max_sessions, "an integer >= 1")
     if args.rig == "nidaq":
         raise DependencyNotInstalled(
-            "--rig nidaq: the lab drives hardware through cartseesaw.rig's NI-DAQ rig and the "
-            "NI-DAQmx driver; neither is available here (use --rig virtual or pneumatic)"
+            "--rig nidaq: the lab runs virtual rigs only (one per browser tab); drive the "
+            "hardware with the real-time runner, 'cartseesaw run', which has the watchdog and "
+            "limits a real rig needs (use --rig virtual or pneumatic here)"
         )
     import uvicorn
 
