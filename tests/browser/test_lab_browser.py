@@ -213,3 +213,13 @@ def test_a_bad_value_shows_an_error_and_the_session_keeps_running(lab):
     n = lab.js("lab.stats.telemetry")
     lab.page.wait_for_timeout(500)
     assert lab.js("lab.stats.telemetry") > n + 10
+
+
+def test_clicking_on_the_beam_moves_the_set_point_there(lab):
+    box = lab.page.locator("#seesaw").bounding_box()
+    # The beam is drawn 566 mm long over 86 % of the canvas width, centred on the pivot.
+    x_mm = 60.0
+    px_per_mm = 0.86 * box["width"] / 566.0
+    lab.page.mouse.click(box["x"] + box["width"] / 2 + x_mm * px_per_mm, box["y"] + 100)
+    lab.page.wait_for_function("Math.abs(lab.state.setpoint - 0.06) < 0.0015", timeout=5000)
+    assert lab.page.locator("#sp-value").inner_text() in ("59 mm", "60 mm", "61 mm")
