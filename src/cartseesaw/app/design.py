@@ -119,6 +119,8 @@ def design_view(
         "open_loop": _poles(a),
         "gains": k.tolist() if k is not None else None,
         "closed_loop": closed,
+        # A controller with state (an integral) adds poles A - B K does not show.
+        "dynamic": controller.initial_state() is not None,
         "stable": bool(max(p[0] for p in closed) < 0) if closed else None,
         "preview": {
             "t": pick(result.time),

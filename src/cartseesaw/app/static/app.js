@@ -608,7 +608,8 @@ function renderDesign(msg) {
   drawPreview(msg.preview);
   const p = msg.preview;
   let txt = msg.gains ? "K = [" + msg.gains.map((k) => k.toPrecision(4)).join(", ") + "]  " : "no linear gain to analyse  ";
-  txt += msg.stable === null ? "" : msg.stable ? "closed loop stable. " : "closed loop UNSTABLE. ";
+  if (msg.dynamic && msg.gains) txt += "(poles of the state feedback only; the controller's integral adds more) ";
+  else txt += msg.stable === null ? "" : msg.stable ? "closed loop stable. " : "closed loop UNSTABLE. ";
   txt += p.status === "ok" ? "Final error " + (p.final_error_mm === null ? "\u2014" : fmtSigned(p.final_error_mm, 2)) + " mm after 5 s." : p.status;
   $("des-summary").textContent = txt;
 }
