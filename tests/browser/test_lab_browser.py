@@ -58,10 +58,19 @@ class Page:
         self.page.on("console", lambda m: self.errors.append(m.text) if m.type == "error" else None)
         self.page.on("pageerror", lambda e: self.errors.append(str(e)))
         self.page.goto(url)
-        self.page.wait_for_function("window.lab && window.lab.stats.telemetry > 5", timeout=30000)
+        self.wait("window.lab && window.lab.stats.telemetry > 5", timeout=30000)
 
     def js(self, expr, *args):
         return self.page.evaluate(expr, *args)
+
+    def wait(self, expr, timeout=10000):
+        """Poll a JS expression from outside: Playwright's wait_for_function needs eval, which the
+        panel's Content-Security-Policy forbids (and should)."""
+        deadline = time.monotonic() + timeout / 1000
+        while not self.page.evaluate(expr):
+            if time.monotonic() > deadline:
+                raise AssertionError(f"timed out waiting for {expr}")
+            self.page.wait_for_timeout(50)
 
     def shot(self, name):
         ARTIFACTS.mkdir(exist_ok=True)
@@ -114,9 +123,7 @@ def test_the_disturbance_button_produces_a_response(lab):
 def test_editing_q_shows_the_cli_design_lqr_gain(lab):
     lab.page.fill("#q0", "50")
     lab.page.fill("#q2", "20")
-    lab.page.wait_for_function(
-        "lab.lqr && lab.lqr.q[0] === 50 && lab.lqr.q[2] === 20", timeout=10000
-    )
+    lab.wait("lab.lqr && lab.lqr.q[0] === 50 && lab.lqr.q[2] === 20", timeout=10000)
     shown = [float(lab.page.get_attribute(f"#k{i}", "data-value")) for i in range(4)]
     cli = subprocess.run(
         [sys.executable, "-m", "cartseesaw", "design", "lqr", "--q", "50,1,20,100", "--r", "1"]
@@ -129,7 +136,7 @@ def test_editing_q_shows_the_cli_design_lqr_gain(lab):
     )
     assert shown == json.loads(cli.stdout)["K"]
     lab.page.click("[data-tab=design]")
-    lab.page.wait_for_function("lab.design !== null", timeout=10000)
+    lab.wait("lab.design !== null", timeout=10000)
     lab.page.wait_for_timeout(800)
     lab.shot("lab-design.png")
 
@@ -138,7 +145,7 @@ def test_estop_stops_the_rig(lab):
     lab.page.locator("#sp-slider").fill("50")
     lab.page.wait_for_timeout(1000)
     lab.page.click("#btn-estop")
-    lab.page.wait_for_function("lab.state.estop === true", timeout=5000)
+    lab.wait("lab.state.estop === true", timeout=5000)
     t_stop = lab.js("lab.state.t")
     lab.page.wait_for_timeout(1000)
     trace = lab.js("({t: lab.trace.t, f: lab.trace.force, c: lab.trace.force_cmd})")
@@ -150,7 +157,7 @@ def test_estop_stops_the_rig(lab):
     assert lab.page.locator("#runstate").inner_text() == "E-STOP"
     lab.shot("lab-estop.png")
     lab.page.click("#btn-reset")
-    lab.page.wait_for_function("lab.state.estop === false", timeout=5000)
+    lab.wait("lab.state.estop === false", timeout=5000)
 
 
 def test_downloaded_csv_parses_and_matches_the_run(lab):
@@ -221,5 +228,5 @@ def test_clicking_on_the_beam_moves_the_set_point_there(lab):
     x_mm = 60.0
     px_per_mm = 0.86 * box["width"] / 566.0
     lab.page.mouse.click(box["x"] + box["width"] / 2 + x_mm * px_per_mm, box["y"] + 100)
-    lab.page.wait_for_function("Math.abs(lab.state.setpoint - 0.06) < 0.0015", timeout=5000)
+    lab.wait("Math.abs(lab.state.setpoint - 0.06) < 0.0015", timeout=5000)
     assert lab.page.locator("#sp-value").inner_text() in ("59 mm", "60 mm", "61 mm")

@@ -244,3 +244,19 @@ def test_a_running_experiments_job_ends_with_its_session():
                 break
             time.sleep(0.05)
         assert job.proc.returncode is not None and not job.folder.exists()
+
+
+def test_a_cross_origin_page_cannot_open_a_session(client):
+    from starlette.websockets import WebSocketDisconnect
+
+    with pytest.raises(WebSocketDisconnect) as exc:
+        with client.websocket_connect("/ws", headers={"origin": "http://evil.example"}) as ws:
+            ws.receive_json()
+    assert exc.value.code == 1008
+    with client.websocket_connect("/ws", headers={"origin": "http://testserver"}) as ws:
+        assert ws.receive_json()["type"] == "config"
+
+
+def test_the_panel_has_a_strict_content_security_policy(client):
+    csp = client.get("/").headers["content-security-policy"]
+    assert "script-src 'self'" in csp and "frame-ancestors 'none'" in csp

@@ -52,6 +52,25 @@ ERROR_INTERVAL = 1.0
 """At most one rate-limit error per this many seconds [s]."""
 
 
+PANEL_CSP = (
+    "default-src 'self'; script-src 'self'; style-src 'self'; img-src 'self' data:; "
+    "connect-src 'self' ws: wss:; frame-ancestors 'none'; base-uri 'none'; form-action 'none'"
+)
+"""Content-Security-Policy of the panel: its own files only, no inline code, no framing."""
+
+
+def same_origin(origin: str | None, host: str | None) -> bool:
+    """Whether a websocket's Origin header is the server's own (or absent: not a browser)."""
+    if origin is None:
+        return True
+    if host is None:
+        return False
+    from urllib.parse import urlsplit
+
+    parts = urlsplit(origin)
+    return parts.scheme in ("http", "https") and parts.netloc.lower() == host.lower()
+
+
 class TokenBucket:
     """A rate limit: ``rate`` tokens per second, at most ``burst`` saved up."""
 
@@ -223,8 +242,21 @@ def create_app(config: LabConfig | None = None) -> FastAPI:
             raise HTTPException(status_code=404, detail="no such report file in this session")
         return FileResponse(found, headers={"Cache-Control": "no-store"})
 
+    @app.middleware("http")
+    async def security_headers(request, call_next):
+        response = await call_next(request)
+        response.headers["X-Content-Type-Options"] = "nosniff"
+        if request.url.path == "/" or request.url.path.startswith("/static/"):
+            response.headers["Content-Security-Policy"] = PANEL_CSP
+        return response
+
     @app.websocket("/ws")
     async def websocket_endpoint(ws: WebSocket) -> None:
+        if not same_origin(ws.headers.get("origin"), ws.headers.get("host")):
+            # Browsers let any web page open a websocket to 127.0.0.1; only the lab's own page
+            # (or a non-browser client, which sends no Origin) may drive a rig.
+            await ws.close(code=1008, reason="cross-origin connection refused")
+            return
         await ws.accept()
         session = manager.open()
         if session is None:
