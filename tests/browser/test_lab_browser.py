@@ -230,3 +230,9 @@ def test_clicking_on_the_beam_moves_the_set_point_there(lab):
     lab.page.mouse.click(box["x"] + box["width"] / 2 + x_mm * px_per_mm, box["y"] + 100)
     lab.wait("Math.abs(lab.state.setpoint - 0.06) < 0.0015", timeout=5000)
     assert lab.page.locator("#sp-value").inner_text() in ("59 mm", "60 mm", "61 mm")
+
+
+def test_the_escape_key_is_an_estop(lab):
+    lab.page.locator("#q0").focus()
+    lab.page.keyboard.press("Escape")
+    lab.wait("lab.state.estop === true", timeout=5000)

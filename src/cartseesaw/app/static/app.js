@@ -806,6 +806,10 @@ function wire() {
   $("rec-stop").onclick = () => send({ type: "record", action: "stop" });
   $("exp-run").onclick = () => send({ type: "experiments", action: "run" });
   $("tilt-scale").onchange = () => seesaw.draw();
+  // Esc is the keyboard e-stop, wherever the focus is.
+  window.addEventListener("keydown", (ev) => {
+    if (ev.key === "Escape") { send({ type: "run", action: "estop" }); ev.preventDefault(); }
+  });
   window.addEventListener("resize", () => Object.values(charts).forEach((c) => { c.dirty = true; }));
 }
 
