@@ -18,6 +18,7 @@ SUBCOMMAND_MODULES = [
     "cartseesaw.cli.experiments",
     "cartseesaw.cli.design",
     "cartseesaw.cli.run",
+    "cartseesaw.cli.lab",
 ]
 """Modules that each add one or more subcommands."""
 

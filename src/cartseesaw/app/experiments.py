@@ -1,0 +1,121 @@
+"""Run the paper's experiments from the lab and serve their report to the session that asked.
+
+The job is ``cartseesaw reproduce --out DIR`` in a child process (at low priority, so the live
+sessions keep their pace), with DIR a fresh temporary folder owned by the session. The report is
+served from that folder only, to that session only, and the folder is deleted with the session.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import functools
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+from collections.abc import Awaitable, Callable
+from pathlib import Path
+from typing import Any
+
+REPORT_NAME = "report.html"
+NICENESS = 10
+"""Scheduling priority of the experiments (nice value): below the live sessions."""
+
+
+@functools.cache
+def available() -> bool:
+    """Whether this install's command line has ``cartseesaw reproduce``."""
+    import argparse
+
+    from ..cli import build_parser
+
+    for action in build_parser()._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            return "reproduce" in action.choices
+    return False
+
+
+class ExperimentJob:
+    """One ``cartseesaw reproduce`` run for one session."""
+
+    def __init__(self, only: tuple[str, ...] = ()) -> None:
+        self.only = tuple(only)
+        self.folder = Path(tempfile.mkdtemp(prefix="cartseesaw-lab-experiments-"))
+        self.out = self.folder / "report"
+        self.state = "idle"
+        self.message = ""
+        self.proc: subprocess.Popen | None = None
+        self.task: asyncio.Task | None = None
+
+    def status(self) -> dict[str, Any]:
+        """What the panel shows."""
+        return {
+            "type": "experiments",
+            "state": self.state,
+            "message": self.message,
+            "report": REPORT_NAME if self.state == "done" else None,
+        }
+
+    def start(self, notify: Callable[[dict[str, Any]], Awaitable[None]]) -> None:
+        """Start the run in the background; ``notify`` gets the status when it ends."""
+        if self.state == "running":
+            return
+        self.state, self.message = "running", "running the paper's experiments..."
+        self.task = asyncio.create_task(self._run(notify))
+
+    async def _run(self, notify: Callable[[dict[str, Any]], Awaitable[None]]) -> None:
+        shutil.rmtree(self.out, ignore_errors=True)
+        env = dict(os.environ)
+        src = str(Path(__file__).resolve().parents[2])
+        env["PYTHONPATH"] = src + os.pathsep + env.get("PYTHONPATH", "")
+        only = [arg for name in self.only for arg in ("--only", name)]
+        # A plain Popen (reaped by its own wait), not asyncio's subprocess: a session that ends
+        # while the event loop is shutting down must still leave no child behind.
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "cartseesaw", "reproduce", "--out", str(self.out), *only],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            env=env,
+        )
+        with contextlib.suppress(OSError):
+            os.setpriority(os.PRIO_PROCESS, self.proc.pid, NICENESS)
+        _, err = await asyncio.to_thread(self.proc.communicate)
+        if self.proc.returncode == 0 and (self.out / REPORT_NAME).is_file():
+            self.state, self.message = "done", "the report is ready"
+        else:
+            lines = err.decode(errors="replace").strip().splitlines()
+            self.state = "failed"
+            self.message = lines[-1] if lines else f"exit code {self.proc.returncode}"
+        with contextlib.suppress(Exception):
+            await notify(self.status())
+
+    def file(self, relative: str) -> Path | None:
+        """A file of the finished report, or None for anything outside it."""
+        if self.state != "done":
+            return None
+        root = self.out.resolve()
+        try:
+            path = (root / relative).resolve()
+        except (OSError, ValueError):
+            return None
+        if not path.is_relative_to(root) or not path.is_file():
+            return None
+        return path
+
+    async def aclose(self) -> None:
+        """Stop a running job, reap it and delete the folder."""
+        proc = self.proc
+        if proc is not None and proc.poll() is None:
+            with contextlib.suppress(ProcessLookupError):
+                proc.kill()
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                proc.wait(timeout=5)
+        if self.task is not None and not self.task.done():
+            self.task.cancel()
+        self.close()
+
+    def close(self) -> None:
+        """Delete the folder (the job must have ended; see :meth:`aclose`)."""
+        shutil.rmtree(self.folder, ignore_errors=True)
