@@ -27,7 +27,11 @@ STEADY_WINDOW = 2.0
 
 def seesaw_period(result: SimResult) -> float:
     """Period [s] of the undamped seesaw mode at the origin (about 0.62 s on Table I)."""
-    p = result.params.seesaw
+    return mode_period(result.params.seesaw)
+
+
+def mode_period(p: Any) -> float:
+    """Period [s] of the undamped seesaw mode at the origin for :class:`SeesawParams` ``p``."""
     jj, k, m, g = p.seesaw_inertia, p.spring_stiffness, p.cart_mass, p.gravity
     lam2 = (-k - math.sqrt(k * k + 4 * jj * m * g * g)) / (2 * jj)  # J λ⁴ + k λ² − M g² = 0
     return 2 * math.pi / math.sqrt(-lam2)

@@ -76,16 +76,16 @@ def derivative(t, x, u, pp, pa, dist_times, dist_values, dx):
 
 
 @njit(cache=True)
-def advance(x, u, t0, dt, n_sub, pp, pa, dist_times, dist_values):
-    """Advance the rig over one sample [t0, t0 + dt) with the input held, by n_sub RK4 steps."""
+def advance_into(x, u, t0, dt, n_sub, pp, pa, dist_times, dist_values, k1, k2, k3, k4, xs, y):
+    """Advance the rig over [t0, t0 + dt) with the input held, by n_sub RK4 steps, into ``y``.
+
+    The work arrays ``k1 … k4``, ``xs`` and the result ``y`` have the state's length; ``y`` may be
+    ``x`` itself. Nothing is allocated, so the compiled batch engine calls this in its inner loop.
+    """
     n = x.size
     h = dt / n_sub
-    k1 = np.empty(n)
-    k2 = np.empty(n)
-    k3 = np.empty(n)
-    k4 = np.empty(n)
-    xs = np.empty(n)
-    y = x.copy()
+    for i in range(n):
+        y[i] = x[i]
     for s in range(n_sub):
         t = t0 + s * h
         derivative(t, y, u, pp, pa, dist_times, dist_values, k1)
@@ -100,6 +100,30 @@ def advance(x, u, t0, dt, n_sub, pp, pa, dist_times, dist_values):
         derivative(t + h, xs, u, pp, pa, dist_times, dist_values, k4)
         for i in range(n):
             y[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+
+
+@njit(cache=True)
+def advance(x, u, t0, dt, n_sub, pp, pa, dist_times, dist_values):
+    """Advance the rig over one sample [t0, t0 + dt) with the input held, by n_sub RK4 steps."""
+    n = x.size
+    y = x.copy()
+    advance_into(
+        x,
+        u,
+        t0,
+        dt,
+        n_sub,
+        pp,
+        pa,
+        dist_times,
+        dist_values,
+        np.empty(n),
+        np.empty(n),
+        np.empty(n),
+        np.empty(n),
+        np.empty(n),
+        y,
+    )
     return y
 
 

@@ -30,6 +30,8 @@ BYTES_PER_SAMPLE_ESTIMATE = 8 * 40
 """Rough bytes per sample of a trace (about 40 float64 columns)."""
 MAX_ABS_ANGLE = math.pi / 2
 """|θ| at which the seesaw has fallen over: the run stops there."""
+ENGINES = ("interpreted", "compiled")
+"""The two ways to run :func:`simulate`."""
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -108,6 +110,7 @@ def simulate(
     estimator: AbstractEstimator | None = None,
     seed: int | None = 0,
     info: dict[str, Any] | None = None,
+    engine: str = "interpreted",
 ) -> SimResult:
     """Simulate ``controller`` on the rig for ``duration`` seconds.
 
@@ -133,6 +136,10 @@ def simulate(
         Seed of the measurement noise. The same seed gives the same trace, bit for bit.
     info : dict
         Extra description stored in the result.
+    engine : {"interpreted", "compiled"}
+        ``interpreted`` runs any controller object in Python. ``compiled`` runs the fused numba
+        loop of :mod:`cartseesaw.sim.compiled` (controllers with a compiled twin, the ideal
+        estimator, set-point references); it gives the same trace.
 
     Returns
     -------
@@ -142,6 +149,29 @@ def simulate(
     timing = timing or Timing()
     reference = reference if reference is not None else SetPoint(0.0)
     disturbance = disturbance or Disturbance()
+    if engine not in ENGINES:
+        raise field_error("engine", engine, f"one of {', '.join(ENGINES)}")
+    if engine == "compiled":
+        if estimator is not None:
+            raise field_error(
+                "estimator",
+                getattr(estimator, "name", type(estimator).__name__),
+                "the ideal estimator (None) for engine='compiled'",
+                hint="use engine='interpreted' with an estimator",
+            )
+        from .compiled import simulate_compiled
+
+        return simulate_compiled(
+            model,
+            controller,
+            x0=x0,
+            reference=reference,
+            duration=duration,
+            timing=timing,
+            disturbance=disturbance,
+            seed=seed,
+            info=info,
+        )
     dt, n_sub = timing.dt, timing.n_sub
     n = sample_count(duration, dt)
     x_mech = check_initial_state(x0, model.rig.seesaw.half_stroke)

@@ -1,0 +1,918 @@
+"""The compiled engine: plant, RK4 and controller fused in one numba loop, single or batched.
+
+The loop is the interpreted :func:`cartseesaw.sim.simulate` written once more in numba, calling
+the same physics: :func:`cartseesaw.sensors.measure` samples, a controller *kernel* computes the
+command, and :func:`cartseesaw.sim.model.advance_into` (which calls ``derivative``) holds it over
+the sample. No equation is re-written here, so the compiled and interpreted traces agree to
+round-off (the equivalence tests ask for 1e-12; in practice they are equal bit for bit).
+
+Batches are laid out as structure-of-arrays: row ``i`` of ``pp``, ``pa``, ``ps`` (plant, actuator,
+sensor vectors), ``pc`` (controller parameters), ``x0`` and ``seeds`` belong to rollout ``i``.
+Rollouts run in parallel with ``prange`` and every kernel is cached on disk (``cache=True``).
+
+Metrics are computed inside the loop, streaming, with the definitions of
+:mod:`cartseesaw.analysis.metrics` (see :data:`METRIC_NAMES`), so a batch of 100,000 rollouts needs
+no traces. Traces are kept only on request, every ``trace_every``-th sample.
+
+Adding a controller family
+--------------------------
+1. Write ``_step_<family>(pc, cs, xh, ref, t, lg) -> command``: ``pc`` the parameter vector,
+   ``cs`` the controller state (updated in place), ``xh`` the estimate (4,), ``ref`` the reference
+   row (5,), ``lg`` the log values to write (one per ``log_names`` of the Python controller).
+2. Give it a code and a branch in :func:`controller_step`.
+3. :func:`register_twin` the Python class with a ``pack(controller) -> (pc, cs0)`` function.
+The equivalence test then runs the family through both engines.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numba import njit, prange
+
+from ..analysis import metrics as _metrics
+from ..controllers.base import AbstractController
+from ..controllers.basic import ConstantForce, StateFeedback, ZeroForce
+from ..disturbances import Disturbance
+from ..errors import ParameterError, field_error
+from ..params import RigParams
+from ..plant import P_RMAX
+from ..sensors import N_MEAS, N_NOISE, measure
+from ..trajectories import SetPoint, SetPointSequence
+from .model import A_FORCE_LIMIT, RigModel, advance_into, build_model, cart_force
+from .result import SimResult
+from .sampled_data import MAX_ABS_ANGLE, Timing, check_initial_state, sample_count
+
+# --------------------------------------------------------------------------------------------
+# Controller kernels
+# --------------------------------------------------------------------------------------------
+
+CTL_NONE = 0
+CTL_CONSTANT = 1
+CTL_STATE_FEEDBACK = 2
+
+
+@njit(cache=True, inline="always")
+def _step_none(pc, cs, xh, ref, t, lg):
+    return 0.0
+
+
+@njit(cache=True, inline="always")
+def _step_constant(pc, cs, xh, ref, t, lg):
+    return pc[0]
+
+
+@njit(cache=True, inline="always")
+def _step_state_feedback(pc, cs, xh, ref, t, lg):
+    # The arithmetic of StateFeedback.step, term by term, so the result is the same double.
+    u = -(
+        pc[0] * (xh[0] - ref[0])
+        + pc[1] * (xh[1] - ref[1])
+        + pc[2] * (xh[2] - ref[2])
+        + pc[3] * (xh[3] - ref[3])
+    )
+    if pc[4] != 0.0:
+        u += ref[4]
+    return u
+
+
+@njit(cache=True)
+def controller_step(code, pc, cs, xh, ref, t, lg):
+    """Dispatch one controller step by family ``code``; returns the force command [N]."""
+    if code == CTL_STATE_FEEDBACK:
+        return _step_state_feedback(pc, cs, xh, ref, t, lg)
+    if code == CTL_CONSTANT:
+        return _step_constant(pc, cs, xh, ref, t, lg)
+    return _step_none(pc, cs, xh, ref, t, lg)
+
+
+@dataclass(frozen=True)
+class CompiledTwin:
+    """How a Python controller class maps onto a controller kernel."""
+
+    code: int
+    pack: Callable[[Any], tuple[np.ndarray, np.ndarray]]
+    """``pack(controller) -> (pc, cs0)``: the parameter vector and the initial kernel state."""
+
+
+_TWINS: dict[type, CompiledTwin] = {}
+
+
+def register_twin(
+    cls: type, code: int, pack: Callable[[Any], tuple[np.ndarray, np.ndarray]]
+) -> None:
+    """Declare that instances of ``cls`` run on the kernel ``code``."""
+    _TWINS[cls] = CompiledTwin(code, pack)
+
+
+def compiled_families() -> list[str]:
+    """Names of the controller classes the compiled engine can run."""
+    return sorted(getattr(cls, "name", cls.__name__) for cls in _TWINS)
+
+
+def twin_of(controller: AbstractController) -> CompiledTwin:
+    """The compiled twin of ``controller``; a clear error if its family has none."""
+    twin = _TWINS.get(type(controller))
+    if twin is None:
+        name = getattr(controller, "name", type(controller).__name__)
+        raise field_error(
+            "controller",
+            name,
+            f"a controller with a compiled kernel ({', '.join(compiled_families())})",
+            hint="use engine='interpreted' for any other controller object",
+        )
+    return twin
+
+
+def _no_state() -> np.ndarray:
+    return np.zeros(1)
+
+
+register_twin(ZeroForce, CTL_NONE, lambda c: (np.zeros(1), _no_state()))
+register_twin(ConstantForce, CTL_CONSTANT, lambda c: (np.array([c.force]), _no_state()))
+register_twin(
+    StateFeedback,
+    CTL_STATE_FEEDBACK,
+    lambda c: (np.array([*c.gains, 1.0 if c.feedforward else 0.0]), _no_state()),
+)
+
+# --------------------------------------------------------------------------------------------
+# Metrics, streaming
+# --------------------------------------------------------------------------------------------
+
+METRIC_NAMES = (
+    "status",
+    "t_stop",
+    "iae_r",
+    "ise_r",
+    "max_abs_error_r",
+    "overshoot_r",
+    "settling_time_r",
+    "steady_state_error_r",
+    "iae_theta",
+    "ise_theta",
+    "max_abs_error_theta",
+    "overshoot_theta",
+    "settling_time_theta",
+    "steady_state_error_theta",
+    "peak_force",
+    "force_effort",
+    "max_abs_r",
+    "max_abs_theta",
+    "within_stroke",
+    "stable",
+    "switch_count",
+    "time_in_integral_mode",
+)
+"""Columns of the metrics table. ``status``: 0 ok, 1 diverged, 2 fell over, 3 non-finite command;
+``t_stop`` the time it stopped (NaN when ok). ``stable`` (1/0): the run completed and, over the
+steady-state window, r varied by no more than its settling band or a tenth of its step, whichever
+is larger. The rest are :func:`cartseesaw.analysis.metrics.compute_metrics`; the steady-state
+errors are NaN for a run that stopped early."""
+M = {name: i for i, name in enumerate(METRIC_NAMES)}
+N_METRICS = len(METRIC_NAMES)
+STATUS_OK, STATUS_DIVERGED, STATUS_FELL, STATUS_NONFINITE = 0, 1, 2, 3
+STATUS_TEXT = ("ok", "diverged", "seesaw fell over (|theta| >= 90 deg)", "non-finite command")
+STABLE_STEP_FRACTION = 0.1
+"""A stable run's r varies over the steady window by at most this fraction of its step."""
+
+_SETTLE = _metrics.SETTLING_BAND
+_WINDOW = _metrics.STEADY_WINDOW
+_MIN_BAND = (_metrics.MIN_BAND["r"], _metrics.MIN_BAND["theta"])
+_MIN_STEP = (_metrics.MIN_STEP["r"], _metrics.MIN_STEP["theta"])
+_SIG_STATE = (0, 2)  # r and theta in the state and in the reference row
+
+# Accumulator layout, per signal.
+_A_SUM_ABS, _A_SUM_SQ, _A_PREV_ABS, _A_PREV_SQ, _A_MAX_ERR = 0, 1, 2, 3, 4
+_A_I0, _A_START, _A_FINAL, _A_BEYOND, _A_LAST_OUT, _A_LAST_K = 5, 6, 7, 8, 9, 10
+_A_TAIL, _A_SS_SUM, _A_SS_N, _A_TAIL_MIN, _A_TAIL_MAX, _A_REF_PREV = 11, 12, 13, 14, 15, 16
+_N_ACC = 17
+
+
+@njit(cache=True, inline="always")
+def _ref_index(ref_times, t):
+    i = np.searchsorted(ref_times, t, side="right") - 1
+    return i if i > 0 else 0
+
+
+@njit(cache=True)
+def _tail_starts(ref_times, ref_rows, n, dt, period, acc):
+    """Index of the last reference change and the start of the steady window, per signal.
+
+    This mirrors ``step_metrics`` for a run that completes: the steady window is the last
+    min(2 s, segment) rounded down to whole seesaw periods.
+    """
+    for s in range(2):
+        col = _SIG_STATE[s]
+        i0 = 0
+        prev = ref_rows[_ref_index(ref_times, 0.0), col]
+        for k in range(1, n + 1):
+            v = ref_rows[_ref_index(ref_times, k * dt), col]
+            if v != prev:
+                i0 = k
+            prev = v
+        t_end = n * dt
+        window = min(_WINDOW, t_end - i0 * dt)
+        n_periods = math.floor(window / period)
+        span = n_periods * period if n_periods >= 1 else window
+        threshold = t_end - span
+        start = i0
+        while start <= n and start * dt < threshold:
+            start += 1
+        acc[s, _A_TAIL] = start
+
+
+@njit(cache=True, inline="always")
+def _observe(acc, s, k, y, ref_value, dt):
+    """Fold sample k of signal s (value y, reference ref_value) into its accumulators."""
+    err = y - ref_value
+    a = abs(err)
+    if k > 0:
+        acc[s, _A_SUM_ABS] += acc[s, _A_PREV_ABS]
+        acc[s, _A_SUM_SQ] += acc[s, _A_PREV_SQ]
+    acc[s, _A_PREV_ABS] = a
+    acc[s, _A_PREV_SQ] = err * err
+    if a > acc[s, _A_MAX_ERR]:
+        acc[s, _A_MAX_ERR] = a
+    if k == 0 or ref_value != acc[s, _A_REF_PREV]:
+        # A new step (the last one counts): restart its overshoot and settling.
+        acc[s, _A_I0] = k
+        acc[s, _A_START] = y
+        acc[s, _A_FINAL] = ref_value
+        acc[s, _A_BEYOND] = -math.inf
+        acc[s, _A_LAST_OUT] = -1.0
+    acc[s, _A_REF_PREV] = ref_value
+    step = acc[s, _A_FINAL] - acc[s, _A_START]
+    beyond = (y - acc[s, _A_FINAL]) * math.copysign(1.0, step)
+    if beyond > acc[s, _A_BEYOND]:
+        acc[s, _A_BEYOND] = beyond
+    band = max(_SETTLE * abs(step), _MIN_BAND[s])
+    if a > band:
+        acc[s, _A_LAST_OUT] = k
+    acc[s, _A_LAST_K] = k
+    if k >= acc[s, _A_TAIL]:
+        acc[s, _A_SS_SUM] += err
+        acc[s, _A_SS_N] += 1.0
+        if y < acc[s, _A_TAIL_MIN]:
+            acc[s, _A_TAIL_MIN] = y
+        if y > acc[s, _A_TAIL_MAX]:
+            acc[s, _A_TAIL_MAX] = y
+
+
+@njit(cache=True)
+def _finish(acc, dt, n, status, t_stop, peak, effort, max_r, max_th, half, sw, t_mode, out):
+    out[0] = status
+    out[1] = t_stop
+    base = 2
+    for s in range(2):
+        n_valid = int(acc[s, _A_LAST_K]) + 1
+        out[base + 0] = acc[s, _A_SUM_ABS] * dt
+        out[base + 1] = acc[s, _A_SUM_SQ] * dt
+        out[base + 2] = acc[s, _A_MAX_ERR] if n_valid > 0 else math.nan
+        step = acc[s, _A_FINAL] - acc[s, _A_START]
+        if n_valid < 2:
+            out[base + 3] = math.nan
+            out[base + 4] = math.inf
+            out[base + 5] = math.nan
+        else:
+            if abs(step) >= _MIN_STEP[s]:
+                out[base + 3] = max(0.0, acc[s, _A_BEYOND]) / abs(step) * 100.0
+            else:
+                out[base + 3] = math.nan
+            last_out = acc[s, _A_LAST_OUT]
+            if last_out < 0:
+                out[base + 4] = 0.0
+            elif last_out == acc[s, _A_LAST_K]:
+                out[base + 4] = math.inf
+            else:
+                out[base + 4] = (int(last_out) + 1) * dt - int(acc[s, _A_I0]) * dt
+            if status == STATUS_OK and acc[s, _A_SS_N] > 0:
+                out[base + 5] = acc[s, _A_SS_SUM] / acc[s, _A_SS_N]
+            else:
+                out[base + 5] = math.nan
+        base += 6
+    out[M_PEAK] = peak
+    out[M_EFFORT] = effort * dt
+    out[M_MAX_R] = max_r
+    out[M_MAX_TH] = max_th
+    out[M_WITHIN] = 1.0 if max_r <= half else 0.0
+    step_r = abs(acc[0, _A_FINAL] - acc[0, _A_START])
+    band = max(max(_SETTLE * step_r, _MIN_BAND[0]), STABLE_STEP_FRACTION * step_r)
+    ok = status == STATUS_OK and acc[0, _A_TAIL_MAX] - acc[0, _A_TAIL_MIN] <= band
+    out[M_STABLE] = 1.0 if ok else 0.0
+    out[M_SWITCH] = sw
+    out[M_TMODE] = t_mode
+
+
+M_PEAK = M["peak_force"]
+M_EFFORT = M["force_effort"]
+M_MAX_R = M["max_abs_r"]
+M_MAX_TH = M["max_abs_theta"]
+M_WITHIN = M["within_stroke"]
+M_STABLE = M["stable"]
+M_SWITCH = M["switch_count"]
+M_TMODE = M["time_in_integral_mode"]
+
+# --------------------------------------------------------------------------------------------
+# The fused loop
+# --------------------------------------------------------------------------------------------
+
+
+@njit(cache=True)
+def rollout(
+    code,
+    x0,
+    pp,
+    pa,
+    ps,
+    pc,
+    cs0,
+    ref_times,
+    ref_rows,
+    dist_times,
+    dist_values,
+    noise,
+    use_noise,
+    dt,
+    n_sub,
+    delay,
+    n,
+    period,
+    nu,
+    n_log,
+    mode_col,
+    every,
+    trace,
+    out,
+):
+    """Run one rollout; write its metrics into ``out`` and, if ``every`` > 0, its trace.
+
+    ``trace`` rows are samples 0, every, 2·every, …; its columns are the state (nx), force,
+    force command, measurement (2), estimate (4), actuator input (nu) and controller logs.
+    """
+    nx = x0.size
+    x = x0.copy()
+    k1 = np.empty(nx)
+    k2 = np.empty(nx)
+    k3 = np.empty(nx)
+    k4 = np.empty(nx)
+    xs = np.empty(nx)
+    y = np.zeros(N_MEAS)
+    zero_noise = np.zeros(N_NOISE)
+    xh = np.zeros(4)
+    cs = cs0.copy()
+    lg = np.zeros(max(n_log, 1))
+    u = np.zeros(nu)
+    pending = np.zeros(nu)
+    u_now = np.zeros(nu)
+    limit = pa[A_FORCE_LIMIT]
+    acc = np.zeros((2, _N_ACC))
+    for s in range(2):
+        acc[s, _A_TAIL_MIN] = math.inf
+        acc[s, _A_TAIL_MAX] = -math.inf
+        acc[s, _A_LAST_K] = -1.0
+    _tail_starts(ref_times, ref_rows, n, dt, period, acc)
+    status = STATUS_OK
+    t_stop = math.nan
+    peak = 0.0
+    effort = 0.0
+    max_r = 0.0
+    max_th = 0.0
+    switches = 0.0
+    active_count = 0.0
+    prev_active = False
+    c_f = nx
+    c_meas = nx + 2
+    c_est = c_meas + N_MEAS
+    c_u = c_est + 4
+    c_log = c_u + nu
+    for k in range(n + 1):
+        t = k * dt
+        ref = ref_rows[_ref_index(ref_times, t)]
+        if use_noise:
+            measure(x, noise[k], ps, y)
+        else:
+            measure(x, zero_noise, ps, y)
+        xh[0] = y[0]
+        xh[1] = x[1]
+        xh[2] = y[1]
+        xh[3] = x[3]
+        cmd = controller_step(code, pc, cs, xh, ref, t, lg)
+        if not math.isfinite(cmd):
+            status = STATUS_NONFINITE
+            t_stop = t
+            break
+        u_now[0] = min(max(cmd, -limit), limit)
+        if delay:
+            for j in range(nu):
+                u[j] = pending[j]
+        else:
+            for j in range(nu):
+                u[j] = u_now[j]
+        for j in range(nu):
+            pending[j] = u_now[j]
+        force = cart_force(x, u, pa)
+        # metrics of sample k
+        _observe(acc, 0, k, x[0], ref[0], dt)
+        _observe(acc, 1, k, x[2], ref[2], dt)
+        if abs(force) > peak:
+            peak = abs(force)
+        effort += force * force
+        if abs(x[0]) > max_r:
+            max_r = abs(x[0])
+        if abs(x[2]) > max_th:
+            max_th = abs(x[2])
+        if mode_col >= 0:
+            active = lg[mode_col] > 0.5
+            if k > 0 and active != prev_active:
+                switches += 1.0
+            if active and k < n:
+                active_count += 1.0
+            prev_active = active
+        if every > 0 and k % every == 0:
+            row = trace[k // every]
+            for j in range(nx):
+                row[j] = x[j]
+            row[c_f] = force
+            row[c_f + 1] = cmd
+            row[c_meas] = y[0]
+            row[c_meas + 1] = y[1]
+            for j in range(4):
+                row[c_est + j] = xh[j]
+            for j in range(nu):
+                row[c_u + j] = u[j]
+            for j in range(n_log):
+                row[c_log + j] = lg[j]
+        if k == n:
+            break
+        advance_into(x, u, t, dt, n_sub, pp, pa, dist_times, dist_values, k1, k2, k3, k4, xs, x)
+        finite = True
+        for j in range(nx):
+            if not math.isfinite(x[j]):
+                finite = False
+        if not finite:
+            status = STATUS_DIVERGED
+            t_stop = t + dt
+            break
+        if abs(x[2]) >= MAX_ABS_ANGLE:
+            status = STATUS_FELL
+            t_stop = t + dt
+            ref1 = ref_rows[_ref_index(ref_times, (k + 1) * dt)]
+            _observe(acc, 0, k + 1, x[0], ref1[0], dt)
+            _observe(acc, 1, k + 1, x[2], ref1[2], dt)
+            if abs(x[0]) > max_r:
+                max_r = abs(x[0])
+            if abs(x[2]) > max_th:
+                max_th = abs(x[2])
+            if every > 0 and (k + 1) % every == 0:
+                row = trace[(k + 1) // every]
+                for j in range(nx):
+                    row[j] = x[j]
+            break
+    if status != STATUS_OK and mode_col >= 0 and prev_active:
+        switches += 1.0  # the rows after a stop read as inactive, as in compute_metrics
+    _finish(
+        acc,
+        dt,
+        n,
+        status,
+        t_stop,
+        peak,
+        effort,
+        max_r,
+        max_th,
+        pp[P_RMAX],
+        switches,
+        active_count * dt,
+        out,
+    )
+
+
+@njit(cache=True, parallel=True)
+def _batch_parallel(
+    code, x0, pp, pa, ps, pc, cs0, ref_times, ref_rows, dist_times, dist_values, noise,
+    use_noise, dt, n_sub, delay, n, period, nu, n_log, mode_col, every, traces, out,
+):  # fmt: skip
+    for i in prange(x0.shape[0]):
+        rollout(
+            code, x0[i], pp[i], pa[i], ps[i], pc[i], cs0[i], ref_times, ref_rows[i],
+            dist_times, dist_values, noise[i], use_noise, dt, n_sub,
+            delay, n, period[i], nu, n_log, mode_col, every, traces[i], out[i],
+        )  # fmt: skip
+
+
+@njit(cache=True)
+def _batch_serial(
+    code, x0, pp, pa, ps, pc, cs0, ref_times, ref_rows, dist_times, dist_values, noise,
+    use_noise, dt, n_sub, delay, n, period, nu, n_log, mode_col, every, traces, out,
+):  # fmt: skip
+    for i in range(x0.shape[0]):
+        rollout(
+            code, x0[i], pp[i], pa[i], ps[i], pc[i], cs0[i], ref_times, ref_rows[i],
+            dist_times, dist_values, noise[i], use_noise, dt, n_sub,
+            delay, n, period[i], nu, n_log, mode_col, every, traces[i], out[i],
+        )  # fmt: skip
+
+
+# --------------------------------------------------------------------------------------------
+# Python side
+# --------------------------------------------------------------------------------------------
+
+NOISE_BLOCK_BYTES = 128 * 2**20
+"""Pre-drawn noise is generated for blocks of rollouts of at most this size (128 MiB)."""
+MAX_BATCH_TRACE_BYTES = 512 * 2**20
+"""Largest set of batch traces :func:`simulate_batch` allocates; decimate with trace_every."""
+
+
+def reference_schedule(reference: Any, model: RigModel) -> tuple[np.ndarray, np.ndarray]:
+    """Breakpoints (R,) and reference rows (R, 5) of a piecewise-constant reference."""
+    if isinstance(reference, SetPoint):
+        times = np.zeros(1)
+    elif isinstance(reference, SetPointSequence):
+        times = np.array([float(p[0]) for p in reference.points])
+    else:
+        raise field_error(
+            "reference",
+            type(reference).__name__,
+            "a SetPoint or SetPointSequence for the compiled engine",
+            hint="use engine='interpreted' for other references",
+        )
+    return times, np.ascontiguousarray(reference.evaluate(times, model.plant))
+
+
+def _noise_table(seed: Any, n: int) -> np.ndarray:
+    return np.random.default_rng(seed).standard_normal((n + 1, N_NOISE))
+
+
+def _uses_noise(ps: np.ndarray) -> bool:
+    return bool(np.any(ps != 0.0))
+
+
+def _trace_columns(model: RigModel, log_names: Sequence[str]) -> int:
+    return model.nx + 2 + N_MEAS + 4 + model.nu + len(log_names)
+
+
+def _log_layout(controller: AbstractController) -> tuple[int, int]:
+    names = tuple(controller.log_names)
+    return len(names), (names.index("mode") if "mode" in names else -1)
+
+
+def simulate_compiled(
+    model: RigModel,
+    controller: AbstractController,
+    *,
+    x0: Any,
+    reference: Any,
+    duration: float,
+    timing: Timing,
+    disturbance: Disturbance,
+    seed: Any,
+    info: dict[str, Any] | None = None,
+) -> SimResult:
+    """One rollout on the compiled engine, returned as the same :class:`SimResult`.
+
+    Called by ``simulate(..., engine="compiled")``; see that function for the arguments.
+    """
+    twin = twin_of(controller)
+    pc, cs0 = twin.pack(controller)
+    dt, n_sub = timing.dt, timing.n_sub
+    n = sample_count(duration, dt)
+    x_mech = check_initial_state(x0, model.rig.seesaw.half_stroke)
+    ref_times, ref_rows = reference_schedule(reference, model)
+    dist_times, dist_values = disturbance.schedule()
+    use_noise = _uses_noise(model.ps)
+    noise = _noise_table(seed, n) if use_noise else np.zeros((1, N_NOISE))
+    n_log, mode_col = _log_layout(controller)
+    trace = np.full((n + 1, _trace_columns(model, controller.log_names)), np.nan)
+    out = np.zeros(N_METRICS)
+    rollout(
+        twin.code,
+        model.initial_state(x_mech),
+        model.pp,
+        model.pa,
+        model.ps,
+        np.asarray(pc, dtype=float),
+        np.asarray(cs0, dtype=float),
+        ref_times,
+        ref_rows,
+        dist_times,
+        dist_values,
+        noise,
+        use_noise,
+        dt,
+        n_sub,
+        timing.delay_steps,
+        n,
+        _metrics.mode_period(model.rig.seesaw),
+        model.nu,
+        n_log,
+        mode_col,
+        1,
+        trace,
+        out,
+    )
+    status_code = int(out[0])
+    if status_code == STATUS_NONFINITE:
+        raise ParameterError(
+            f"controller '{controller.name}' returned a non-finite force "
+            f"command at t = {out[1]:g} s"
+        )
+    status = (
+        "ok" if status_code == STATUS_OK else f"{STATUS_TEXT[status_code]} at t = {out[1]:.6g} s"
+    )
+    nx, nu = model.nx, model.nu
+    c = nx
+    time = np.arange(n + 1) * dt
+    logs = {name: trace[:, c + 8 + nu + j].copy() for j, name in enumerate(controller.log_names)}
+    n_act = len(model.actuator_state_names)
+    return SimResult(
+        time=time,
+        states=trace[:, :4].copy(),
+        actuator_states=trace[:, 4 : 4 + n_act].copy(),
+        force=trace[:, c].copy(),
+        force_cmd=trace[:, c + 1].copy(),
+        inputs=trace[:, c + 8 : c + 8 + nu].copy() if model.input_names else np.zeros((n + 1, 0)),
+        reference=reference.evaluate(time, model.plant),
+        disturbance=disturbance.at(time),
+        measurements=trace[:, c + 2 : c + 4].copy(),
+        estimates=trace[:, c + 4 : c + 8].copy(),
+        controller_log=logs,
+        actuator_state_names=model.actuator_state_names,
+        input_names=model.input_names,
+        status=status,
+        params=model.rig,
+        info={
+            "rig": model.rig.name,
+            "plant": model.plant_kind,
+            "controller": controller.describe(),
+            "estimator": "ideal",
+            "dt": dt,
+            "n_sub": n_sub,
+            "delay_steps": timing.delay_steps,
+            "seed": seed,
+            "half_stroke": model.rig.seesaw.half_stroke,
+            "engine": "compiled",
+            **(info or {}),
+        },
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class BatchResult:
+    """The outcome of :func:`simulate_batch`: one metrics row per rollout, traces if asked.
+
+    Attributes
+    ----------
+    metrics : dict of str to ndarray, shape (N,)
+        Every column of :data:`METRIC_NAMES` (SI units).
+    seeds : ndarray, shape (N,)
+        The noise seed of each rollout.
+    trace_time : ndarray, shape (m,)
+        Times of the kept trace samples [s] (empty without traces).
+    traces : ndarray, shape (N, m, ncols) or None
+        Columns as in :func:`rollout`; ``states``, ``force`` give the usual views.
+    """
+
+    metrics: dict[str, np.ndarray]
+    seeds: np.ndarray
+    trace_time: np.ndarray
+    traces: np.ndarray | None
+    nx: int
+    info: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def n(self) -> int:
+        """Number of rollouts."""
+        return int(self.seeds.size)
+
+    @property
+    def states(self) -> np.ndarray | None:
+        """Kept mechanical states (N, m, 4), or None."""
+        return None if self.traces is None else self.traces[:, :, :4]
+
+    @property
+    def force(self) -> np.ndarray | None:
+        """Kept actuator forces (N, m), or None."""
+        return None if self.traces is None else self.traces[:, :, self.nx]
+
+    def status_text(self, i: int) -> str:
+        """The status of rollout ``i`` in the words of :class:`SimResult`."""
+        code = int(self.metrics["status"][i])
+        if code == STATUS_OK:
+            return "ok"
+        return f"{STATUS_TEXT[code]} at t = {self.metrics['t_stop'][i]:.6g} s"
+
+    def row(self, i: int) -> dict[str, float]:
+        """The metrics of rollout ``i`` as a dict."""
+        return {name: float(col[i]) for name, col in self.metrics.items()}
+
+
+def _count(name: str, value: Any) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise field_error(name, value, "an integer >= 1")
+    return int(value)
+
+
+def _as_list(value: Any) -> list[Any] | None:
+    if isinstance(value, (list, tuple)):
+        return list(value)
+    return None
+
+
+def simulate_batch(
+    rigs: RigParams | RigModel | Sequence[RigParams | RigModel],
+    controller: AbstractController | Sequence[AbstractController],
+    *,
+    x0: Any = (0.0, 0.0, 0.0, 0.0),
+    reference: Any = None,
+    duration: float = 10.0,
+    timing: Timing | None = None,
+    disturbance: Disturbance | None = None,
+    seeds: Any = 0,
+    n: int | None = None,
+    trace_every: int = 0,
+    parallel: bool = True,
+) -> BatchResult:
+    """Run N rollouts on the compiled engine, each with its own rig, controller, state and seed.
+
+    Parameters
+    ----------
+    rigs : RigParams, RigModel, or a sequence of them (length N)
+        The rig of each rollout; one is shared by all.
+    controller : AbstractController or a sequence of them (length N)
+        Controllers of one compiled family (see :func:`compiled_families`); one is shared.
+    x0 : array_like, shape (4,) or (N, 4)
+        Initial mechanical states [r, r_dot, theta, theta_dot] (SI).
+    reference : SetPoint, SetPointSequence or None
+        The reference (shared); its nominal rows are evaluated on each rollout's own plant.
+    duration : float
+        Simulated time [s].
+    timing : Timing
+        dt, n_sub, delay (shared).
+    disturbance : Disturbance
+        Load-torque and cart-force schedule (shared).
+    seeds : int or array_like of int, shape (N,)
+        Noise seed of each rollout; an int ``s`` gives rollout i the seed ``s + i``. Rollout i
+        sees the noise ``simulate(..., seed=seeds[i])`` sees.
+    n : int, optional
+        Number of rollouts when every other argument is shared.
+    trace_every : int
+        Keep every ``trace_every``-th sample of each rollout's trace (0: none).
+    parallel : bool
+        Spread rollouts over the cores (numba ``prange``).
+
+    Returns
+    -------
+    BatchResult
+    """
+    timing = timing or Timing()
+    reference = reference if reference is not None else SetPoint(0.0)
+    disturbance = disturbance or Disturbance()
+    n_steps = sample_count(duration, timing.dt)
+
+    rig_list = _as_list(rigs)
+    ctl_list = _as_list(controller)
+    x0_arr = np.asarray(x0, dtype=float)
+    sizes = {}
+    if rig_list is not None:
+        sizes["rigs"] = len(rig_list)
+    if ctl_list is not None:
+        sizes["controller"] = len(ctl_list)
+    if x0_arr.ndim == 2:
+        sizes["x0"] = x0_arr.shape[0]
+    seeds_arr = None if np.isscalar(seeds) else np.asarray(seeds)
+    if seeds_arr is not None:
+        sizes["seeds"] = seeds_arr.size
+    if n is not None:
+        sizes["n"] = _count("n", n)
+    if not sizes:
+        sizes["n"] = 1
+    count = max(sizes.values())
+    for name, size in sizes.items():
+        if size != count:
+            raise field_error(name, f"length {size}", f"length {count} like the other inputs")
+    if count < 1:
+        raise field_error("n", count, "an integer >= 1")
+
+    # Rigs: build each distinct one once.
+    models: dict[int, RigModel] = {}
+    built: dict[Any, RigModel] = {}
+
+    def model_of(r: Any) -> RigModel:
+        if isinstance(r, RigModel):
+            return r
+        if r not in built:
+            built[r] = build_model(r)
+        return built[r]
+
+    rig_items = rig_list if rig_list is not None else [rigs]
+    model_items = [model_of(r) for r in rig_items]
+    first = model_items[0]
+    for m in model_items:
+        if m.nx != first.nx or m.nu != first.nu or m.pp.size != first.pp.size:
+            raise field_error("rigs", m.rig.name, "rigs with the same actuator kind in one batch")
+    per_unique: dict[int, tuple[np.ndarray, np.ndarray, float]] = {}
+    ref_times = None
+    for m in model_items:
+        if id(m) in per_unique:
+            continue
+        times, rows = reference_schedule(reference, m)
+        ref_times = times
+        per_unique[id(m)] = (rows, m.pp, _metrics.mode_period(m.rig.seesaw))
+        models[id(m)] = m
+
+    def stack(get: Callable[[RigModel], np.ndarray]) -> np.ndarray:
+        if len(model_items) == 1:
+            return np.ascontiguousarray(np.broadcast_to(get(first), (count, *get(first).shape)))
+        return np.ascontiguousarray(np.stack([get(m) for m in model_items]))
+
+    pp = stack(lambda m: m.pp)
+    pa = stack(lambda m: m.pa)
+    ps = stack(lambda m: m.ps)
+    ref_rows = stack(lambda m: per_unique[id(m)][0])
+    period = stack(lambda m: np.asarray(per_unique[id(m)][2]))
+
+    # Controllers: one family.
+    ctl_items = ctl_list if ctl_list is not None else [controller]
+    twin = twin_of(ctl_items[0])
+    packed = []
+    for c in ctl_items:
+        if twin_of(c).code != twin.code:
+            raise field_error("controller", c.name, f"the same family as '{ctl_items[0].name}'")
+        pc_i, cs_i = twin.pack(c)
+        packed.append((np.asarray(pc_i, dtype=float), np.asarray(cs_i, dtype=float)))
+    if len(packed) == 1:
+        pc = np.ascontiguousarray(np.broadcast_to(packed[0][0], (count, packed[0][0].size)))
+        cs0 = np.ascontiguousarray(np.broadcast_to(packed[0][1], (count, packed[0][1].size)))
+    else:
+        pc = np.ascontiguousarray(np.stack([p for p, _ in packed]))
+        cs0 = np.ascontiguousarray(np.stack([s for _, s in packed]))
+    n_log, mode_col = _log_layout(ctl_items[0])
+
+    # Initial states.
+    rows = x0_arr if x0_arr.ndim == 2 else x0_arr.reshape(1, -1)
+    x_full = np.empty((count, first.nx))
+    for i in range(count):
+        m = model_items[i if len(model_items) > 1 else 0]
+        xi = rows[i if rows.shape[0] > 1 else 0]
+        if i == 0 or rows.shape[0] > 1 or len(model_items) > 1:
+            x_full[i] = m.initial_state(check_initial_state(xi, m.rig.seesaw.half_stroke))
+        else:
+            x_full[i] = x_full[0]
+
+    if seeds_arr is None:
+        if isinstance(seeds, bool) or not isinstance(seeds, (int, np.integer)) or seeds < 0:
+            raise field_error("seeds", seeds, "an integer >= 0 or one per rollout")
+        seeds_arr = int(seeds) + np.arange(count, dtype=np.int64)
+    else:
+        if seeds_arr.dtype.kind not in "iu" or np.any(seeds_arr < 0):
+            raise field_error("seeds", seeds, "integers >= 0, one per rollout")
+        seeds_arr = seeds_arr.astype(np.int64).reshape(count)
+
+    every = int(trace_every)
+    if every < 0:
+        raise field_error("trace_every", trace_every, "an integer >= 0 (0: no traces)")
+    ncols = _trace_columns(first, ctl_items[0].log_names)
+    m_rows = n_steps // every + 1 if every else 0
+    if count * m_rows * ncols * 8 > MAX_BATCH_TRACE_BYTES:
+        raise field_error(
+            "trace_every",
+            trace_every,
+            f"a decimation that keeps the traces under {MAX_BATCH_TRACE_BYTES / 2**20:.0f} MiB",
+            hint=f"{count} rollouts x {m_rows} samples x {ncols} columns do not fit",
+        )
+    traces = np.full((count, m_rows, ncols), np.nan)
+    out = np.zeros((count, N_METRICS))
+    dist_times, dist_values = disturbance.schedule()
+    kernel = _batch_parallel if parallel else _batch_serial
+    use_noise = _uses_noise(ps)
+    args_tail = (timing.dt, timing.n_sub, timing.delay_steps, n_steps)
+    if not use_noise:
+        kernel(
+            twin.code, x_full, pp, pa, ps, pc, cs0, ref_times, ref_rows, dist_times,
+            dist_values, np.zeros((count, 1, N_NOISE)), False, *args_tail, period, first.nu,
+            n_log, mode_col, every, traces, out,
+        )  # fmt: skip
+    else:
+        block = max(1, NOISE_BLOCK_BYTES // ((n_steps + 1) * N_NOISE * 8))
+        for a in range(0, count, block):
+            b = min(count, a + block)
+            noise = np.stack([_noise_table(int(s), n_steps) for s in seeds_arr[a:b]])
+            kernel(
+                twin.code, x_full[a:b], pp[a:b], pa[a:b], ps[a:b], pc[a:b], cs0[a:b],
+                ref_times, ref_rows[a:b], dist_times, dist_values, noise, True, *args_tail,
+                period[a:b], first.nu, n_log, mode_col, every, traces[a:b], out[a:b],
+            )  # fmt: skip
+    metrics = {name: out[:, i].copy() for i, name in enumerate(METRIC_NAMES)}
+    return BatchResult(
+        metrics=metrics,
+        seeds=seeds_arr,
+        trace_time=(np.arange(m_rows) * every) * timing.dt if every else np.zeros(0),
+        traces=traces if every else None,
+        nx=first.nx,
+        info={"controller": ctl_items[0].describe(), "dt": timing.dt, "n_sub": timing.n_sub},
+    )
