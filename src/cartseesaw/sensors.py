@@ -26,7 +26,7 @@ def sensor_vector(params: SensorParams) -> np.ndarray:
     return np.array([params.position_noise_std, params.angle_noise_std])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def measure(x, noise, ps, y):
     """Write the measurement of state ``x`` into ``y`` given one row of standard normals."""
     y[0] = x[0] + ps[S_R_NOISE] * noise[0]

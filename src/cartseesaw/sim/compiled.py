@@ -40,10 +40,20 @@ from ..controllers.basic import ConstantForce, StateFeedback, ZeroForce
 from ..disturbances import Disturbance
 from ..errors import ParameterError, field_error
 from ..params import RigParams
-from ..plant import P_RMAX
+from ..plant import P_RMAX, accelerations
 from ..sensors import N_MEAS, N_NOISE, measure
 from ..trajectories import SetPoint, SetPointSequence
-from .model import A_FORCE_LIMIT, RigModel, advance_into, build_model, cart_force
+from .model import (
+    A_FORCE_LIMIT,
+    A_KIND,
+    ACTUATOR_IDEAL,
+    P_LINEAR,
+    RigModel,
+    advance_into,
+    build_model,
+    cart_force,
+    piecewise,
+)
 from .result import SimResult
 from .sampled_data import MAX_ABS_ANGLE, Timing, check_initial_state, sample_count
 
@@ -80,7 +90,7 @@ def _step_state_feedback(pc, cs, xh, ref, t, lg):
     return u
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def controller_step(code, pc, cs, xh, ref, t, lg):
     """Dispatch one controller step by family ``code``; returns the force command [N]."""
     if code == CTL_STATE_FEEDBACK:
@@ -322,6 +332,55 @@ M_TMODE = M["time_in_integral_mode"]
 # --------------------------------------------------------------------------------------------
 
 
+@njit(cache=True, inline="always")
+def _disturbance(t, dist_times, dist_values, has_dist):
+    if not has_dist:
+        return 0.0, 0.0
+    return piecewise(t, dist_times, dist_values, 0), piecewise(t, dist_times, dist_values, 1)
+
+
+@njit(cache=True)
+def _advance_rigid(x, force, t0, dt, n_sub, pp, dist_times, dist_values, has_dist):
+    """``advance_into`` for the rigid plant with the ideal actuator, in scalars.
+
+    The same RK4 stages, in the same order, around the same physics (``accelerations``, which is
+    what ``derivative`` calls for this rig), so the result is the same double; only the work
+    arrays are gone. numba cannot prune the reference counting of the arrays ``derivative``
+    takes, and that costs more than the arithmetic of the whole step.
+    """
+    h = dt / n_sub
+    r, rd, th, thd = x[0], x[1], x[2], x[3]
+    for s in range(n_sub):
+        t = t0 + s * h
+        tau1, push1 = _disturbance(t, dist_times, dist_values, has_dist)
+        a1, b1 = accelerations(r, rd, th, thd, force + push1, tau1, pp)
+        r2 = r + 0.5 * h * rd
+        rd2 = rd + 0.5 * h * a1
+        th2 = th + 0.5 * h * thd
+        thd2 = thd + 0.5 * h * b1
+        tau2, push2 = _disturbance(t + 0.5 * h, dist_times, dist_values, has_dist)
+        a2, b2 = accelerations(r2, rd2, th2, thd2, force + push2, tau2, pp)
+        r3 = r + 0.5 * h * rd2
+        rd3 = rd + 0.5 * h * a2
+        th3 = th + 0.5 * h * thd2
+        thd3 = thd + 0.5 * h * b2
+        a3, b3 = accelerations(r3, rd3, th3, thd3, force + push2, tau2, pp)
+        r4 = r + h * rd3
+        rd4 = rd + h * a3
+        th4 = th + h * thd3
+        thd4 = thd + h * b3
+        tau4, push4 = _disturbance(t + h, dist_times, dist_values, has_dist)
+        a4, b4 = accelerations(r4, rd4, th4, thd4, force + push4, tau4, pp)
+        r += h / 6.0 * (rd + 2.0 * rd2 + 2.0 * rd3 + rd4)
+        rd += h / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+        th += h / 6.0 * (thd + 2.0 * thd2 + 2.0 * thd3 + thd4)
+        thd += h / 6.0 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
+    x[0] = r
+    x[1] = rd
+    x[2] = th
+    x[3] = thd
+
+
 @njit(cache=True)
 def rollout(
     code,
@@ -376,6 +435,10 @@ def rollout(
         acc[s, _A_TAIL_MAX] = -math.inf
         acc[s, _A_LAST_K] = -1.0
     _tail_starts(ref_times, ref_rows, n, dt, period, acc)
+    fast = nx == 4 and pp[P_LINEAR] == 0.0 and pa[A_KIND] == ACTUATOR_IDEAL
+    has_dist = dist_times.size > 1 or dist_values[0, 0] != 0.0 or dist_values[0, 1] != 0.0
+    ri = 0
+    n_ref = ref_times.size
     status = STATUS_OK
     t_stop = math.nan
     peak = 0.0
@@ -392,7 +455,9 @@ def rollout(
     c_log = c_u + nu
     for k in range(n + 1):
         t = k * dt
-        ref = ref_rows[_ref_index(ref_times, t)]
+        while ri + 1 < n_ref and ref_times[ri + 1] <= t:
+            ri += 1  # the row np.searchsorted(ref_times, t, "right") - 1 finds
+        ref = ref_rows[ri]
         if use_noise:
             measure(x, noise[k], ps, y)
         else:
@@ -449,7 +514,10 @@ def rollout(
                 row[c_log + j] = lg[j]
         if k == n:
             break
-        advance_into(x, u, t, dt, n_sub, pp, pa, dist_times, dist_values, k1, k2, k3, k4, xs, x)
+        if fast:
+            _advance_rigid(x, force, t, dt, n_sub, pp, dist_times, dist_values, has_dist)
+        else:
+            advance_into(x, u, t, dt, n_sub, pp, pa, dist_times, dist_values, k1, k2, k3, k4, xs, x)
         finite = True
         for j in range(nx):
             if not math.isfinite(x[j]):
