@@ -29,3 +29,13 @@ RK4_ORDER_MAX = 4.3
 ENERGY_DRIFT_REL = 1e-9
 """Relative energy drift of the free rigid plant over 10 s at the default 0.1 ms sub-step (RK4
 error per step ~ (ωh)^5 with ωh ~ 1e-3)."""
+
+ENGINE_EQUIVALENCE_RTOL = 1e-12
+"""Compiled vs interpreted traces: the same doubles through the same physics; 1e-12 is the bar
+set by the issue (in practice they agree bit for bit)."""
+ENGINE_EQUIVALENCE_ATOL = 1e-12
+"""Absolute floor for signals that pass through zero [SI]."""
+STREAMING_METRICS_RTOL = 1e-9
+"""In-kernel streaming sums vs NumPy's pairwise sums over 10^3-10^4 samples: round-off ~1e-13."""
+STREAMING_METRICS_ATOL = 1e-12
+"""Absolute floor for metrics near zero (steady-state errors) [SI]."""

@@ -1,0 +1,231 @@
+"""The compiled engine against the interpreted one: same traces, same metrics, same seeds."""
+
+import math
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose, assert_array_equal
+
+from cartseesaw.analysis.metrics import compute_metrics
+from cartseesaw.controllers import ConstantForce, StateFeedback, ZeroForce, make_controller
+from cartseesaw.controllers.base import AbstractController
+from cartseesaw.disturbances import Disturbance, Pulse
+from cartseesaw.params import PAPER, with_overrides
+from cartseesaw.sim import Timing, build_model, simulate
+from cartseesaw.sim.compiled import METRIC_NAMES, compiled_families, simulate_batch
+from cartseesaw.trajectories import SetPoint, SetPointSequence
+from tests.tolerances import (
+    ENGINE_EQUIVALENCE_ATOL,
+    ENGINE_EQUIVALENCE_RTOL,
+    STREAMING_METRICS_ATOL,
+    STREAMING_METRICS_RTOL,
+)
+
+PAPER_GAINS = [6.73, 2.23, -0.38, -0.16]
+NOISY = with_overrides(PAPER, {"position_noise_std": 2e-4, "angle_noise_std": 1e-4})
+X0 = [0.08, 0.0, 0.0, 0.0]
+
+
+def controller_cases():
+    """One controller per family that has a compiled twin, built the way users build them."""
+    cases = {
+        "none": ZeroForce(),
+        "constant": ConstantForce(0.05),
+        "state-feedback": StateFeedback(PAPER_GAINS),
+        "state-feedback+ff": StateFeedback(PAPER_GAINS, feedforward=True),
+    }
+    for name in ("paper-lqr", "lqr", "lqr-ff", "paper-supervisory", "supervisory-smooth", "pid",
+                 "place"):  # fmt: skip
+        try:
+            cases[name] = make_controller(name, PAPER)
+        except ValueError:
+            continue  # not on this branch
+    return cases
+
+
+CASES = controller_cases()
+TRACE_FIELDS = ("states", "force", "force_cmd", "measurements", "estimates", "reference")
+
+
+def assert_same_run(a, b):
+    assert a.status == b.status
+    for name in TRACE_FIELDS:
+        assert_allclose(
+            getattr(b, name),
+            getattr(a, name),
+            rtol=ENGINE_EQUIVALENCE_RTOL,
+            atol=ENGINE_EQUIVALENCE_ATOL,
+            err_msg=name,
+        )
+    assert set(a.controller_log) == set(b.controller_log)
+    for name, values in a.controller_log.items():
+        assert_allclose(
+            b.controller_log[name],
+            values,
+            rtol=ENGINE_EQUIVALENCE_RTOL,
+            atol=ENGINE_EQUIVALENCE_ATOL,
+            err_msg=name,
+        )
+
+
+def both(rig, controller, **kw):
+    return (
+        simulate(rig, controller, **kw),
+        simulate(rig, controller, engine="compiled", **kw),
+    )
+
+
+def test_every_registered_family_is_covered():
+    covered = set(compiled_families())
+    assert {"none", "constant", "state-feedback"} <= covered
+
+
+@pytest.mark.parametrize("rig", [PAPER, NOISY], ids=["ideal-sensors", "noisy"])
+@pytest.mark.parametrize("name", list(CASES))
+def test_compiled_equals_interpreted(name, rig):
+    a, b = both(rig, CASES[name], x0=X0, reference=SetPoint(0.02), duration=2.0, seed=7)
+    assert_same_run(a, b)
+    if rig is NOISY:
+        assert not np.array_equal(a.measurements[:, 0], a.states[:, 0])
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_compiled_equals_interpreted_delay_disturbance_sequence_limit(name):
+    rig = with_overrides(NOISY, {"force_limit": 0.3})
+    dist = Disturbance(
+        (
+            Pulse(channel="load_torque", start=0.3, value=0.05, duration=0.2),
+            Pulse(channel="cart_force", start=0.70005, value=-0.1),
+        )
+    )
+    kw = dict(
+        x0=[0.05, 0.01, -0.01, 0.0],
+        reference=SetPointSequence(((0.0, 0.0), (0.5, 0.03), (1.2, -0.02))),
+        duration=1.5,
+        timing=Timing(dt=2e-3, n_sub=3, delay_steps=1),
+        disturbance=dist,
+        seed=11,
+    )
+    a, b = both(rig, CASES[name], **kw)
+    assert_same_run(a, b)
+
+
+def test_linear_plant_takes_the_generic_path_and_agrees():
+    model = build_model(PAPER, plant="linear", linearize_at=0.05)
+    a, b = both(model, StateFeedback(PAPER_GAINS, True), x0=X0, reference=SetPoint(0.05),
+                duration=1.0)  # fmt: skip
+    assert_same_run(a, b)
+
+
+def test_fall_over_stops_both_engines_at_the_same_sample():
+    rig = with_overrides(PAPER, {"spring_stiffness": 0.01})
+    a, b = both(rig, ZeroForce(), x0=[0.1, 0, 0, 0], duration=20.0)
+    assert "fell over" in a.status
+    assert_same_run(a, b)
+    ma, mb = compute_metrics(a), compute_metrics(b)
+    assert ma["settling_time_r"] == mb["settling_time_r"]
+
+
+class Scripted(AbstractController):
+    name = "scripted"
+
+    def initial_state(self):
+        return 0
+
+    def step(self, state, measurement, reference, t):
+        return 0.0, state + 1
+
+
+def test_compiled_engine_refuses_what_it_cannot_run():
+    with pytest.raises(ValueError, match="compiled kernel"):
+        simulate(PAPER, Scripted(), duration=0.1, engine="compiled")
+    with pytest.raises(ValueError, match="engine: got 'fast'"):
+        simulate(PAPER, ZeroForce(), duration=0.1, engine="fast")
+
+
+def test_nonfinite_command_is_an_error_in_both_engines():
+    ctl = ConstantForce(0.0)
+    ctl.force = math.nan  # only reachable by mutating a built controller
+    for engine in ("interpreted", "compiled"):
+        with pytest.raises(ValueError, match="non-finite force command"):
+            simulate(PAPER, ctl, duration=0.01, engine=engine)
+
+
+def batch_inputs():
+    rigs = [
+        with_overrides(NOISY, {"cart_mass": m, "spring_stiffness": k})
+        for m, k in ((0.368, 8.98), (0.40, 8.5), (0.33, 9.4), (0.38, 9.0))
+    ]
+    x0 = np.array([[0.08, 0, 0, 0], [0.05, 0, 0.01, 0], [-0.06, 0.1, 0, 0], [0.0, 0, 0, 0.2]])
+    ctls = [StateFeedback(PAPER_GAINS), StateFeedback([7.0, 2.5, -0.3, -0.2], True)] * 2
+    return rigs, x0, ctls, [5, 6, 7, 100]
+
+
+def test_batch_equals_stack_of_single_calls():
+    rigs, x0, ctls, seeds = batch_inputs()
+    ref = SetPointSequence(((0.0, 0.0), (1.0, 0.02)))
+    res = simulate_batch(rigs, ctls, x0=x0, reference=ref, duration=2.0, seeds=seeds,
+                         trace_every=1)  # fmt: skip
+    for i in range(4):
+        single = simulate(rigs[i], ctls[i], x0=x0[i], reference=ref, duration=2.0,
+                          seed=seeds[i])  # fmt: skip
+        assert_allclose(res.states[i], single.states, rtol=ENGINE_EQUIVALENCE_RTOL,
+                        atol=ENGINE_EQUIVALENCE_ATOL)  # fmt: skip
+        assert_allclose(res.force[i], single.force, rtol=ENGINE_EQUIVALENCE_RTOL,
+                        atol=ENGINE_EQUIVALENCE_ATOL)  # fmt: skip
+        expected = compute_metrics(single)
+        got = res.row(i)
+        for name in METRIC_NAMES[2:]:
+            if name in expected:
+                assert_allclose(got[name], float(expected[name]), rtol=STREAMING_METRICS_RTOL,
+                                atol=STREAMING_METRICS_ATOL, err_msg=name)  # fmt: skip
+        assert res.status_text(i) == single.status
+
+
+def test_batch_traces_are_decimated():
+    res = simulate_batch(PAPER, StateFeedback(PAPER_GAINS), x0=X0, duration=1.0, n=3,
+                         trace_every=100)  # fmt: skip
+    assert res.states.shape == (3, 11, 4)
+    assert_allclose(res.trace_time, np.arange(11) * 0.1, rtol=0, atol=1e-15)
+    full = simulate(PAPER, StateFeedback(PAPER_GAINS), x0=X0, duration=1.0)
+    assert_array_equal(res.states[1], full.states[::100])
+    none = simulate_batch(PAPER, StateFeedback(PAPER_GAINS), x0=X0, duration=1.0, n=3)
+    assert none.traces is None
+
+
+def test_batch_is_deterministic_and_parallel_equals_serial():
+    rigs, x0, ctls, seeds = batch_inputs()
+    runs = [
+        simulate_batch(rigs, ctls, x0=x0, duration=1.0, seeds=seeds, parallel=p)
+        for p in (True, True, False)
+    ]
+    for other in runs[1:]:
+        for name in METRIC_NAMES:
+            assert_array_equal(other.metrics[name], runs[0].metrics[name])
+    shifted = simulate_batch(rigs, ctls, x0=x0, duration=1.0, seeds=[1, 2, 3, 4])
+    assert not np.array_equal(shifted.metrics["iae_r"], runs[0].metrics["iae_r"])
+
+
+def test_integer_seed_gives_consecutive_seeds():
+    res = simulate_batch(NOISY, ZeroForce(), duration=0.05, n=3, seeds=10)
+    assert_array_equal(res.seeds, [10, 11, 12])
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"n": 0}, "n: got 0"),
+        ({"x0": np.zeros((2, 4)), "n": 3}, "length 3"),
+        ({"seeds": -1}, "seeds: got -1"),
+        ({"trace_every": -1}, "trace_every"),
+        ({"x0": [0.3, 0, 0, 0]}, "x0.r"),
+    ],
+)
+def test_batch_bad_input(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        simulate_batch(PAPER, ZeroForce(), duration=0.1, **kwargs)
+
+
+def test_batch_refuses_traces_that_do_not_fit():
+    with pytest.raises(ValueError, match="trace_every"):
+        simulate_batch(PAPER, ZeroForce(), duration=10.0, n=100_000, trace_every=1)
