@@ -15,6 +15,7 @@ from collections.abc import Sequence
 SUBCOMMAND_MODULES = [
     "cartseesaw.cli.simulate",
     "cartseesaw.cli.model",
+    "cartseesaw.cli.montecarlo",
 ]
 """Modules that each add one or more subcommands."""
 

@@ -1,0 +1,159 @@
+"""Grid sweeps over controller settings or rig parameters, with the Pareto front.
+
+Every grid point is one rollout of the scenario, exactly what ``cartseesaw simulate`` with the
+same ``--set`` and ``--param`` flags runs (the controller is designed on that point's rig), so the
+best design's command reproduces it. The objectives, all minimised, are the 2 % settling time of
+r, the overshoot of r and the control effort ∫τ² dt.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..sim.compiled import METRIC_NAMES, STATUS_OK
+from .executor import Pool, Progress, run_chunks
+from .spec import GridAxis
+from .tasks import ChunkTask, chunk_size_for, prepare_folder, run_chunk, write_table
+
+OBJECTIVES = ("settling_time_r", "overshoot_r", "force_effort")
+"""Minimised together; NaN overshoot (a step too small to measure) counts as 0."""
+MAX_POINTS = 1_000_000
+"""Largest grid accepted."""
+
+
+@dataclass(frozen=True)
+class SweepPlan:
+    """A grid over rig parameters and controller settings."""
+
+    scenario: Any
+    axes: tuple[GridAxis, ...]
+
+    @property
+    def n(self) -> int:
+        """Number of grid points."""
+        return int(np.prod([len(a.values) for a in self.axes]))
+
+    def points(self) -> dict[str, np.ndarray]:
+        """The value of every axis at every point (the cartesian product)."""
+        combos = np.array(list(itertools.product(*[a.values for a in self.axes])), dtype=float)
+        return {a.name: combos[:, j] for j, a in enumerate(self.axes)}
+
+    def manifest(self, chunk_size: int) -> dict[str, Any]:
+        """The settings a resumed sweep must share."""
+        return {
+            "kind": "sweep",
+            "scenario": self.scenario.to_dict(),
+            "axes": {a.name: list(a.values) for a in self.axes},
+            "chunk_size": chunk_size,
+        }
+
+
+def pareto_front(objectives: np.ndarray, candidate: np.ndarray) -> np.ndarray:
+    """Indices of the non-dominated rows of ``objectives`` (n, k) among ``candidate`` rows."""
+    idx = np.flatnonzero(candidate)
+    obj = objectives[idx]
+    keep = []
+    for a in range(idx.size):
+        dominated = np.all(obj <= obj[a], axis=1) & np.any(obj < obj[a], axis=1)
+        if not dominated.any():
+            keep.append(idx[a])
+    return np.array(keep, dtype=int)
+
+
+def run_sweep(
+    plan: SweepPlan,
+    pool: Pool,
+    *,
+    workers: int,
+    out: Path | None = None,
+    resume: bool = False,
+    overwrite: bool = False,
+    chunk_size: int | None = None,
+    progress: bool | None = None,
+    command_prefix: str = "cartseesaw simulate",
+) -> dict[str, Any]:
+    """Run every grid point; return the front, the best design and its command."""
+    from ..errors import field_error
+
+    n = plan.n
+    if n > MAX_POINTS:
+        raise field_error("--grid", f"{n} points", f"at most {MAX_POINTS} points")
+    points = plan.points()
+    size = chunk_size_for(n, workers, chunk_size)
+    if out is not None:
+        prepare_folder(out, plan.manifest(size), resume, overwrite)
+    data = plan.scenario.to_dict()
+    seeds = np.full(n, plan.scenario.seed, dtype=np.int64)
+    params = [a.name for a in plan.axes if a.kind == "param"]
+    settings = [a.name for a in plan.axes if a.kind == "setting"]
+    tasks = [
+        ChunkTask(
+            scenario=data,
+            start=s,
+            seeds=seeds[s : s + size],
+            params={k: points[k][s : s + size] for k in params},
+            settings={k: points[k][s : s + size] for k in settings},
+            design_on_nominal=False,
+        )
+        for s in range(0, n, size)
+    ]
+    with tempfile.TemporaryDirectory(prefix="cartseesaw-sweep-") as tmp:
+        folder = (out / "chunks") if out is not None else Path(tmp)
+        bar = Progress(len(tasks), "sweep", enabled=progress)
+        results = run_chunks(run_chunk, tasks, folder, pool, resume=resume, progress=bar)
+    metrics = {name: np.concatenate([r[name] for r in results]) for name in METRIC_NAMES}
+    obj = np.column_stack([np.nan_to_num(metrics[o], nan=0.0) for o in OBJECTIVES])
+    candidate = (
+        (metrics["status"] == STATUS_OK)
+        & (metrics["stable"] == 1)
+        & (metrics["within_stroke"] == 1)
+        & np.all(np.isfinite(obj), axis=1)
+    )
+    front = pareto_front(obj, candidate)
+    summary: dict[str, Any] = {
+        "n": n,
+        "axes": {a.name: list(a.values) for a in plan.axes},
+        "controller": plan.scenario.controller,
+        "objectives": list(OBJECTIVES),
+        "fraction_stable": float(np.mean(candidate)),
+        "front": [],
+        "best": None,
+        "executor": pool.label,
+    }
+
+    def describe(i: int) -> dict[str, Any]:
+        flags = [f"--set {k}={points[k][i]:.6g}" for k in settings]
+        flags += [f"--param {k}={points[k][i]:.6g}" for k in params]
+        return {
+            "index": int(i),
+            "values": {a.name: float(points[a.name][i]) for a in plan.axes},
+            **{o: float(metrics[o][i]) for o in OBJECTIVES},
+            "peak_force": float(metrics["peak_force"][i]),
+            "command": " ".join([command_prefix, *flags]),
+        }
+
+    if front.size:
+        summary["front"] = [describe(int(i)) for i in front[np.argsort(obj[front, 0])]]
+        # The best design: the front point closest to the utopia point, each objective scaled
+        # to [0, 1] over the front.
+        f = obj[front]
+        span = np.where(f.max(0) > f.min(0), f.max(0) - f.min(0), 1.0)
+        score = np.sqrt((((f - f.min(0)) / span) ** 2).sum(1))
+        summary["best"] = describe(int(front[int(np.argmin(score))]))
+    if out is not None:
+        write_table(out / "points.csv", {"index": np.arange(n), **points, **metrics})
+        from ..analysis.metrics import json_safe
+
+        (out / "summary.json").write_text(json.dumps(json_safe(summary), indent=2) + "\n")
+        from .report import sweep_report
+
+        sweep_report(out / "report.html", summary, points, metrics, front)
+        summary["report"] = str(out / "report.html")
+    return summary

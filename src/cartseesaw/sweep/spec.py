@@ -1,0 +1,161 @@
+"""Parsing and validating what a Monte-Carlo run varies and what a sweep grids over.
+
+``--vary NAME=SPREAD``: ``10%`` (uniform ±10 % of the nominal value), ``uniform:10%`` (the same),
+``normal:5%`` (Gaussian, σ = 5 % of nominal). ``--grid NAME=LO:HI:log:N``, ``LO:HI:lin:N`` or
+``V1,V2,...``; NAME is a rig parameter or a setting of the controller.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..errors import ParameterError, field_error
+from ..params import RigParams, parameter_names, parameter_table, with_overrides
+
+DISTRIBUTIONS = ("uniform", "normal")
+
+
+@dataclass(frozen=True)
+class Variation:
+    """One varied rig parameter: ``name``, its ``distribution`` and ``spread`` (fraction)."""
+
+    name: str
+    distribution: str
+    spread: float
+
+    def text(self) -> str:
+        """The flag value that gives this variation."""
+        return f"{self.name}={self.distribution}:{self.spread * 100:g}%"
+
+
+def _numeric_parameters(rig: RigParams) -> dict[str, float]:
+    return {
+        row["name"]: row["value"]
+        for row in parameter_table(rig)
+        if isinstance(row["value"], float) and not isinstance(row["value"], bool)
+    }
+
+
+def parse_variation(text: str, rig: RigParams) -> Variation:
+    """Parse ``NAME=[DIST:]P%`` and check NAME is a numeric rig parameter."""
+    if "=" not in text:
+        raise field_error("--vary", text, "NAME=SPREAD, e.g. cart_mass=10% or cart_mass=normal:5%")
+    name, spec = (s.strip() for s in text.split("=", 1))
+    numeric = _numeric_parameters(rig)
+    if name not in numeric:
+        valid = ", ".join(n for n in parameter_names(rig) if n in numeric)
+        raise field_error("--vary", name, f"a rig parameter; valid names: {valid}")
+    dist = "uniform"
+    if ":" in spec:
+        dist, spec = (s.strip() for s in spec.split(":", 1))
+        if dist not in DISTRIBUTIONS:
+            raise field_error(f"--vary {name}", dist, f"a distribution: {', '.join(DISTRIBUTIONS)}")
+    if not spec.endswith("%"):
+        raise field_error(f"--vary {name}", spec, "a percentage such as 10%")
+    try:
+        pct = float(spec[:-1])
+    except ValueError:
+        raise field_error(f"--vary {name}", spec, "a percentage such as 10%") from None
+    if not math.isfinite(pct) or pct < 0:
+        raise field_error(f"--vary {name}", spec, "a finite percentage >= 0")
+    if numeric[name] == 0.0:
+        raise field_error(
+            f"--vary {name}", spec, "a parameter whose nominal value is not 0 (a % of 0 is 0)"
+        )
+    return Variation(name, dist, pct / 100.0)
+
+
+def draw_values(
+    variations: list[Variation], rig: RigParams, n: int, seed: int
+) -> dict[str, np.ndarray]:
+    """Draw ``n`` values of each varied parameter (SI), reproducibly from ``seed``.
+
+    Raises
+    ------
+    ParameterError
+        If a drawn value is not physical (for example a negative mass), naming the parameter,
+        the value and the accepted range.
+    """
+    nominal = _numeric_parameters(rig)
+    rng = np.random.default_rng([seed, 0x5EE5A])
+    out: dict[str, np.ndarray] = {}
+    for v in variations:
+        base = nominal[v.name]
+        if v.distribution == "uniform":
+            z = rng.uniform(-1.0, 1.0, n)
+        else:
+            z = rng.standard_normal(n)
+        values = base * (1.0 + v.spread * z)
+        for extreme in (values.min(), values.max()):
+            try:
+                with_overrides(rig, {v.name: float(extreme)})
+            except ParameterError as exc:
+                raise ParameterError(
+                    f"--vary {v.text()}: a drawn value makes the rig non-physical: {exc}"
+                ) from None
+        out[v.name] = values
+    return out
+
+
+@dataclass(frozen=True)
+class GridAxis:
+    """One grid axis: a rig parameter or a controller setting, and its values."""
+
+    name: str
+    values: tuple[float, ...]
+    kind: str
+    """``param`` (rig parameter) or ``setting`` (controller setting)."""
+
+
+def parse_grid(text: str, rig: RigParams, settings: dict[str, Any]) -> GridAxis:
+    """Parse ``NAME=LO:HI:log:N``, ``NAME=LO:HI:lin:N`` or ``NAME=V1,V2,...``."""
+    if "=" not in text:
+        raise field_error("--grid", text, "NAME=LO:HI:log:N, NAME=LO:HI:lin:N or NAME=V1,V2,...")
+    name, spec = (s.strip() for s in text.split("=", 1))
+    numeric = _numeric_parameters(rig)
+    if name in numeric:
+        kind = "param"
+    elif name in settings:
+        kind = "setting"
+    else:
+        valid = sorted(set(numeric) | {k for k, v in settings.items() if _is_number(v)})
+        raise field_error(
+            "--grid", name, f"a rig parameter or controller setting; valid: {', '.join(valid)}"
+        )
+    parts = spec.split(":")
+    expected = "LO:HI:log:N, LO:HI:lin:N or V1,V2,... (numbers)"
+    if len(parts) == 4:
+        try:
+            lo, hi, scale, count = float(parts[0]), float(parts[1]), parts[2], int(parts[3])
+        except ValueError:
+            raise field_error(f"--grid {name}", spec, expected) from None
+        if scale not in ("log", "lin"):
+            raise field_error(f"--grid {name}", scale, "log or lin")
+        if count < 1:
+            raise field_error(f"--grid {name}", spec, "a grid with at least one point (N >= 1)")
+        if scale == "log":
+            if lo <= 0 or hi <= 0:
+                raise field_error(f"--grid {name}", spec, "LO and HI > 0 for a log grid")
+            values = np.geomspace(lo, hi, count)
+        else:
+            values = np.linspace(lo, hi, count)
+    elif len(parts) == 1:
+        try:
+            values = np.array([float(v) for v in spec.split(",") if v.strip()])
+        except ValueError:
+            raise field_error(f"--grid {name}", spec, expected) from None
+    else:
+        raise field_error(f"--grid {name}", spec, expected)
+    if values.size == 0:
+        raise field_error(f"--grid {name}", spec, "a grid with at least one point")
+    if not np.all(np.isfinite(values)):
+        raise field_error(f"--grid {name}", spec, "finite values")
+    return GridAxis(name, tuple(float(v) for v in values), kind)
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)

@@ -1,0 +1,180 @@
+"""The unit of work of a sweep (a chunk of rollouts) and the run folder it writes into.
+
+A :class:`ChunkTask` is plain, picklable data: the scenario as a dict, the per-rollout rig
+overrides and controller settings, and the seeds. :func:`run_chunk` runs it on the compiled
+batch engine in whatever process receives it, a local worker or a Dask worker.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import shutil
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import field_error
+
+MAX_CHUNK = 2000
+"""Largest number of rollouts in one chunk."""
+CHUNKS_PER_WORKER = 4
+"""Aim for this many chunks per worker, so a lost chunk costs little and the load balances."""
+
+
+@dataclass(frozen=True)
+class ChunkTask:
+    """Rollouts ``start`` … ``start + len(seeds) - 1`` of a sweep."""
+
+    scenario: dict[str, Any]
+    start: int
+    seeds: np.ndarray
+    params: dict[str, np.ndarray] = field(default_factory=dict)
+    """Rig overrides per rollout [SI]."""
+    settings: dict[str, np.ndarray] = field(default_factory=dict)
+    """Controller settings per rollout [SI]."""
+    design_on_nominal: bool = True
+    """Build the controller once on the nominal rig (robustness), or on each rollout's rig."""
+
+
+def run_chunk(task: ChunkTask) -> dict[str, np.ndarray]:
+    """Run one chunk on the compiled engine; return its metrics columns and its index range."""
+    from ..controllers.registry import make_controller
+    from ..params import with_overrides
+    from ..scenario import scenario_from_dict
+    from ..sim.compiled import simulate_batch
+    from ..sim.model import build_model
+
+    scenario = scenario_from_dict(task.scenario)
+    if scenario.estimator != "ideal":
+        raise field_error(
+            "estimator", scenario.estimator, "the ideal estimator for the compiled batch engine"
+        )
+    nominal = scenario.rig()
+    m = int(task.seeds.size)
+    rigs = []
+    for j in range(m):
+        over = {name: float(values[j]) for name, values in task.params.items()}
+        rig = with_overrides(nominal, over) if over else nominal
+        rigs.append(build_model(rig, scenario.plant, scenario.linearize_at))
+    base_settings = dict(scenario.controller_settings)
+    if task.design_on_nominal and not task.settings:
+        controllers: Any = make_controller(scenario.controller, nominal, base_settings)
+    else:
+        controllers = []
+        for j in range(m):
+            settings = {**base_settings, **{k: float(v[j]) for k, v in task.settings.items()}}
+            rig = nominal if task.design_on_nominal else rigs[j].rig
+            controllers.append(make_controller(scenario.controller, rig, settings))
+    res = simulate_batch(
+        rigs,
+        controllers,
+        x0=scenario.x0,
+        reference=scenario.reference,
+        duration=scenario.duration,
+        timing=scenario.timing,
+        disturbance=scenario.disturbance,
+        seeds=task.seeds,
+        parallel=False,
+    )
+    out = dict(res.metrics)
+    out["index"] = task.start + np.arange(m)
+    out["seed"] = task.seeds
+    return out
+
+
+def chunk_size_for(n: int, workers: int, requested: int | None = None) -> int:
+    """Rollouts per chunk: the requested size, or enough chunks to balance ``workers``."""
+    if requested is not None:
+        if isinstance(requested, bool) or not isinstance(requested, int) or requested < 1:
+            raise field_error("--chunk-size", requested, "an integer >= 1")
+        return requested
+    return max(1, min(MAX_CHUNK, math.ceil(n / (CHUNKS_PER_WORKER * max(1, workers)))))
+
+
+def prepare_folder(out: Path, manifest: dict[str, Any], resume: bool, overwrite: bool) -> None:
+    """Create ``out`` for a sweep, or check that ``--resume`` continues the same sweep."""
+    path = out / "manifest.json"
+    text = json.dumps(manifest, indent=2, sort_keys=True, default=_json_default)
+    if out.exists() and any(out.iterdir()):
+        if resume:
+            if not path.exists():
+                raise field_error(
+                    "--out", str(out), "a sweep folder (with manifest.json) to resume"
+                )
+            if json.loads(path.read_text()) != json.loads(text):
+                raise field_error(
+                    "--resume",
+                    str(out),
+                    "the same command as the sweep being resumed",
+                    hint="its manifest.json records the settings it was started with",
+                )
+            return
+        if not overwrite:
+            raise field_error(
+                "--out",
+                str(out),
+                "a new or empty directory",
+                hint="pass --resume to continue the sweep there, or --overwrite to replace it",
+            )
+        if not path.exists():
+            raise field_error(
+                "--out", str(out), "a sweep folder (with manifest.json) before --overwrite"
+            )
+        shutil.rmtree(out)
+    out.mkdir(parents=True, exist_ok=True)
+    path.write_text(text + "\n")
+
+
+def _json_default(value: Any) -> Any:
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return str(value)
+    raise TypeError(type(value).__name__)
+
+
+def write_table(path: Path, columns: dict[str, np.ndarray]) -> None:
+    """Write equal-length columns as CSV (one row per rollout)."""
+    names = list(columns)
+    n = len(next(iter(columns.values()))) if columns else 0
+    with path.open("w", newline="") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(names)
+        for i in range(n):
+            writer.writerow([_cell(columns[name][i]) for name in names])
+
+
+def _cell(value: Any) -> Any:
+    if isinstance(value, (np.integer, int)):
+        return int(value)
+    v = float(value)
+    return repr(v) if math.isfinite(v) else ("inf" if v > 0 else "-inf" if v < 0 else "nan")
+
+
+def distribution(values: np.ndarray) -> dict[str, float | int]:
+    """Mean, spread and quantiles of the finite values; counts of the infinite and NaN ones."""
+    v = np.asarray(values, dtype=float)
+    finite = v[np.isfinite(v)]
+    out: dict[str, float | int] = {
+        "count": int(finite.size),
+        "n_inf": int(np.count_nonzero(np.isinf(v))),
+        "n_nan": int(np.count_nonzero(np.isnan(v))),
+    }
+    if finite.size:
+        q = np.quantile(finite, [0.0, 0.05, 0.5, 0.95, 1.0])
+        out |= {
+            "mean": float(finite.mean()),
+            "std": float(finite.std()),
+            "min": float(q[0]),
+            "p05": float(q[1]),
+            "median": float(q[2]),
+            "p95": float(q[3]),
+            "max": float(q[4]),
+        }
+    return out
