@@ -141,7 +141,7 @@ def run_montecarlo_cmd(args: argparse.Namespace) -> int:
     from ..sweep.executor import open_pool
 
     start = time.perf_counter()
-    with open_pool(args.workers, args.dask_local, args.scheduler, scratch_dir=args.out) as pool:
+    with open_pool(args.workers, args.dask_local, args.scheduler) as pool:
         summary = run_montecarlo(
             plan,
             pool,
@@ -226,7 +226,7 @@ def run_sweep_cmd(args: argparse.Namespace) -> int:
     from ..errors import field_error
     from ..sweep.executor import open_pool
     from ..sweep.grid import SweepPlan, run_sweep
-    from ..sweep.spec import parse_grid
+    from ..sweep.spec import check_axes, parse_grid
 
     scenario = scenario_from_args(args)
     if not args.grid:
@@ -238,11 +238,12 @@ def run_sweep_cmd(args: argparse.Namespace) -> int:
     names = [a.name for a in axes]
     if len(set(names)) != len(names):
         raise field_error("--grid", names, "each axis named once")
+    check_axes(axes, scenario)
     plan = SweepPlan(scenario, axes)
     out = _check_out(args)
     prefix = shlex.join(["cartseesaw", "simulate", *_scenario_flags(args, scenario)])
     start = time.perf_counter()
-    with open_pool(args.workers, args.dask_local, args.scheduler, scratch_dir=args.out) as pool:
+    with open_pool(args.workers, args.dask_local, args.scheduler) as pool:
         summary = run_sweep(
             plan,
             pool,

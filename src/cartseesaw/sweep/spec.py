@@ -119,7 +119,7 @@ def parse_grid(text: str, rig: RigParams, settings: dict[str, Any]) -> GridAxis:
     numeric = _numeric_parameters(rig)
     if name in numeric:
         kind = "param"
-    elif name in settings:
+    elif name in settings and _is_number(settings[name]):
         kind = "setting"
     else:
         valid = sorted(set(numeric) | {k for k, v in settings.items() if _is_number(v)})
@@ -159,3 +159,21 @@ def parse_grid(text: str, rig: RigParams, settings: dict[str, Any]) -> GridAxis:
 
 def _is_number(value: Any) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def check_axes(axes: tuple[GridAxis, ...], scenario: Any) -> None:
+    """Build the rig and the controller at each axis' extremes, so bad values fail up front."""
+    from ..controllers.registry import make_controller
+
+    rig = scenario.rig()
+    for axis in axes:
+        for value in (min(axis.values), max(axis.values)):
+            try:
+                if axis.kind == "param":
+                    point_rig = with_overrides(rig, {axis.name: value})
+                    make_controller(scenario.controller, point_rig, scenario.controller_settings)
+                else:
+                    settings = {**scenario.controller_settings, axis.name: value}
+                    make_controller(scenario.controller, rig, settings)
+            except ParameterError as exc:
+                raise ParameterError(f"--grid {axis.name}={value:g}: {exc}") from None

@@ -1,0 +1,194 @@
+"""Monte-Carlo and sweeps as users meet them: the CLI, run folders, resume, retry, Dask."""
+
+import csv
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from numpy.testing import assert_array_equal
+
+from cartseesaw.cli import main
+from cartseesaw.sweep.executor import open_pool, run_chunks
+
+MC = ["montecarlo", "--controller", "state-feedback", "--x0", "0.08,0,0,0", "--duration", "1",
+      "--n", "12", "--vary", "cart_mass=10%", "--vary", "spring_stiffness=normal:5%",
+      "--workers", "2"]  # fmt: skip
+
+
+def run_cli(capsys, *argv):
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def read_rows(path):
+    with open(path) as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_montecarlo_writes_folder_and_rerun_reproduces_a_row(tmp_path, capsys):
+    out = tmp_path / "mc"
+    code, text, err = run_cli(capsys, *MC, "--out", str(out), "--chunk-size", "5", "--json")
+    assert code == 0, err
+    assert err == ""  # quiet when not on a terminal
+    summary = json.loads(text)
+    assert summary["n"] == 12 and summary["chunks"] == 3
+    assert 0 <= summary["fraction_stable"] <= 1
+    assert set(summary["metrics"]) >= {"iae_r", "settling_time_r", "peak_force"}
+    rows = read_rows(out / "samples.csv")
+    assert len(rows) == 12
+    assert (out / "report.html").read_text().count("data:image/png;base64") == 1
+    worst = summary["worst"][0]
+    assert worst["rerun"].endswith(f"--rerun {worst['index']}")
+    code, text, _ = run_cli(capsys, *MC, "--rerun", str(worst["index"]), "--json")
+    assert code == 0
+    again = json.loads(text)
+    row = rows[worst["index"]]
+    assert again["params"]["cart_mass"] == pytest.approx(float(row["cart_mass"]), rel=1e-15)
+    assert again["metrics"]["iae_r"] == pytest.approx(float(row["iae_r"]), rel=1e-9)
+
+
+def test_resume_reruns_only_missing_chunks(tmp_path, capsys):
+    out = tmp_path / "mc"
+    args = [*MC, "--out", str(out), "--chunk-size", "4", "--json"]
+    assert run_cli(capsys, *args)[0] == 0
+    chunks = sorted((out / "chunks").iterdir())
+    before = {p.name: p.stat().st_mtime_ns for p in chunks}
+    full = read_rows(out / "samples.csv")
+    chunks[1].unlink()
+    (out / "samples.csv").unlink()
+    code, _, err = run_cli(capsys, *args)
+    assert code == 2 and "--resume" in err
+    time.sleep(0.01)
+    assert run_cli(capsys, *args, "--resume")[0] == 0
+    after = {p.name: p.stat().st_mtime_ns for p in (out / "chunks").iterdir()}
+    assert after[chunks[0].name] == before[chunks[0].name]
+    assert after[chunks[1].name] != before[chunks[1].name]
+    assert read_rows(out / "samples.csv") == full
+    code, _, err = run_cli(capsys, *[a if a != "12" else "13" for a in args], "--resume")
+    assert code == 2 and "same command" in err
+
+
+def die_once(task):
+    """Kill the worker process the first time a chunk runs (a marker file remembers)."""
+    marker, value = task
+    if value == 1 and not os.path.exists(marker):
+        Path(marker).write_text("died")
+        os._exit(1)
+    return {"value": np.array([value * 10])}
+
+
+def test_chunk_whose_worker_died_is_retried(tmp_path):
+    marker = str(tmp_path / "marker")
+    tasks = [(marker, v) for v in range(4)]
+    with open_pool(workers=2) as pool:
+        results = run_chunks(die_once, tasks, tmp_path / "chunks", pool)
+    assert [int(r["value"][0]) for r in results] == [0, 10, 20, 30]
+    assert Path(marker).exists()
+    assert len(list((tmp_path / "chunks").glob("chunk_*.npz"))) == 4
+
+
+@pytest.mark.slow
+def test_dask_local_cluster_gives_the_same_numbers(tmp_path, capsys):
+    code, text, err = run_cli(capsys, *MC, "--json")
+    assert code == 0, err
+    local = json.loads(text)
+    code, text, err = run_cli(capsys, *MC, "--dask-local", "2", "--out", str(tmp_path / "d"),
+                              "--json")  # fmt: skip
+    assert code == 0, err
+    dask = json.loads(text)
+    assert "LocalCluster" in dask["executor"]
+    assert dask["metrics"] == local["metrics"]
+    assert dask["worst"] == local["worst"]
+    assert not any(p.name.startswith("cartseesaw-dask-") for p in (tmp_path / "d").iterdir())
+
+
+@pytest.mark.slow
+def test_dask_worker_death_is_survived(tmp_path):
+    marker = str(tmp_path / "marker")
+    with open_pool(dask_local=2, scratch_dir=tmp_path) as pool:
+        results = run_chunks(die_once, [(marker, v) for v in range(4)], tmp_path / "c", pool)
+    assert [int(r["value"][0]) for r in results] == [0, 10, 20, 30]
+
+
+def test_unreachable_scheduler_is_a_quick_clear_error(capsys):
+    start = time.perf_counter()
+    code, _, err = run_cli(capsys, *MC, "--scheduler", "tcp://127.0.0.1:9")
+    assert time.perf_counter() - start < 10
+    assert code == 2
+    assert err.count("\n") == 1 and "reachable Dask scheduler" in err
+
+
+@pytest.mark.parametrize(
+    ("args", "match"),
+    [
+        (["montecarlo", "--n", "0"], "--n: got 0"),
+        (["montecarlo", "--n", "5", "--vary", "mass=10%"], "valid names: cart_mass"),
+        (["montecarlo", "--n", "5", "--vary", "cart_mass=200%"], "non-physical"),
+        (["montecarlo", "--n", "5", "--scheduler", "localhost"], "tcp://HOST:PORT"),
+        (["montecarlo", "--n", "5", "--resume"], "--resume"),
+        (["sweep", "--grid", "cart_mass=1:2:lin:0"], "at least one point"),
+        (["sweep"], "at least one grid axis"),
+        (["sweep", "--grid", "cart_mass=-1,0.3"], "cart_mass: got -1.0"),
+    ],
+)
+def test_bad_input_is_one_line_exit_2(capsys, args, match):
+    code, _, err = run_cli(capsys, *args)
+    assert code == 2
+    assert err.count("\n") == 1 and match in err
+
+
+def test_sweep_best_design_command_reproduces_it(tmp_path, capsys):
+    args = ["sweep", "--controller", "state-feedback", "--x0", "0.08,0,0,0", "--duration", "6",
+            "--grid", "cart_mass=0.3:0.45:lin:3", "--grid", "spring_stiffness=7,9,11",
+            "--workers", "2", "--out", str(tmp_path / "s"), "--json"]  # fmt: skip
+    code, text, err = run_cli(capsys, *args)
+    assert code == 0, err
+    summary = json.loads(text)
+    assert summary["n"] == 9 and summary["front"]
+    best = summary["best"]
+    assert best in summary["front"]
+    command = best["command"].split()
+    assert command[:2] == ["cartseesaw", "simulate"]
+    code, text, _ = run_cli(capsys, *command[1:], "--json")
+    assert code == 0
+    single = json.loads(text)
+    for name in ("settling_time_r", "overshoot_r", "force_effort"):
+        assert single[name] == pytest.approx(best[name], rel=1e-6)
+    assert (tmp_path / "s" / "report.html").exists()
+    assert len(read_rows(tmp_path / "s" / "points.csv")) == 9
+
+
+def test_progress_bar_on_a_terminal_only():
+    from io import StringIO
+
+    from cartseesaw.sweep.executor import Progress
+
+    class Tty(StringIO):
+        def isatty(self):
+            return True
+
+    tty, pipe = Tty(), StringIO()
+    for stream in (tty, pipe):
+        bar = Progress(4, "mc", stream=stream)
+        bar.update(2)
+        bar.update(4)
+    assert "2/4 chunks" in tty.getvalue() and tty.getvalue().endswith("\n")
+    assert pipe.getvalue() == ""
+
+
+def test_cli_subprocess_montecarlo_is_quiet_when_piped(tmp_path):
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[2] / "src")}
+    proc = subprocess.run(
+        [sys.executable, "-m", "cartseesaw", *MC[:-2], "--workers", "1"],
+        capture_output=True, text=True, env=env, timeout=300, check=False,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr == ""
+    assert "stable" in proc.stdout and "rerun: cartseesaw montecarlo" in proc.stdout
+    assert_array_equal(0, 0)
