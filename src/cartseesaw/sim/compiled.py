@@ -339,7 +339,7 @@ def _disturbance(t, dist_times, dist_values, has_dist):
     return piecewise(t, dist_times, dist_values, 0), piecewise(t, dist_times, dist_values, 1)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _advance_rigid(x, force, t0, dt, n_sub, pp, dist_times, dist_values, has_dist):
     """``advance_into`` for the rigid plant with the ideal actuator, in scalars.
 
@@ -421,7 +421,10 @@ def rollout(
     k4 = np.empty(nx)
     xs = np.empty(nx)
     y = np.zeros(N_MEAS)
-    zero_noise = np.zeros(N_NOISE)
+    nz = np.zeros(N_NOISE)
+    ref = np.empty(5)
+    for j in range(5):
+        ref[j] = ref_rows[0, j]
     xh = np.zeros(4)
     cs = cs0.copy()
     lg = np.zeros(max(n_log, 1))
@@ -455,13 +458,18 @@ def rollout(
     c_log = c_u + nu
     for k in range(n + 1):
         t = k * dt
+        moved = False
         while ri + 1 < n_ref and ref_times[ri + 1] <= t:
             ri += 1  # the row np.searchsorted(ref_times, t, "right") - 1 finds
-        ref = ref_rows[ri]
+            moved = True
+        if moved:
+            for j in range(5):
+                ref[j] = ref_rows[ri, j]
+        # Copies, not views: a view per sample costs reference counting in the hot loop.
         if use_noise:
-            measure(x, noise[k], ps, y)
-        else:
-            measure(x, zero_noise, ps, y)
+            nz[0] = noise[k, 0]
+            nz[1] = noise[k, 1]
+        measure(x, nz, ps, y)
         xh[0] = y[0]
         xh[1] = x[1]
         xh[2] = y[1]
@@ -529,7 +537,7 @@ def rollout(
         if abs(x[2]) >= MAX_ABS_ANGLE:
             status = STATUS_FELL
             t_stop = t + dt
-            ref1 = ref_rows[_ref_index(ref_times, (k + 1) * dt)]
+            ref1 = ref_rows[_ref_index(ref_times, (k + 1) * dt)]  # once, at the stop
             _observe(acc, 0, k + 1, x[0], ref1[0], dt)
             _observe(acc, 1, k + 1, x[2], ref1[2], dt)
             if abs(x[0]) > max_r:

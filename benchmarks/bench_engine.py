@@ -1,0 +1,387 @@
+"""The compiled engine against its peers, side by side in one run.
+
+Scenario for every row: the ideal rig (Table I), 10 s at 1 ms, one RK4 step per sample
+(n_sub = 1), start at r = 0.08 m, target r* = 0, the paper's printed gains as state feedback
+(``--controller`` picks another registered controller with a compiled twin). Each row reports
+the wall time, state-steps/s (rollouts x samples / s), the ratio to the python-control recipe and
+the error against a tight-tolerance reference (max |r - r_ref| over the run).
+
+Run:  PYTHONPATH=src python3 benchmarks/bench_engine.py [--quick] [--batch-n 100000]
+
+Peers are optional (``pip install 'cartseesaw[bench]'``: control, mujoco); a missing one is
+reported as such. Gymnasium's CartPoleVectorEnv is a yardstick for RL users, a different plant.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "src"))
+
+from cartseesaw.controllers.registry import make_controller  # noqa: E402
+from cartseesaw.params import PAPER  # noqa: E402
+from cartseesaw.plant import CartSeesawPlant  # noqa: E402
+from cartseesaw.sim import Timing, simulate  # noqa: E402
+
+DT = 1e-3
+DURATION = 10.0
+N_STEPS = int(round(DURATION / DT))
+X0 = np.array([0.08, 0.0, 0.0, 0.0])
+GAINS = np.array([6.73, 2.23, -0.38, -0.16])
+FLOP_PER_STATE_STEP = 300
+"""Rough arithmetic of one sample: 4 evaluations of Eq. (3) (sin, cos, ~40 flop each), the RK4
+combination, the controller and the streaming metrics."""
+
+
+def best_of(fn, repeats):
+    times = []
+    out = None
+    for _ in range(repeats):
+        t = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t)
+    return min(times), out
+
+
+def feedback(x):
+    return float(-(GAINS @ x))
+
+
+# --------------------------------------------------------------------------------------------
+def reference_trajectory(plant):
+    """Tight-tolerance reference: DOP853 at rtol 1e-12 per sample interval, the same ZOH law."""
+    from scipy.integrate import solve_ivp
+
+    xs = np.empty((N_STEPS + 1, 4))
+    x = X0.copy()
+    xs[0] = x
+    for k in range(N_STEPS):
+        u = feedback(x)
+        sol = solve_ivp(
+            lambda t, y, u=u: plant.rhs(t, y, u), (k * DT, (k + 1) * DT), x, method="DOP853",
+            rtol=1e-12, atol=1e-15,
+        )  # fmt: skip
+        x = sol.y[:, -1]
+        xs[k + 1] = x
+    return xs
+
+
+def run_python_control(plant):
+    import control as ct
+
+    def rk4(t, x, u, params):
+        f = lambda tt, xx: plant.rhs(tt, xx, u[0])  # noqa: E731
+        k1 = f(t, x)
+        k2 = f(t + DT / 2, x + DT / 2 * k1)
+        k3 = f(t + DT / 2, x + DT / 2 * k2)
+        k4 = f(t + DT, x + DT * k3)
+        return x + DT / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+    names = ["r", "r_dot", "theta", "theta_dot"]
+    plant_sys = ct.nlsys(
+        rk4, lambda t, x, u, params: x, inputs=["u"], outputs=names, states=names, dt=DT,
+        name="plant",
+    )  # fmt: skip
+    ctl = ct.nlsys(
+        None, lambda t, x, u, params: [-(GAINS @ (u[:4] - [u[4], 0, 0, 0]))],
+        inputs=[*names, "r_ref"], outputs=["u"], dt=DT, name="controller",
+    )  # fmt: skip
+    loop = ct.interconnect(
+        [plant_sys, ctl], inputs=["r_ref"], outputs=names, name="loop",
+    )  # fmt: skip
+    time_grid = np.arange(N_STEPS + 1) * DT
+    resp = ct.input_output_response(loop, time_grid, 0.0, X0)
+    return np.asarray(resp.outputs).T
+
+
+def run_solve_ivp(plant):
+    from scipy.integrate import solve_ivp
+
+    xs = np.empty((N_STEPS + 1, 4))
+    x = X0.copy()
+    xs[0] = x
+    for k in range(N_STEPS):
+        u = feedback(x)
+        sol = solve_ivp(
+            lambda t, y, u=u: plant.rhs(t, y, u), (k * DT, (k + 1) * DT), x, rtol=1e-8, atol=1e-10
+        )
+        x = sol.y[:, -1]
+        xs[k + 1] = x
+    return xs
+
+
+MJCF = """
+<mujoco model="cart-seesaw">
+  <option timestep="{dt}" integrator="RK4" gravity="0 0 -{g}"/>
+  <worldbody>
+    <body name="seesaw">
+      <joint name="theta" type="hinge" axis="0 -1 0" stiffness="{k}" damping="0"/>
+      <inertial pos="0 0 0" mass="{ms}" diaginertia="{jj} {jj} {jj}"/>
+      <body name="cart">
+        <joint name="r" type="slide" axis="1 0 0"/>
+        <inertial pos="0 0 0" mass="{m}" diaginertia="1e-12 1e-12 1e-12"/>
+      </body>
+    </body>
+  </worldbody>
+  <actuator><motor joint="r" gear="1"/></actuator>
+</mujoco>
+"""
+
+
+def mujoco_model():
+    import mujoco
+
+    p = PAPER.seesaw
+    xml = MJCF.format(
+        dt=DT, g=p.gravity, k=p.spring_stiffness, ms=p.seesaw_mass, jj=p.seesaw_inertia,
+        m=p.cart_mass,
+    )  # fmt: skip
+    return mujoco, mujoco.MjModel.from_xml_string(xml)
+
+
+def run_mujoco_step():
+    mujoco, model = mujoco_model()
+    data = mujoco.MjData(model)
+    data.qpos[:] = [0.0, X0[0]]
+    xs = np.empty((N_STEPS + 1, 4))
+    for k in range(N_STEPS + 1):
+        x = np.array([data.qpos[1], data.qvel[1], data.qpos[0], data.qvel[0]])
+        xs[k] = x
+        if k == N_STEPS:
+            break
+        data.ctrl[0] = feedback(x)
+        mujoco.mj_step(model, data)
+    return xs
+
+
+def run_mujoco_rollout(n_batch, n_threads):
+    """Open-loop rollout (mujoco.rollout takes precomputed controls; it cannot close a loop)."""
+    import mujoco.rollout
+
+    mujoco, model = mujoco_model()
+    datas = [mujoco.MjData(model) for _ in range(n_threads)]
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    d = mujoco.MjData(model)
+    d.qpos[:] = [0.0, X0[0]]
+    state0 = np.empty(mujoco.mj_stateSize(model, spec))
+    mujoco.mj_getState(model, d, state0, spec)
+    initial = np.tile(state0, (n_batch, 1))
+    control = np.zeros((n_batch, N_STEPS, model.nu))
+    t = time.perf_counter()
+    mujoco.rollout.rollout(model, datas, initial, control)
+    return time.perf_counter() - t
+
+
+def run_gym_cartpole(num_envs, steps):
+    import gymnasium as gym
+
+    envs = gym.make_vec("CartPole-v1", num_envs=num_envs, vectorization_mode="vector_entry_point")
+    envs.reset(seed=0)
+    actions = np.zeros(num_envs, dtype=np.int64)
+    t = time.perf_counter()
+    for i in range(steps):
+        actions[:] = i % 2
+        envs.step(actions)
+    wall = time.perf_counter() - t
+    envs.close()
+    return wall
+
+
+# --------------------------------------------------------------------------------------------
+SUBPROCESS = textwrap.dedent(
+    """
+    import json, resource, sys, time
+    t0 = time.perf_counter()
+    from cartseesaw.controllers.registry import make_controller
+    from cartseesaw.params import PAPER
+    from cartseesaw.sim import Timing
+    from cartseesaw.sim.compiled import simulate_batch
+    t_import = time.perf_counter() - t0
+    n, duration, name = int(sys.argv[1]), float(sys.argv[2]), sys.argv[3]
+    ctl = make_controller(name, PAPER, json.loads(sys.argv[4]))
+    t = time.perf_counter()
+    simulate_batch(PAPER, ctl, x0=[0.08, 0, 0, 0], duration=0.01, n=2, timing=Timing(n_sub=1))
+    t_first = time.perf_counter() - t
+    t = time.perf_counter()
+    res = simulate_batch(PAPER, ctl, x0=[0.08, 0, 0, 0], duration=duration, n=n,
+                         timing=Timing(n_sub=1))
+    wall = time.perf_counter() - t
+    print(json.dumps({"import": t_import, "first_call": t_first, "wall": wall,
+                      "maxrss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+                      "stable": float(res.metrics["stable"].mean())}))
+    """
+)
+
+
+def batch_subprocess(n, duration, name, settings, cache_dir):
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "src"), "NUMBA_CACHE_DIR": cache_dir}
+    out = subprocess.run(
+        [sys.executable, "-c", SUBPROCESS, str(n), str(duration), name, json.dumps(settings)],
+        capture_output=True, text=True, env=env, check=True,
+    )  # fmt: skip
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def flops_per_second():
+    """Sustained double-precision rate of a vectorised multiply-add loop on all cores."""
+    from numba import njit, prange
+
+    @njit(parallel=True, fastmath=True)
+    def fma(a, b, reps):
+        total = 0.0
+        for i in prange(a.size):
+            x = a[i]
+            y = b[i]
+            for _ in range(reps):
+                x = x * y + 0.5
+            total += x
+        return total
+
+    a = np.random.default_rng(0).random(2**16)
+    b = a * 0.5
+    fma(a, b, 2)
+    reps = 2000
+    t = time.perf_counter()
+    fma(a, b, reps)
+    return 2.0 * a.size * reps / (time.perf_counter() - t)
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--quick", action="store_true", help="fewer repeats, N = 10,000")
+    ap.add_argument("--batch-n", type=int, default=100_000)
+    ap.add_argument("--controller", default="state-feedback")
+    ap.add_argument("--json", metavar="FILE")
+    args = ap.parse_args()
+    repeats = 1 if args.quick else 3
+    batch_n = 10_000 if args.quick else args.batch_n
+    settings = {"gains": GAINS.tolist()} if args.controller == "state-feedback" else {}
+    ctl = make_controller(args.controller, PAPER, settings)
+    plant = CartSeesawPlant(PAPER.seesaw)
+    timing = Timing(dt=DT, n_sub=1)
+    rows = []
+
+    print("reference (DOP853, rtol 1e-12) ...", flush=True)
+    ref = reference_trajectory(plant)
+
+    def err(xs):
+        return float(np.max(np.abs(xs[:, 0] - ref[:, 0])))
+
+    def add(name, wall, rollouts, xs=None, note=""):
+        rows.append(
+            {
+                "approach": name,
+                "wall_s": wall,
+                "state_steps_per_s": rollouts * N_STEPS / wall,
+                "max_err_r_m": err(xs) if xs is not None else math.nan,
+                "note": note,
+            }
+        )
+        print(f"  {name}: {wall:.4g} s", flush=True)
+
+    print("peers ...", flush=True)
+    try:
+        wall, xs = best_of(lambda: run_python_control(plant), 1)
+        add("python-control sampled-data recipe (nlsys RK4 + discrete controller)", wall, 1, xs)
+    except ImportError:
+        rows.append({"approach": "python-control", "note": "not installed"})
+    wall, xs = best_of(lambda: run_solve_ivp(plant), 1)
+    add("scipy solve_ivp ZOH loop (RK45, rtol 1e-8)", wall, 1, xs)
+    try:
+        wall, xs = best_of(run_mujoco_step, repeats)
+        add("MuJoCo mj_step + Python controller (RK4)", wall, 1, xs)
+        n_mj = 200
+        wall = min(run_mujoco_rollout(n_mj, os.cpu_count() or 1) for _ in range(repeats))
+        add(f"MuJoCo rollout, N = {n_mj}, open loop (no feedback possible)", wall, n_mj)
+    except ImportError:
+        rows.append({"approach": "MuJoCo", "note": "not installed (pip install mujoco)"})
+    n_gym, gym_steps = 1000, 1000
+    wall = min(run_gym_cartpole(n_gym, gym_steps) for _ in range(repeats))
+    rows.append(
+        {
+            "approach": f"Gymnasium CartPoleVectorEnv, {n_gym} envs (another plant, Euler 20 ms)",
+            "wall_s": wall,
+            "state_steps_per_s": n_gym * gym_steps / wall,
+            "max_err_r_m": math.nan,
+            "note": "yardstick only",
+        }
+    )
+
+    print("cartseesaw ...", flush=True)
+    wall, res = best_of(lambda: simulate(PAPER, ctl, x0=X0, duration=DURATION, timing=timing),
+                        repeats)  # fmt: skip
+    add("cartseesaw interpreted simulate()", wall, 1, res.states)
+    simulate(PAPER, ctl, x0=X0, duration=0.01, timing=timing, engine="compiled")
+    wall, res = best_of(
+        lambda: simulate(PAPER, ctl, x0=X0, duration=DURATION, timing=timing, engine="compiled"),
+        max(repeats, 5),
+    )
+    add("cartseesaw simulate(engine='compiled'), one rollout", wall, 1, res.states)
+
+    with tempfile.TemporaryDirectory() as cache:
+        cold = batch_subprocess(2, 0.01, args.controller, settings, cache)
+        warm = batch_subprocess(batch_n, DURATION, args.controller, settings, cache)
+    add(f"cartseesaw simulate_batch, N = {batch_n:,} (prange, {os.cpu_count()} cores)",
+        warm["wall"], batch_n, None, f"peak RSS {warm['maxrss_mb']:.0f} MB")  # fmt: skip
+
+    base = next((r["wall_s"] for r in rows if r["approach"].startswith("python-control")), None)
+    flops = flops_per_second()
+    limit = flops / FLOP_PER_STATE_STEP
+    batch_rate = rows[-1]["state_steps_per_s"]
+    single = next(r for r in rows if "engine='compiled'" in r["approach"])
+    lines = [
+        f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+        f"Python {platform.python_version()}; shared with other engineers while measured.",
+        "",
+        "| approach | wall [s] | state-steps/s | vs python-control | max abs r error vs reference "
+        "[m] | note |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        if "wall_s" not in r:
+            lines.append(f"| {r['approach']} | | | | | {r['note']} |")
+            continue
+        ratio = f"{r['state_steps_per_s'] / (N_STEPS / base):,.4g}x" if base else ""
+        e = "" if math.isnan(r["max_err_r_m"]) else f"{r['max_err_r_m']:.2e}"
+        lines.append(
+            f"| {r['approach']} | {r['wall_s']:.4g} | {r['state_steps_per_s']:.3g} | {ratio} | "
+            f"{e} | {r['note']} |"
+        )
+    lines += [
+        "",
+        "The ratio compares throughput (state-steps/s) with the python-control recipe's.",
+        f"- compiled single rollout vs python-control: {base / single['wall_s']:,.0f}x "
+        "(target >= 2,000x)"
+        if base
+        else "",
+        f"- batch: {batch_rate:.3g} state-steps/s (target >= 4e7), peak RSS of the process "
+        f"{warm['maxrss_mb']:.0f} MB (target < 1 GB), {warm['stable'] * 100:.0f} % stable",
+        f"- first call with an empty numba cache: {cold['first_call']:.2f} s (compile); "
+        f"cached start in a new process: {warm['first_call']:.3f} s for the first call after "
+        f"{warm['import']:.2f} s of imports (target < 1 s)",
+        f"- arithmetic limit: {flops:.3g} flop/s measured (vectorised FMA loop, all cores) / "
+        f"{FLOP_PER_STATE_STEP} flop per state-step = {limit:.3g} state-steps/s; the batch runs "
+        f"at {batch_rate / limit * 100:.1f} % of it",
+    ]
+    text = "\n".join(lines)
+    print()
+    print(text)
+    if args.json:
+        Path(args.json).write_text(json.dumps({"rows": rows, "cold": cold, "warm": warm}, indent=2))
+
+
+if __name__ == "__main__":
+    main()
