@@ -14,6 +14,7 @@ from numpy.testing import assert_array_equal
 
 from cartseesaw.cli import main
 from cartseesaw.sweep.executor import open_pool, run_chunks
+from tests.tolerances import STREAMING_METRICS_RTOL
 
 MC = ["montecarlo", "--controller", "state-feedback", "--x0", "0.08,0,0,0", "--duration", "1",
       "--n", "12", "--vary", "cart_mass=10%", "--vary", "spring_stiffness=normal:5%",
@@ -50,7 +51,9 @@ def test_montecarlo_writes_folder_and_rerun_reproduces_a_row(tmp_path, capsys):
     again = json.loads(text)
     row = rows[worst["index"]]
     assert again["params"]["cart_mass"] == pytest.approx(float(row["cart_mass"]), rel=1e-15)
-    assert again["metrics"]["iae_r"] == pytest.approx(float(row["iae_r"]), rel=1e-9)
+    assert again["metrics"]["iae_r"] == pytest.approx(
+        float(row["iae_r"]), rel=STREAMING_METRICS_RTOL
+    )
 
 
 def test_resume_reruns_only_missing_chunks(tmp_path, capsys):
@@ -159,7 +162,7 @@ def test_sweep_best_design_command_reproduces_it(tmp_path, capsys):
     assert code == 0
     single = json.loads(text)
     for name in ("settling_time_r", "overshoot_r", "force_effort"):
-        assert single[name] == pytest.approx(best[name], rel=1e-6)
+        assert single[name] == pytest.approx(best[name], rel=STREAMING_METRICS_RTOL)
     assert (tmp_path / "s" / "report.html").exists()
     assert len(read_rows(tmp_path / "s" / "points.csv")) == 9
 
@@ -192,3 +195,17 @@ def test_cli_subprocess_montecarlo_is_quiet_when_piped(tmp_path):
     assert proc.stderr == ""
     assert "stable" in proc.stdout and "rerun: cartseesaw montecarlo" in proc.stdout
     assert_array_equal(0, 0)
+
+
+def test_sweep_over_lqr_weights_by_entry(capsys):
+    args = ["sweep", "--controller", "lqr-ff", "--x0", "0.08,0,0,0", "--duration", "4",
+            "--grid", "q_r=1:1000:log:3", "--grid", "q_theta_dot=10,100", "--workers", "2",
+            "--json"]  # fmt: skip
+    code, text, err = run_cli(capsys, *args)
+    assert code == 0, err
+    summary = json.loads(text)
+    assert summary["n"] == 6 and summary["best"]
+    q_r = summary["best"]["values"]["q_r"]
+    assert f"--set q=[{q_r!r}," in summary["best"]["command"]
+    code, _, err = run_cli(capsys, "sweep", "--controller", "lqr", "--grid", "q_x=1,2")
+    assert code == 2 and "q_theta_dot" in err

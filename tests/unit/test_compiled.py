@@ -12,7 +12,12 @@ from cartseesaw.controllers.base import AbstractController
 from cartseesaw.disturbances import Disturbance, Pulse
 from cartseesaw.params import PAPER, with_overrides
 from cartseesaw.sim import Timing, build_model, simulate
-from cartseesaw.sim.compiled import METRIC_NAMES, compiled_families, simulate_batch
+from cartseesaw.sim.compiled import (
+    METRIC_NAMES,
+    compiled_controller_names,
+    compiled_families,
+    simulate_batch,
+)
 from cartseesaw.trajectories import SetPoint, SetPointSequence
 from tests.tolerances import (
     ENGINE_EQUIVALENCE_ATOL,
@@ -75,9 +80,12 @@ def both(rig, controller, **kw):
     )
 
 
-def test_every_registered_family_is_covered():
-    covered = set(compiled_families())
-    assert {"none", "constant", "state-feedback"} <= covered
+def test_every_registered_ideal_rig_controller_has_a_twin():
+    from cartseesaw.controllers import controller_names
+
+    assert compiled_controller_names() == controller_names()
+    assert {"ZeroForce", "StateFeedback", "LinearFeedback"} <= set(compiled_families())
+    assert set(CASES) >= set(controller_names())
 
 
 @pytest.mark.parametrize("rig", [PAPER, NOISY], ids=["ideal-sensors", "noisy"])

@@ -37,6 +37,9 @@ from numba import njit, prange
 from ..analysis import metrics as _metrics
 from ..controllers.base import AbstractController
 from ..controllers.basic import ConstantForce, StateFeedback, ZeroForce
+from ..controllers.lqr import LinearFeedback
+from ..controllers.pid import PositionPID
+from ..controllers.supervisory import PaperSupervisory, SmoothSupervisory
 from ..disturbances import Disturbance
 from ..errors import ParameterError, field_error
 from ..params import RigParams
@@ -64,6 +67,10 @@ from .sampled_data import MAX_ABS_ANGLE, Timing, check_initial_state, sample_cou
 CTL_NONE = 0
 CTL_CONSTANT = 1
 CTL_STATE_FEEDBACK = 2
+CTL_LINEAR = 3
+CTL_PAPER_SUPERVISORY = 4
+CTL_SMOOTH_SUPERVISORY = 5
+CTL_PID = 6
 
 
 @njit(cache=True, inline="always")
@@ -91,8 +98,126 @@ def _step_state_feedback(pc, cs, xh, ref, t, lg):
 
 
 @njit(cache=True, inline="always")
+def _feedback(pc, xh, ref):
+    return -(
+        pc[0] * (xh[0] - ref[0])
+        + pc[1] * (xh[1] - ref[1])
+        + pc[2] * (xh[2] - ref[2])
+        + pc[3] * (xh[3] - ref[3])
+    )
+
+
+@njit(cache=True, inline="always")
+def _step_linear(pc, cs, xh, ref, t, lg):
+    # LinearFeedback (paper-lqr, lqr, lqr-ff, place): pc = [k0..k3, feedforward, u_max].
+    u = _feedback(pc, xh, ref)
+    if pc[4] != 0.0:
+        u = u + ref[4]
+    return min(max(u, -pc[5]), pc[5])
+
+
+@njit(cache=True, inline="always")
+def _step_paper_supervisory(pc, cs, xh, ref, t, lg):
+    # PaperSupervisory: pc = [k0..k3, k_i, band, u_max]; cs = [z, t_prev, mode].
+    e = xh[0] - ref[0]
+    h = 0.0 if math.isnan(cs[1]) else t - cs[1]
+    z = cs[0] + h * e
+    mode = 1.0 if abs(e) >= pc[5] else 0.0
+    u = _feedback(pc, xh, ref)
+    u = u + mode * (-pc[4] * z)
+    cs[0] = z
+    cs[1] = t
+    cs[2] = mode
+    lg[0] = mode
+    lg[1] = -pc[4] * z
+    return min(max(u, -pc[6]), pc[6])
+
+
+@njit(cache=True, inline="always")
+def _smoothstep(w):
+    return w * w * (3.0 - 2.0 * w)
+
+
+@njit(cache=True, inline="always")
+def _step_smooth_supervisory(pc, cs, xh, ref, t, lg):
+    # SmoothSupervisory: pc = [k0..k3, k_i, band_in, band_out, tracking_time, hold_time,
+    # blend_time, channel, sign, feedforward, u_max];
+    # cs = [v, t_prev, sigma, excess, r_ref_prev, t_change].
+    t_change = cs[5]
+    if math.isnan(cs[4]) or ref[0] != cs[4]:
+        t_change = t
+    a = abs(xh[0] - ref[0])
+    if a <= pc[5]:
+        s_band = 1.0
+    elif a >= pc[6]:
+        s_band = 0.0
+    else:
+        s_band = _smoothstep((pc[6] - a) / (pc[6] - pc[5]))
+    w = (t - t_change - pc[8]) / pc[9]
+    if w <= 0.0:
+        s_time = 0.0
+    elif w >= 1.0:
+        s_time = 1.0
+    else:
+        s_time = _smoothstep(w)
+    sigma = s_band * s_time
+    c = int(pc[10])
+    e = xh[c] - ref[c]
+    h = 0.0 if math.isnan(cs[1]) else t - cs[1]
+    rate = pc[11] * pc[4] * sigma * e
+    excess = cs[3]
+    if excess * rate < 0.0:
+        rate = 0.0
+    v = cs[0] + h * (rate + excess / pc[7])
+    u = _feedback(pc, xh, ref)
+    if pc[12] != 0.0:
+        u = u + ref[4]
+    u = u + v
+    u_sat = min(max(u, -pc[13]), pc[13])
+    cs[0] = v
+    cs[1] = t
+    cs[2] = sigma
+    cs[3] = u_sat - u
+    cs[4] = ref[0]
+    cs[5] = t_change
+    lg[0] = sigma
+    lg[1] = v
+    return u_sat
+
+
+@njit(cache=True, inline="always")
+def _step_pid(pc, cs, xh, ref, t, lg):
+    # PositionPID: pc = [kp, ki, kd, tracking_time, feedforward, u_max]; cs = [v, t_prev, excess].
+    e = xh[0] - ref[0]
+    h = 0.0 if math.isnan(cs[1]) else t - cs[1]
+    rate = -pc[1] * e
+    excess = cs[2]
+    if excess * rate < 0.0:
+        rate = 0.0
+    v = cs[0] + h * (rate + excess / pc[3])
+    u = -(pc[0] * e + pc[2] * (xh[1] - ref[1]))
+    if pc[4] != 0.0:
+        u = u + ref[4]
+    u = u + v
+    u_sat = min(max(u, -pc[5]), pc[5])
+    cs[0] = v
+    cs[1] = t
+    cs[2] = u_sat - u
+    lg[0] = v
+    return u_sat
+
+
+@njit(cache=True, inline="always")
 def controller_step(code, pc, cs, xh, ref, t, lg):
     """Dispatch one controller step by family ``code``; returns the force command [N]."""
+    if code == CTL_LINEAR:
+        return _step_linear(pc, cs, xh, ref, t, lg)
+    if code == CTL_PAPER_SUPERVISORY:
+        return _step_paper_supervisory(pc, cs, xh, ref, t, lg)
+    if code == CTL_SMOOTH_SUPERVISORY:
+        return _step_smooth_supervisory(pc, cs, xh, ref, t, lg)
+    if code == CTL_PID:
+        return _step_pid(pc, cs, xh, ref, t, lg)
     if code == CTL_STATE_FEEDBACK:
         return _step_state_feedback(pc, cs, xh, ref, t, lg)
     if code == CTL_CONSTANT:
@@ -121,7 +246,23 @@ def register_twin(
 
 def compiled_families() -> list[str]:
     """Names of the controller classes the compiled engine can run."""
-    return sorted(getattr(cls, "name", cls.__name__) for cls in _TWINS)
+    return sorted(cls.__name__ for cls in _TWINS)
+
+
+def compiled_controller_names(rig: RigParams | None = None) -> list[str]:
+    """Registered controllers whose default build has a compiled twin (on ``rig``)."""
+    from ..controllers.registry import controller_names, make_controller
+    from ..params import PAPER
+
+    names = []
+    for name in controller_names():
+        try:
+            controller = make_controller(name, rig or PAPER)
+        except ValueError:
+            continue
+        if type(controller) in _TWINS:
+            names.append(name)
+    return names
 
 
 def twin_of(controller: AbstractController) -> CompiledTwin:
@@ -132,7 +273,7 @@ def twin_of(controller: AbstractController) -> CompiledTwin:
         raise field_error(
             "controller",
             name,
-            f"a controller with a compiled kernel ({', '.join(compiled_families())})",
+            f"a controller with a compiled kernel ({', '.join(compiled_controller_names())})",
             hint="use engine='interpreted' for any other controller object",
         )
     return twin
@@ -148,6 +289,49 @@ register_twin(
     StateFeedback,
     CTL_STATE_FEEDBACK,
     lambda c: (np.array([*c.gains, 1.0 if c.feedforward else 0.0]), _no_state()),
+)
+register_twin(
+    LinearFeedback,
+    CTL_LINEAR,
+    lambda c: (np.array([*c.k, 1.0 if c.feedforward else 0.0, c.force_max]), _no_state()),
+)
+register_twin(
+    PaperSupervisory,
+    CTL_PAPER_SUPERVISORY,
+    lambda c: (
+        np.array([*c.k, c.k_i, c.band, c.force_max]),
+        np.array(c.initial_state(), dtype=float),
+    ),
+)
+register_twin(
+    SmoothSupervisory,
+    CTL_SMOOTH_SUPERVISORY,
+    lambda c: (
+        np.array(
+            [
+                *c.k,
+                c.k_i,
+                c.band_in,
+                c.band_out,
+                c.tracking_time,
+                c.hold_time,
+                c.blend_time,
+                float(c.channel),
+                c.sign,
+                1.0 if c.feedforward else 0.0,
+                c.force_max,
+            ]
+        ),
+        np.array(c.initial_state(), dtype=float),
+    ),
+)
+register_twin(
+    PositionPID,
+    CTL_PID,
+    lambda c: (
+        np.array([c.kp, c.ki, c.kd, c.tracking_time, 1.0 if c.feedforward else 0.0, c.force_max]),
+        np.array(c.initial_state(), dtype=float),
+    ),
 )
 
 # --------------------------------------------------------------------------------------------

@@ -40,7 +40,15 @@ _SCHEDULER_RE = re.compile(r"^(tcp|tls|inproc|ws|wss)://[^\s:/]+:\d{1,5}$")
 class Pool:
     """An executor that can be rebuilt after a worker died, and closed."""
 
-    def __init__(self, make: Callable[[], cf.Executor], close: Callable[[], None], label: str):
+    def __init__(
+        self,
+        make: Callable[[], cf.Executor],
+        close: Callable[[], None],
+        label: str,
+        local: bool = True,
+    ):
+        self.local = local
+        """Whether the workers run on this machine (and share its numba cache)."""
         self._make = make
         self._close_extra = close
         self.label = label
@@ -114,7 +122,7 @@ def _scheduler_pool(address: str) -> Pool:
             f"a reachable Dask scheduler (no answer within {SCHEDULER_TIMEOUT_S:g} s: "
             f"{type(exc).__name__})",
         ) from None
-    return Pool(client.get_executor, client.close, f"Dask scheduler {address}")
+    return Pool(client.get_executor, client.close, f"Dask scheduler {address}", local=False)
 
 
 def _local_cluster_pool(n_workers: int, scratch_dir: str | Path | None) -> Pool:

@@ -20,7 +20,7 @@ import numpy as np
 from ..sim.compiled import METRIC_NAMES, STATUS_OK
 from .executor import Pool, Progress, run_chunks
 from .spec import GridAxis
-from .tasks import ChunkTask, chunk_size_for, prepare_folder, run_chunk, write_table
+from .tasks import ChunkTask, chunk_size_for, prepare_folder, run_chunk, warm_up, write_table
 
 OBJECTIVES = ("settling_time_r", "overshoot_r", "force_effort")
 """Minimised together; NaN overshoot (a step too small to measure) counts as 0."""
@@ -55,6 +55,14 @@ class SweepPlan:
         }
 
 
+def _toml(value: Any) -> str:
+    if isinstance(value, (list, tuple)):
+        return "[" + ",".join(repr(float(v)) for v in value) + "]"
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)
+
+
 def pareto_front(objectives: np.ndarray, candidate: np.ndarray) -> np.ndarray:
     """Indices of the non-dominated rows of ``objectives`` (n, k) among ``candidate`` rows."""
     idx = np.flatnonzero(candidate)
@@ -80,7 +88,9 @@ def run_sweep(
     command_prefix: str = "cartseesaw simulate",
 ) -> dict[str, Any]:
     """Run every grid point; return the front, the best design and its command."""
+    from ..controllers.registry import controller_spec
     from ..errors import field_error
+    from .spec import apply_setting
 
     n = plan.n
     if n > MAX_POINTS:
@@ -107,6 +117,8 @@ def run_sweep(
     with tempfile.TemporaryDirectory(prefix="cartseesaw-sweep-") as tmp:
         folder = (out / "chunks") if out is not None else Path(tmp)
         bar = Progress(len(tasks), "sweep", enabled=progress)
+        if pool.local:
+            warm_up(tasks[0])
         results = run_chunks(run_chunk, tasks, folder, pool, resume=resume, progress=bar)
     metrics = {name: np.concatenate([r[name] for r in results]) for name in METRIC_NAMES}
     obj = np.column_stack([np.nan_to_num(metrics[o], nan=0.0) for o in OBJECTIVES])
@@ -128,9 +140,16 @@ def run_sweep(
         "executor": pool.label,
     }
 
+    base = {**controller_spec(plan.scenario.controller).settings,
+            **plan.scenario.controller_settings}  # fmt: skip
+
     def describe(i: int) -> dict[str, Any]:
-        flags = [f"--set {k}={points[k][i]:.6g}" for k in settings]
-        flags += [f"--param {k}={points[k][i]:.6g}" for k in params]
+        point = base
+        for k in settings:
+            point = apply_setting(point, k, float(points[k][i]))
+        changed = [k for k in point if point[k] != base[k]] or [k for k in base if k in settings]
+        flags = [f"--set {k}={_toml(point[k])}" for k in changed]
+        flags += [f"--param {k}={float(points[k][i])!r}" for k in params]
         return {
             "index": int(i),
             "values": {a.name: float(points[a.name][i]) for a in plan.axes},

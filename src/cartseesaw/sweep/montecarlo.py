@@ -19,7 +19,15 @@ import numpy as np
 from ..sim.compiled import METRIC_NAMES, STATUS_OK, STATUS_TEXT
 from .executor import Pool, Progress, run_chunks
 from .spec import Variation, draw_values
-from .tasks import ChunkTask, chunk_size_for, distribution, prepare_folder, run_chunk, write_table
+from .tasks import (
+    ChunkTask,
+    chunk_size_for,
+    distribution,
+    prepare_folder,
+    run_chunk,
+    warm_up,
+    write_table,
+)
 
 WORST_COUNT = 5
 """Worst cases listed in the summary."""
@@ -95,6 +103,8 @@ def run_montecarlo(
     with tempfile.TemporaryDirectory(prefix="cartseesaw-mc-") as tmp:
         folder = (out / "chunks") if out is not None else Path(tmp)
         bar = Progress(len(tasks), "montecarlo", enabled=progress)
+        if pool.local:
+            warm_up(tasks[0])
         results = run_chunks(run_chunk, tasks, folder, pool, resume=resume, progress=bar)
     metrics = {name: np.concatenate([r[name] for r in results]) for name in METRIC_NAMES}
     summary = summarize(plan, values, seeds, metrics, rerun_hint)

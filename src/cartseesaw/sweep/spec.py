@@ -119,10 +119,10 @@ def parse_grid(text: str, rig: RigParams, settings: dict[str, Any]) -> GridAxis:
     numeric = _numeric_parameters(rig)
     if name in numeric:
         kind = "param"
-    elif name in settings and _is_number(settings[name]):
+    elif name in settings and _is_number(settings[name]) or _indexed(name, settings):
         kind = "setting"
     else:
-        valid = sorted(set(numeric) | {k for k, v in settings.items() if _is_number(v)})
+        valid = sorted(set(numeric) | set(grid_settings(settings)))
         raise field_error(
             "--grid", name, f"a rig parameter or controller setting; valid: {', '.join(valid)}"
         )
@@ -157,6 +157,46 @@ def parse_grid(text: str, rig: RigParams, settings: dict[str, Any]) -> GridAxis:
     return GridAxis(name, tuple(float(v) for v in values), kind)
 
 
+STATE_SUFFIXES = ("r", "r_dot", "theta", "theta_dot")
+"""A 4-list setting ``q`` is gridded entry by entry as ``q_r``, ``q_r_dot``, ``q_theta``, ..."""
+
+
+def _indexed(name: str, settings: dict[str, Any]) -> tuple[str, int] | None:
+    for i, suffix in sorted(enumerate(STATE_SUFFIXES), key=lambda p: -len(p[1])):
+        base = name[: -len(suffix) - 1]
+        if name.endswith("_" + suffix) and base in settings:
+            value = settings[base]
+            if isinstance(value, (list, tuple)) and len(value) == 4:
+                if all(_is_number(v) for v in value):
+                    return base, i
+    return None
+
+
+def grid_settings(settings: dict[str, Any]) -> list[str]:
+    """Controller settings a grid axis may name: numbers, and entries of 4-lists."""
+    names = [k for k, v in settings.items() if _is_number(v)]
+    for k, v in settings.items():
+        if isinstance(v, (list, tuple)) and len(v) == 4 and all(_is_number(x) for x in v):
+            names += [f"{k}_{s}" for s in STATE_SUFFIXES]
+    return names
+
+
+def apply_setting(settings: dict[str, Any], name: str, value: float) -> dict[str, Any]:
+    """``settings`` with ``name`` set to ``value`` (``q_theta`` sets entry 2 of ``q``)."""
+    out = dict(settings)
+    if name in out:
+        out[name] = value
+        return out
+    found = _indexed(name, out)
+    if found is None:
+        raise field_error("--grid", name, f"a controller setting; valid: {grid_settings(out)}")
+    base, i = found
+    entries = [float(v) for v in out[base]]
+    entries[i] = value
+    out[base] = entries
+    return out
+
+
 def _is_number(value: Any) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
 
@@ -173,7 +213,13 @@ def check_axes(axes: tuple[GridAxis, ...], scenario: Any) -> None:
                     point_rig = with_overrides(rig, {axis.name: value})
                     make_controller(scenario.controller, point_rig, scenario.controller_settings)
                 else:
-                    settings = {**scenario.controller_settings, axis.name: value}
+                    settings = apply_setting(_full_settings(scenario), axis.name, value)
                     make_controller(scenario.controller, rig, settings)
             except ParameterError as exc:
                 raise ParameterError(f"--grid {axis.name}={value:g}: {exc}") from None
+
+
+def _full_settings(scenario: Any) -> dict[str, Any]:
+    from ..controllers.registry import controller_spec
+
+    return {**controller_spec(scenario.controller).settings, **scenario.controller_settings}

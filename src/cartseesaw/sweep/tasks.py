@@ -42,11 +42,12 @@ class ChunkTask:
 
 def run_chunk(task: ChunkTask) -> dict[str, np.ndarray]:
     """Run one chunk on the compiled engine; return its metrics columns and its index range."""
-    from ..controllers.registry import make_controller
+    from ..controllers.registry import controller_spec, make_controller
     from ..params import with_overrides
     from ..scenario import scenario_from_dict
     from ..sim.compiled import simulate_batch
     from ..sim.model import build_model
+    from .spec import apply_setting
 
     scenario = scenario_from_dict(task.scenario)
     if scenario.estimator != "ideal":
@@ -60,13 +61,18 @@ def run_chunk(task: ChunkTask) -> dict[str, np.ndarray]:
         over = {name: float(values[j]) for name, values in task.params.items()}
         rig = with_overrides(nominal, over) if over else nominal
         rigs.append(build_model(rig, scenario.plant, scenario.linearize_at))
-    base_settings = dict(scenario.controller_settings)
+    base_settings = {
+        **controller_spec(scenario.controller).settings,
+        **scenario.controller_settings,
+    }
     if task.design_on_nominal and not task.settings:
         controllers: Any = make_controller(scenario.controller, nominal, base_settings)
     else:
         controllers = []
         for j in range(m):
-            settings = {**base_settings, **{k: float(v[j]) for k, v in task.settings.items()}}
+            settings = base_settings
+            for k, v in task.settings.items():
+                settings = apply_setting(settings, k, float(v[j]))
             rig = nominal if task.design_on_nominal else rigs[j].rig
             controllers.append(make_controller(scenario.controller, rig, settings))
     res = simulate_batch(
@@ -84,6 +90,26 @@ def run_chunk(task: ChunkTask) -> dict[str, np.ndarray]:
     out["index"] = task.start + np.arange(m)
     out["seed"] = task.seeds
     return out
+
+
+def warm_up(task: ChunkTask) -> None:
+    """Run a two-sample version of ``task`` in this process.
+
+    numba then compiles (or loads) the kernels once, in the driver, and the local workers find
+    them in the on-disk cache instead of all compiling at the same time.
+    """
+    short = dict(task.scenario)
+    short["sim"] = {**short.get("sim", {}), "duration": 2 * short.get("sim", {}).get("dt", 1e-3)}
+    short.pop("disturbance", None)
+    one = ChunkTask(
+        scenario=short,
+        start=0,
+        seeds=task.seeds[:1],
+        params={k: v[:1] for k, v in task.params.items()},
+        settings={k: v[:1] for k, v in task.settings.items()},
+        design_on_nominal=task.design_on_nominal,
+    )
+    run_chunk(one)
 
 
 def chunk_size_for(n: int, workers: int, requested: int | None = None) -> int:
