@@ -237,3 +237,20 @@ def test_batch_bad_input(kwargs, match):
 def test_batch_refuses_traces_that_do_not_fit():
     with pytest.raises(ValueError, match="trace_every"):
         simulate_batch(PAPER, ZeroForce(), duration=10.0, n=100_000, trace_every=1)
+
+
+def test_smooth_transfer_reference_in_both_engines_and_the_batch():
+    from cartseesaw.trajectories import TransferSequence
+
+    ref = TransferSequence(((0.0, 0.0), (0.2, 0.05)), 0.6)
+    ctl = make_controller("lqr-ff", PAPER)
+    a, b = both(NOISY, ctl, reference=ref, duration=1.2, seed=2)
+    assert_same_run(a, b)
+    assert np.unique(a.reference[:, 0]).size > 100  # a transfer, not steps
+    rigs = [NOISY, with_overrides(NOISY, {"cart_mass": 0.4}), NOISY]
+    res = simulate_batch(rigs, ctl, reference=ref, duration=1.2, seeds=[2, 3, 4], trace_every=1)
+    assert_allclose(res.states[0], a.states, rtol=ENGINE_EQUIVALENCE_RTOL,
+                    atol=ENGINE_EQUIVALENCE_ATOL)  # fmt: skip
+    heavy = simulate(rigs[1], ctl, reference=ref, duration=1.2, seed=3)
+    assert_allclose(res.states[1], heavy.states, rtol=ENGINE_EQUIVALENCE_RTOL,
+                    atol=ENGINE_EQUIVALENCE_ATOL)  # fmt: skip

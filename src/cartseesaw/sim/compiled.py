@@ -754,12 +754,12 @@ def rollout(
 
 @njit(cache=True, parallel=True)
 def _batch_parallel(
-    code, x0, pp, pa, ps, pc, cs0, ref_times, ref_rows, dist_times, dist_values, noise,
-    use_noise, dt, n_sub, delay, n, period, nu, n_log, mode_col, every, traces, out,
+    code, x0, pp, pa, ps, pc, cs0, ref_times, ref_rows, ref_idx, dist_times, dist_values,
+    noise, use_noise, dt, n_sub, delay, n, period, nu, n_log, mode_col, every, traces, out,
 ):  # fmt: skip
     for i in prange(x0.shape[0]):
         rollout(
-            code, x0[i], pp[i], pa[i], ps[i], pc[i], cs0[i], ref_times, ref_rows[i],
+            code, x0[i], pp[i], pa[i], ps[i], pc[i], cs0[i], ref_times, ref_rows[ref_idx[i]],
             dist_times, dist_values, noise[i], use_noise, dt, n_sub,
             delay, n, period[i], nu, n_log, mode_col, every, traces[i], out[i],
         )  # fmt: skip
@@ -767,12 +767,12 @@ def _batch_parallel(
 
 @njit(cache=True)
 def _batch_serial(
-    code, x0, pp, pa, ps, pc, cs0, ref_times, ref_rows, dist_times, dist_values, noise,
-    use_noise, dt, n_sub, delay, n, period, nu, n_log, mode_col, every, traces, out,
+    code, x0, pp, pa, ps, pc, cs0, ref_times, ref_rows, ref_idx, dist_times, dist_values,
+    noise, use_noise, dt, n_sub, delay, n, period, nu, n_log, mode_col, every, traces, out,
 ):  # fmt: skip
     for i in range(x0.shape[0]):
         rollout(
-            code, x0[i], pp[i], pa[i], ps[i], pc[i], cs0[i], ref_times, ref_rows[i],
+            code, x0[i], pp[i], pa[i], ps[i], pc[i], cs0[i], ref_times, ref_rows[ref_idx[i]],
             dist_times, dist_values, noise[i], use_noise, dt, n_sub,
             delay, n, period[i], nu, n_log, mode_col, every, traces[i], out[i],
         )  # fmt: skip
@@ -782,26 +782,33 @@ def _batch_serial(
 # Python side
 # --------------------------------------------------------------------------------------------
 
-NOISE_BLOCK_BYTES = 128 * 2**20
-"""Pre-drawn noise is generated for blocks of rollouts of at most this size (128 MiB)."""
+BLOCK_BYTES = 128 * 2**20
+"""Per-rollout tables (pre-drawn noise, sampled references) are made for blocks of rollouts of
+at most this size (128 MiB)."""
 MAX_BATCH_TRACE_BYTES = 512 * 2**20
 """Largest set of batch traces :func:`simulate_batch` allocates; decimate with trace_every."""
 
 
-def reference_schedule(reference: Any, model: RigModel) -> tuple[np.ndarray, np.ndarray]:
-    """Breakpoints (R,) and reference rows (R, 5) of a piecewise-constant reference."""
+def is_piecewise(reference: Any) -> bool:
+    """Whether ``reference`` is piecewise constant (set points): a few rows describe it."""
+    return isinstance(reference, (SetPoint, SetPointSequence))
+
+
+def reference_schedule(
+    reference: Any, model: RigModel, time: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Breakpoints (R,) and reference rows (R, 5) the kernel steps through.
+
+    Set points need one row per breakpoint; any other reference (a transfer) is evaluated on the
+    sample grid ``time``, one row per sample.
+    """
     if isinstance(reference, SetPoint):
         times = np.zeros(1)
     elif isinstance(reference, SetPointSequence):
         times = np.array([float(p[0]) for p in reference.points])
     else:
-        raise field_error(
-            "reference",
-            type(reference).__name__,
-            "a SetPoint or SetPointSequence for the compiled engine",
-            hint="use engine='interpreted' for other references",
-        )
-    return times, np.ascontiguousarray(reference.evaluate(times, model.plant))
+        times = np.asarray(time, dtype=float)
+    return times, np.ascontiguousarray(reference.evaluate(times, model.plant), dtype=float)
 
 
 def _noise_table(seed: Any, n: int) -> np.ndarray:
@@ -842,7 +849,8 @@ def simulate_compiled(
     dt, n_sub = timing.dt, timing.n_sub
     n = sample_count(duration, dt)
     x_mech = check_initial_state(x0, model.rig.seesaw.half_stroke)
-    ref_times, ref_rows = reference_schedule(reference, model)
+    time = np.arange(n + 1) * dt
+    ref_times, ref_rows = reference_schedule(reference, model, time)
     dist_times, dist_values = disturbance.schedule()
     use_noise = _uses_noise(model.ps)
     noise = _noise_table(seed, n) if use_noise else np.zeros((1, N_NOISE))
@@ -886,7 +894,6 @@ def simulate_compiled(
     )
     nx, nu = model.nx, model.nu
     c = nx
-    time = np.arange(n + 1) * dt
     logs = {name: trace[:, c + 8 + nu + j].copy() for j, name in enumerate(controller.log_names)}
     n_act = len(model.actuator_state_names)
     return SimResult(
@@ -896,7 +903,7 @@ def simulate_compiled(
         force=trace[:, c].copy(),
         force_cmd=trace[:, c + 1].copy(),
         inputs=trace[:, c + 8 : c + 8 + nu].copy() if model.input_names else np.zeros((n + 1, 0)),
-        reference=reference.evaluate(time, model.plant),
+        reference=ref_rows if ref_times is time else reference.evaluate(time, model.plant),
         disturbance=disturbance.at(time),
         measurements=trace[:, c + 2 : c + 4].copy(),
         estimates=trace[:, c + 4 : c + 8].copy(),
@@ -1058,43 +1065,40 @@ def simulate_batch(
     if count < 1:
         raise field_error("n", count, "an integer >= 1")
 
-    # Rigs: build each distinct one once.
-    models: dict[int, RigModel] = {}
+    # Rigs: build each distinct one once; rollout i runs on uniq[rig_index[i]].
     built: dict[Any, RigModel] = {}
+    uniq: list[RigModel] = []
+    slot: dict[int, int] = {}
 
-    def model_of(r: Any) -> RigModel:
-        if isinstance(r, RigModel):
-            return r
-        if r not in built:
-            built[r] = build_model(r)
-        return built[r]
+    def model_of(r: Any) -> int:
+        m = r if isinstance(r, RigModel) else built.get(r)
+        if m is None:
+            m = built[r] = build_model(r)
+        if id(m) not in slot:
+            slot[id(m)] = len(uniq)
+            uniq.append(m)
+        return slot[id(m)]
 
     rig_items = rig_list if rig_list is not None else [rigs]
-    model_items = [model_of(r) for r in rig_items]
-    first = model_items[0]
-    for m in model_items:
+    rig_index = np.array([model_of(r) for r in rig_items], dtype=np.int64)
+    if rig_index.size == 1:
+        rig_index = np.zeros(count, dtype=np.int64)
+    first = uniq[0]
+    for m in uniq:
         if m.nx != first.nx or m.nu != first.nu or m.pp.size != first.pp.size:
             raise field_error("rigs", m.rig.name, "rigs with the same actuator kind in one batch")
-    per_unique: dict[int, tuple[np.ndarray, np.ndarray, float]] = {}
-    ref_times = None
-    for m in model_items:
-        if id(m) in per_unique:
-            continue
-        times, rows = reference_schedule(reference, m)
-        ref_times = times
-        per_unique[id(m)] = (rows, m.pp, _metrics.mode_period(m.rig.seesaw))
-        models[id(m)] = m
-
-    def stack(get: Callable[[RigModel], np.ndarray]) -> np.ndarray:
-        if len(model_items) == 1:
-            return np.ascontiguousarray(np.broadcast_to(get(first), (count, *get(first).shape)))
-        return np.ascontiguousarray(np.stack([get(m) for m in model_items]))
-
-    pp = stack(lambda m: m.pp)
-    pa = stack(lambda m: m.pa)
-    ps = stack(lambda m: m.ps)
-    ref_rows = stack(lambda m: per_unique[id(m)][0])
-    period = stack(lambda m: np.asarray(per_unique[id(m)][2]))
+    pp = np.ascontiguousarray(np.stack([m.pp for m in uniq])[rig_index])
+    pa = np.ascontiguousarray(np.stack([m.pa for m in uniq])[rig_index])
+    ps = np.ascontiguousarray(np.stack([m.ps for m in uniq])[rig_index])
+    period = np.array([_metrics.mode_period(m.rig.seesaw) for m in uniq])[rig_index]
+    time = np.arange(n_steps + 1) * timing.dt
+    piecewise = is_piecewise(reference)
+    if piecewise:
+        schedules = [reference_schedule(reference, m, time) for m in uniq]
+        ref_times = schedules[0][0]
+        ref_all = np.ascontiguousarray(np.stack([rows for _, rows in schedules]))
+    else:
+        ref_times = time
 
     # Controllers: one family.
     ctl_items = ctl_list if ctl_list is not None else [controller]
@@ -1116,13 +1120,13 @@ def simulate_batch(
     # Initial states.
     rows = x0_arr if x0_arr.ndim == 2 else x0_arr.reshape(1, -1)
     x_full = np.empty((count, first.nx))
-    for i in range(count):
-        m = model_items[i if len(model_items) > 1 else 0]
-        xi = rows[i if rows.shape[0] > 1 else 0]
-        if i == 0 or rows.shape[0] > 1 or len(model_items) > 1:
+    if rows.shape[0] == 1 and len(uniq) == 1:
+        x_full[:] = first.initial_state(check_initial_state(rows[0], first.rig.seesaw.half_stroke))
+    else:
+        for i in range(count):
+            m = uniq[rig_index[i]]
+            xi = rows[i if rows.shape[0] > 1 else 0]
             x_full[i] = m.initial_state(check_initial_state(xi, m.rig.seesaw.half_stroke))
-        else:
-            x_full[i] = x_full[0]
 
     if seeds_arr is None:
         if isinstance(seeds, bool) or not isinstance(seeds, (int, np.integer)) or seeds < 0:
@@ -1150,23 +1154,30 @@ def simulate_batch(
     dist_times, dist_values = disturbance.schedule()
     kernel = _batch_parallel if parallel else _batch_serial
     use_noise = _uses_noise(ps)
-    args_tail = (timing.dt, timing.n_sub, timing.delay_steps, n_steps)
-    if not use_noise:
-        kernel(
-            twin.code, x_full, pp, pa, ps, pc, cs0, ref_times, ref_rows, dist_times,
-            dist_values, np.zeros((count, 1, N_NOISE)), False, *args_tail, period, first.nu,
-            n_log, mode_col, every, traces, out,
-        )  # fmt: skip
-    else:
-        block = max(1, NOISE_BLOCK_BYTES // ((n_steps + 1) * N_NOISE * 8))
-        for a in range(0, count, block):
-            b = min(count, a + block)
+    # Per-rollout tables (noise, a reference that is not piecewise constant) are made for
+    # blocks of rollouts, so memory stays bounded whatever N is.
+    per_rollout = (n_steps + 1) * 8 * ((N_NOISE if use_noise else 0) + (0 if piecewise else 5))
+    block = max(1, BLOCK_BYTES // per_rollout) if per_rollout else count
+    for a in range(0, count, block):
+        b = min(count, a + block)
+        if piecewise:
+            ref_rows, ref_idx = ref_all, rig_index[a:b]
+        else:
+            used, ref_idx = np.unique(rig_index[a:b], return_inverse=True)
+            ref_rows = np.ascontiguousarray(
+                np.stack([reference_schedule(reference, uniq[u], time)[1] for u in used])
+            )
+            ref_idx = ref_idx.astype(np.int64)
+        if use_noise:
             noise = np.stack([_noise_table(int(s), n_steps) for s in seeds_arr[a:b]])
-            kernel(
-                twin.code, x_full[a:b], pp[a:b], pa[a:b], ps[a:b], pc[a:b], cs0[a:b],
-                ref_times, ref_rows[a:b], dist_times, dist_values, noise, True, *args_tail,
-                period[a:b], first.nu, n_log, mode_col, every, traces[a:b], out[a:b],
-            )  # fmt: skip
+        else:
+            noise = np.zeros((b - a, 1, N_NOISE))
+        kernel(
+            twin.code, x_full[a:b], pp[a:b], pa[a:b], ps[a:b], pc[a:b], cs0[a:b], ref_times,
+            ref_rows, np.ascontiguousarray(ref_idx), dist_times, dist_values, noise, use_noise,
+            timing.dt, timing.n_sub, timing.delay_steps, n_steps, period[a:b], first.nu, n_log,
+            mode_col, every, traces[a:b], out[a:b],
+        )  # fmt: skip
     metrics = {name: out[:, i].copy() for i, name in enumerate(METRIC_NAMES)}
     return BatchResult(
         metrics=metrics,
