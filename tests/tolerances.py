@@ -30,6 +30,34 @@ ENERGY_DRIFT_REL = 1e-9
 """Relative energy drift of the free rigid plant over 10 s at the default 0.1 ms sub-step (RK4
 error per step ~ (ωh)^5 with ωh ~ 1e-3)."""
 
+# -- pneumatic rig (issue 4) -------------------------------------------------------------------
+FLOW_CONTINUITY_RTOL = 1e-6
+"""ISO 6358 choked/subsonic (and subsonic/laminar) branches at their junction, probed 1e-9 away:
+the flow's slope there is finite, so the jump is ~1e-9 relative; 1e-6 leaves margin."""
+PRESSURE_BOUND_PA = 1.0
+"""How far [Pa] a chamber may stray outside [atmospheric, supply]: RK4 overshoot of an
+exponential approach at 0.1 ms sub-steps is far below 1 Pa on a 1e5 Pa scale."""
+CLOSED_CHAMBER_RTOL = 1e-7
+"""p·V^α of a closed chamber over 1 s of motion: RK4 truncation at 0.1 ms on a smooth motion."""
+FORCE_HOLD_RTOL = 1e-3
+"""Relative change of the cylinder force over 0.5 s with valves closed and no leakage while the
+cart rests against a stop (sub-mm penetration changes the volumes by <1e-3)."""
+PRESLIDING_MAX = 5e-4
+"""Largest cart displacement [m] at 0.9 of breakaway: LuGre pre-sliding is
+x = −(F_s/σ0) ln(1 − F/F_s) = 0.23 mm at σ0 = 1500 N/m, F_s = 0.15 N; 0.5 mm leaves margin for the
+Stribeck dip, a slide would be centimetres."""
+STOP_PENETRATION_MAX = 0.01
+"""Deepest end-stop penetration [m] at 1 m/s into a 1e5 N/m stop: v·sqrt(M/k) ~ 2 mm; 10 mm would
+mean the contact let the cart through."""
+ENERGY_GAIN_MAX = 1e-9
+"""Relative energy the end-stop contact may appear to add (round-off of the energy sum only)."""
+SUBSTEP_CONVERGENCE_ORDER_MIN = 1.5
+"""Observed convergence order of the pneumatic rig in n_sub: RK4 is 4th order on smooth parts, the
+dead-band and LuGre kinks lower it; below 1.5 would mean the sub-step is not resolving them."""
+SUBSTEP_ACCURACY_PA = 10.0
+"""Chamber pressure accuracy [Pa] (of ~5e5) the stated n_sub must reach against a 16x finer
+reference: 10 Pa is 2 mN of cylinder force, 1 % of the smallest holding force (0.17 N)."""
+
 # --- controllers (issue 3) ---
 RICCATI_RESIDUAL = 1e-8
 """Largest entry of the CARE/DARE residual: scipy's Schur solvers reach ~1e-10 on entries of
@@ -43,6 +71,10 @@ POLE_ATOL = 1e-6
 PAPER_GAIN_RTOL = 0.01
 """The paper prints its gains to three significant digits and its Q not at all; MODEL.md's
 Q ≈ diag(27.1, 0.108, 0, 0) (itself rounded) reproduces them to about 0.4 %."""
+MASS_BALANCE_RTOL = 1e-4
+"""Chamber mass change against the trapezoid integral of the valve's mass flow, sampled at 0.1 ms:
+the flows vary on a ~20 ms scale, so the quadrature error is ~(0.1/20)^2/12 ~ 2e-6; 1e-4 margin."""
+
 EQ6_RESIDUAL = 1e-6
 """Eq. (6) residual [N·m] of the nominal transfer, by central differences of the dense DOP853
 solution at rtol 1e-10 on a 1 ms grid: the difference quotient errs ~h²·θ⁗ ~ 1e-7."""

@@ -653,7 +653,7 @@ def rollout(
         if use_noise:
             nz[0] = noise[k, 0]
             nz[1] = noise[k, 1]
-        measure(x, nz, ps, y)
+        measure(x, nz, ps, y, t)
         xh[0] = y[0]
         xh[1] = x[1]
         xh[2] = y[1]
