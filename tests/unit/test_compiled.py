@@ -10,7 +10,7 @@ from cartseesaw.analysis.metrics import compute_metrics
 from cartseesaw.controllers import ConstantForce, StateFeedback, ZeroForce, make_controller
 from cartseesaw.controllers.base import AbstractController
 from cartseesaw.disturbances import Disturbance, Pulse
-from cartseesaw.params import PAPER, with_overrides
+from cartseesaw.params import PAPER, preset, with_overrides
 from cartseesaw.sim import Timing, build_model, simulate
 from cartseesaw.sim.compiled import (
     METRIC_NAMES,
@@ -28,6 +28,12 @@ from tests.tolerances import (
 
 PAPER_GAINS = [6.73, 2.23, -0.38, -0.16]
 NOISY = with_overrides(PAPER, {"position_noise_std": 2e-4, "angle_noise_std": 1e-4})
+PNEUMATIC = preset("pneumatic")
+PNEUMATIC_P = with_overrides(PNEUMATIC, {"pressure_sensors": True})
+FRICTION = with_overrides(
+    NOISY,
+    {"seal_viscous_friction": 0.5, "pivot_coulomb_friction": 0.005, "pivot_static_friction": 0.006},
+)
 X0 = [0.08, 0.0, 0.0, 0.0]
 
 
@@ -254,3 +260,38 @@ def test_smooth_transfer_reference_in_both_engines_and_the_batch():
     heavy = simulate(rigs[1], ctl, reference=ref, duration=1.2, seed=3)
     assert_allclose(res.states[1], heavy.states, rtol=ENGINE_EQUIVALENCE_RTOL,
                     atol=ENGINE_EQUIVALENCE_ATOL)  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    "rig", [PNEUMATIC, PNEUMATIC_P, FRICTION], ids=["pneumatic", "pressure-sensors", "friction"]
+)
+@pytest.mark.parametrize("name", list(CASES))
+def test_compiled_equals_interpreted_on_the_realistic_rig(name, rig):
+    controller = CASES[name] if rig is FRICTION else controller_cases_for(rig)[name]
+    a, b = both(rig, controller, x0=X0, reference=SetPoint(0.02), duration=0.6, seed=5)
+    assert_same_run(a, b)
+    assert_allclose(b.actuator_states, a.actuator_states, rtol=ENGINE_EQUIVALENCE_RTOL,
+                    atol=ENGINE_EQUIVALENCE_ATOL)  # fmt: skip
+    assert_allclose(b.inputs, a.inputs, rtol=ENGINE_EQUIVALENCE_RTOL,
+                    atol=ENGINE_EQUIVALENCE_ATOL)  # fmt: skip
+
+
+def controller_cases_for(rig):
+    cases = dict(CASES)
+    for name in list(cases):
+        if name in ("none", "constant") or name.startswith("state-feedback"):
+            continue
+        cases[name] = make_controller(name, rig)
+    return cases
+
+
+def test_pneumatic_batch_equals_single_calls():
+    rigs = [PNEUMATIC_P, with_overrides(PNEUMATIC_P, {"cart_mass": 0.4})]
+    ctl = make_controller("paper-supervisory", PNEUMATIC)
+    res = simulate_batch(rigs, ctl, x0=X0, duration=0.5, seeds=[8, 9], trace_every=1)
+    for i in range(2):
+        single = simulate(rigs[i], ctl, x0=X0, duration=0.5, seed=8 + i)
+        assert_allclose(res.states[i], single.states, rtol=ENGINE_EQUIVALENCE_RTOL,
+                        atol=ENGINE_EQUIVALENCE_ATOL)  # fmt: skip
+        assert_allclose(res.row(i)["iae_r"], compute_metrics(single)["iae_r"],
+                        rtol=STREAMING_METRICS_RTOL)  # fmt: skip

@@ -253,7 +253,10 @@ def test_chamber_gains_exactly_the_mass_its_valve_delivers():
     pn = rig.pneumatic
 
     def volts(t):
-        return (5.0 + 2.0 * math.sin(2 * math.pi * 4 * t), 5.0 - 1.5 * math.sin(2 * math.pi * 3 * t))
+        return (
+            5.0 + 2.0 * math.sin(2 * math.pi * 4 * t),
+            5.0 - 1.5 * math.sin(2 * math.pi * 3 * t),
+        )
 
     dt = 1e-4
     xs = run_open_loop(model, volts, [0.0, 0, 0, 0], 0.3, n_sub=1, dt=dt)

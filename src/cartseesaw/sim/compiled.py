@@ -37,6 +37,13 @@ from numba import njit, prange
 from ..analysis import metrics as _metrics
 from ..controllers.base import AbstractController
 from ..controllers.basic import ConstantForce, StateFeedback, ZeroForce
+from ..controllers.force_adapter import (
+    AD_AREA,
+    AD_P_MID,
+    N_ADAPTER_PARAMS,
+    ForceAdapter,
+    adapter_step,
+)
 from ..controllers.lqr import LinearFeedback
 from ..controllers.pid import PositionPID
 from ..controllers.supervisory import PaperSupervisory, SmoothSupervisory
@@ -44,17 +51,22 @@ from ..disturbances import Disturbance
 from ..errors import ParameterError, field_error
 from ..params import RigParams
 from ..plant import P_RMAX, accelerations
-from ..sensors import N_MEAS, N_NOISE, measure
+from ..pneumatics import delay_samples
+from ..sensors import N_MEAS, N_NOISE, S_R_NOISE, S_TH_NOISE, measure, measure_pressures
 from ..trajectories import SetPoint, SetPointSequence
 from .model import (
     A_FORCE_LIMIT,
+    A_FRICTION_ON,
     A_KIND,
     ACTUATOR_IDEAL,
+    ACTUATOR_PNEUMATIC,
+    I_PA,
     P_LINEAR,
     RigModel,
     advance_into,
     build_model,
     cart_force,
+    friction_forces,
     piecewise,
 )
 from .result import SimResult
@@ -515,6 +527,36 @@ M_TMODE = M["time_in_integral_mode"]
 # The fused loop
 # --------------------------------------------------------------------------------------------
 
+W_TUBE = 0
+W_USE_P = 1
+W_V_REG = 2
+W_V_NEUTRAL = 3
+W_ADAPTER = 4
+"""Layout of ``pw``: tube delay [samples], pressure sensors on, regulator and neutral valve
+voltages [V], then the adapter's parameter vector (:class:`ForceAdapter`)."""
+N_PW = W_ADAPTER + N_ADAPTER_PARAMS
+
+
+def pneumatic_vector_for(model: RigModel, dt: float) -> np.ndarray:
+    """The ``pw`` vector of a rig (zeros, unused, for the ideal actuator)."""
+    pw = np.zeros(N_PW)
+    if model.is_pneumatic:
+        adapter = ForceAdapter(model.rig)
+        pw[W_TUBE] = delay_samples(model.rig.pneumatic, dt)
+        pw[W_USE_P] = 1.0 if model.rig.sensors.pressure_sensors else 0.0
+        pw[W_V_REG] = adapter.regulator_volts
+        pw[W_V_NEUTRAL] = 0.5 * model.rig.pneumatic.valve_voltage_max
+        pw[W_ADAPTER:] = adapter.q
+    return pw
+
+
+def extra_log_names(model: RigModel) -> tuple[str, ...]:
+    """Logs the simulator adds to the controller's: the adapter's, then the friction."""
+    names: tuple[str, ...] = ForceAdapter.log_names if model.is_pneumatic else ()
+    if model.rig.friction.enabled:
+        names = (*names, "friction")
+    return names
+
 
 @njit(cache=True, inline="always")
 def _disturbance(t, dist_times, dist_values, has_dist):
@@ -580,6 +622,8 @@ def rollout(
     dist_values,
     noise,
     use_noise,
+    pw,
+    p_noise,
     dt,
     n_sub,
     delay,
@@ -595,7 +639,10 @@ def rollout(
     """Run one rollout; write its metrics into ``out`` and, if ``every`` > 0, its trace.
 
     ``trace`` rows are samples 0, every, 2·every, …; its columns are the state (nx), force,
-    force command, measurement (2), estimate (4), actuator input (nu) and controller logs.
+    force command, measurement (2), estimate (4), actuator input (nu), the controller logs, then
+    on the pneumatic rig the adapter's logs (3) and with friction the seal friction (1).
+    ``pw`` is :func:`pneumatic_vector_for` (the force-to-valve adapter and the tube delay) and
+    ``p_noise`` the pressure-sensor noise table (one row per sample when pressure sensors are on).
     """
     nx = x0.size
     x = x0.copy()
@@ -622,6 +669,31 @@ def rollout(
         acc[s, _A_TAIL_MAX] = -math.inf
         acc[s, _A_LAST_K] = -1.0
     _tail_starts(ref_times, ref_rows, n, dt, period, acc)
+    pneumatic = pa[A_KIND] == ACTUATOR_PNEUMATIC
+    friction = pa[A_FRICTION_ON] != 0.0
+    c_extra = nx + 2 + N_MEAS + 4 + nu + n_log
+    q = pw[W_ADAPTER:]
+    tube = int(pw[W_TUBE])
+    use_p = pw[W_USE_P] != 0.0
+    delay_line = np.empty((max(tube, 1), nu))
+    slot = 0
+    a_out = np.zeros(8)
+    p_meas = np.zeros(2)
+    a_pa = q[AD_P_MID]
+    a_pb = q[AD_P_MID]
+    a_sa = 0.0
+    a_sb = 0.0
+    a_log0 = 0.0
+    a_log1 = 0.0
+    a_log2 = 0.0
+    if pneumatic:
+        for j in range(max(tube, 1)):
+            delay_line[j, 0] = pw[W_V_NEUTRAL]
+            delay_line[j, 1] = pw[W_V_NEUTRAL]
+            delay_line[j, 2] = pw[W_V_REG]
+        pending[0] = pw[W_V_NEUTRAL]
+        pending[1] = pw[W_V_NEUTRAL]
+        pending[2] = pw[W_V_REG]
     fast = nx == 4 and pp[P_LINEAR] == 0.0 and pa[A_KIND] == ACTUATOR_IDEAL
     has_dist = dist_times.size > 1 or dist_values[0, 0] != 0.0 or dist_values[0, 1] != 0.0
     ri = 0
@@ -663,7 +735,38 @@ def rollout(
             status = STATUS_NONFINITE
             t_stop = t
             break
-        u_now[0] = min(max(cmd, -limit), limit)
+        u_force = min(max(cmd, -limit), limit)
+        if not pneumatic:
+            u_now[0] = u_force
+        else:
+            # ForceAdapter.step and the tube delay line of simulate(), in the same order.
+            pm_a = 0.0
+            pm_b = 0.0
+            if use_p:
+                measure_pressures(x[I_PA], x[I_PA + 1], p_noise[k], ps, p_meas)
+                pm_a = p_meas[0]
+                pm_b = p_meas[1]
+            adapter_step(
+                u_force, xh[0], xh[1], a_pa, a_pb, a_sa, a_sb, pm_a, pm_b, use_p, dt, q, a_out
+            )
+            a_log0 = a_out[4]
+            a_log1 = a_out[5]
+            a_log2 = q[AD_AREA] * (a_out[4] - a_out[5])
+            a_pa = a_out[2]
+            a_pb = a_out[3]
+            a_sa = a_out[6]
+            a_sb = a_out[7]
+            if tube:
+                for j in range(nu):
+                    u_now[j] = delay_line[slot, j]
+                delay_line[slot, 0] = a_out[0]
+                delay_line[slot, 1] = a_out[1]
+                delay_line[slot, 2] = pw[W_V_REG]
+                slot = (slot + 1) % tube
+            else:
+                u_now[0] = a_out[0]
+                u_now[1] = a_out[1]
+                u_now[2] = pw[W_V_REG]
         if delay:
             for j in range(nu):
                 u[j] = pending[j]
@@ -704,6 +807,14 @@ def rollout(
                 row[c_u + j] = u[j]
             for j in range(n_log):
                 row[c_log + j] = lg[j]
+            c = c_extra
+            if pneumatic:
+                row[c] = a_log0
+                row[c + 1] = a_log1
+                row[c + 2] = a_log2
+                c += 3
+            if friction:
+                row[c] = friction_forces(x, pa)[0]
         if k == n:
             break
         if fast:
@@ -755,12 +866,13 @@ def rollout(
 @njit(cache=True, parallel=True)
 def _batch_parallel(
     code, x0, pp, pa, ps, pc, cs0, ref_times, ref_rows, ref_idx, dist_times, dist_values,
-    noise, use_noise, dt, n_sub, delay, n, period, nu, n_log, mode_col, every, traces, out,
+    noise, use_noise, pw, p_noise, dt, n_sub, delay, n, period, nu, n_log, mode_col, every,
+    traces, out,
 ):  # fmt: skip
     for i in prange(x0.shape[0]):
         rollout(
             code, x0[i], pp[i], pa[i], ps[i], pc[i], cs0[i], ref_times, ref_rows[ref_idx[i]],
-            dist_times, dist_values, noise[i], use_noise, dt, n_sub,
+            dist_times, dist_values, noise[i], use_noise, pw[i], p_noise[i], dt, n_sub,
             delay, n, period[i], nu, n_log, mode_col, every, traces[i], out[i],
         )  # fmt: skip
 
@@ -768,12 +880,13 @@ def _batch_parallel(
 @njit(cache=True)
 def _batch_serial(
     code, x0, pp, pa, ps, pc, cs0, ref_times, ref_rows, ref_idx, dist_times, dist_values,
-    noise, use_noise, dt, n_sub, delay, n, period, nu, n_log, mode_col, every, traces, out,
+    noise, use_noise, pw, p_noise, dt, n_sub, delay, n, period, nu, n_log, mode_col, every,
+    traces, out,
 ):  # fmt: skip
     for i in range(x0.shape[0]):
         rollout(
             code, x0[i], pp[i], pa[i], ps[i], pc[i], cs0[i], ref_times, ref_rows[ref_idx[i]],
-            dist_times, dist_values, noise[i], use_noise, dt, n_sub,
+            dist_times, dist_values, noise[i], use_noise, pw[i], p_noise[i], dt, n_sub,
             delay, n, period[i], nu, n_log, mode_col, every, traces[i], out[i],
         )  # fmt: skip
 
@@ -816,11 +929,19 @@ def _noise_table(seed: Any, n: int) -> np.ndarray:
 
 
 def _uses_noise(ps: np.ndarray) -> bool:
-    return bool(np.any(ps != 0.0))
+    ps = np.atleast_2d(ps)
+    return bool(np.any(ps[:, S_R_NOISE] != 0.0) or np.any(ps[:, S_TH_NOISE] != 0.0))
+
+
+def _pressure_noise(seed: Any, n: int, on: bool) -> np.ndarray:
+    # simulate() draws the pressure noise from its own stream, [seed, 1].
+    if not on:
+        return np.zeros((1, 2))
+    return np.random.default_rng(None if seed is None else [seed, 1]).standard_normal((n + 1, 2))
 
 
 def _trace_columns(model: RigModel, log_names: Sequence[str]) -> int:
-    return model.nx + 2 + N_MEAS + 4 + model.nu + len(log_names)
+    return model.nx + 2 + N_MEAS + 4 + model.nu + len(log_names) + len(extra_log_names(model))
 
 
 def _log_layout(controller: AbstractController) -> tuple[int, int]:
@@ -871,6 +992,8 @@ def simulate_compiled(
         dist_values,
         noise,
         use_noise,
+        pneumatic_vector_for(model, dt),
+        _pressure_noise(seed, n, model.is_pneumatic and model.rig.sensors.pressure_sensors),
         dt,
         n_sub,
         timing.delay_steps,
@@ -894,7 +1017,8 @@ def simulate_compiled(
     )
     nx, nu = model.nx, model.nu
     c = nx
-    logs = {name: trace[:, c + 8 + nu + j].copy() for j, name in enumerate(controller.log_names)}
+    names = (*controller.log_names, *extra_log_names(model))
+    logs = {name: trace[:, c + 8 + nu + j].copy() for j, name in enumerate(names)}
     n_act = len(model.actuator_state_names)
     return SimResult(
         time=time,
@@ -1085,12 +1209,20 @@ def simulate_batch(
         rig_index = np.zeros(count, dtype=np.int64)
     first = uniq[0]
     for m in uniq:
-        if m.nx != first.nx or m.nu != first.nu or m.pp.size != first.pp.size:
+        if (
+            m.nx != first.nx
+            or m.nu != first.nu
+            or m.pp.size != first.pp.size
+            or extra_log_names(m) != extra_log_names(first)
+        ):
             raise field_error("rigs", m.rig.name, "rigs with the same actuator kind in one batch")
     pp = np.ascontiguousarray(np.stack([m.pp for m in uniq])[rig_index])
     pa = np.ascontiguousarray(np.stack([m.pa for m in uniq])[rig_index])
     ps = np.ascontiguousarray(np.stack([m.ps for m in uniq])[rig_index])
     period = np.array([_metrics.mode_period(m.rig.seesaw) for m in uniq])[rig_index]
+    pw = np.ascontiguousarray(
+        np.stack([pneumatic_vector_for(m, timing.dt) for m in uniq])[rig_index]
+    )
     time = np.arange(n_steps + 1) * timing.dt
     piecewise = is_piecewise(reference)
     if piecewise:
@@ -1156,7 +1288,12 @@ def simulate_batch(
     use_noise = _uses_noise(ps)
     # Per-rollout tables (noise, a reference that is not piecewise constant) are made for
     # blocks of rollouts, so memory stays bounded whatever N is.
-    per_rollout = (n_steps + 1) * 8 * ((N_NOISE if use_noise else 0) + (0 if piecewise else 5))
+    use_pressure = bool(np.any(pw[:, W_USE_P] != 0.0))
+    per_rollout = (
+        (n_steps + 1)
+        * 8
+        * ((N_NOISE if use_noise else 0) + (2 if use_pressure else 0) + (0 if piecewise else 5))
+    )
     block = max(1, BLOCK_BYTES // per_rollout) if per_rollout else count
     for a in range(0, count, block):
         b = min(count, a + block)
@@ -1172,11 +1309,15 @@ def simulate_batch(
             noise = np.stack([_noise_table(int(s), n_steps) for s in seeds_arr[a:b]])
         else:
             noise = np.zeros((b - a, 1, N_NOISE))
+        if use_pressure:
+            p_noise = np.stack([_pressure_noise(int(s), n_steps, True) for s in seeds_arr[a:b]])
+        else:
+            p_noise = np.zeros((b - a, 1, 2))
         kernel(
             twin.code, x_full[a:b], pp[a:b], pa[a:b], ps[a:b], pc[a:b], cs0[a:b], ref_times,
             ref_rows, np.ascontiguousarray(ref_idx), dist_times, dist_values, noise, use_noise,
-            timing.dt, timing.n_sub, timing.delay_steps, n_steps, period[a:b], first.nu, n_log,
-            mode_col, every, traces[a:b], out[a:b],
+            pw[a:b], p_noise, timing.dt, timing.n_sub, timing.delay_steps, n_steps, period[a:b],
+            first.nu, n_log, mode_col, every, traces[a:b], out[a:b],
         )  # fmt: skip
     metrics = {name: out[:, i].copy() for i, name in enumerate(METRIC_NAMES)}
     return BatchResult(
