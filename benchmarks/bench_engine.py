@@ -236,27 +236,40 @@ def batch_subprocess(n, duration, name, settings, cache_dir):
 
 
 def flops_per_second():
-    """Sustained double-precision rate of a vectorised multiply-add loop on all cores."""
-    from numba import njit, prange
+    """Sustained double-precision rate of this machine: a 2048 x 2048 matrix product (BLAS)."""
+    a = np.random.default_rng(0).random((2048, 2048))
+    a @ a
+    best = math.inf
+    for _ in range(3):
+        t = time.perf_counter()
+        a @ a
+        best = min(best, time.perf_counter() - t)
+    return 2.0 * 2048**3 / best
 
-    @njit(parallel=True, fastmath=True)
-    def fma(a, b, reps):
-        total = 0.0
-        for i in prange(a.size):
-            x = a[i]
-            y = b[i]
-            for _ in range(reps):
-                x = x * y + 0.5
-            total += x
-        return total
 
-    a = np.random.default_rng(0).random(2**16)
-    b = a * 0.5
-    fma(a, b, 2)
-    reps = 2000
+def pneumatic_rows(repeats):
+    """The same scenario on the pneumatic rig (adapter, valves, chambers, friction, ADC)."""
+    from cartseesaw.params import preset
+    from cartseesaw.sim.compiled import simulate_batch
+
+    rig = preset("pneumatic")
+    ctl = make_controller("paper-supervisory", rig)
+    timing = Timing(dt=DT, n_sub=10)
+    rows = []
+    wall, _ = best_of(lambda: simulate(rig, ctl, x0=X0, duration=DURATION, timing=timing), 1)
+    rows.append(("pneumatic rig: interpreted simulate() (n_sub = 10)", wall, 1))
+    simulate(rig, ctl, x0=X0, duration=0.01, timing=timing, engine="compiled")
+    wall, _ = best_of(
+        lambda: simulate(rig, ctl, x0=X0, duration=DURATION, timing=timing, engine="compiled"),
+        repeats,
+    )
+    rows.append(("pneumatic rig: simulate(engine='compiled')", wall, 1))
+    n = 1000
+    simulate_batch(rig, ctl, x0=X0, duration=0.01, n=2, timing=timing)
     t = time.perf_counter()
-    fma(a, b, reps)
-    return 2.0 * a.size * reps / (time.perf_counter() - t)
+    simulate_batch(rig, ctl, x0=X0, duration=DURATION, n=n, timing=timing)
+    rows.append((f"pneumatic rig: simulate_batch, N = {n:,}", time.perf_counter() - t, n))
+    return rows
 
 
 def main():
@@ -337,10 +350,14 @@ def main():
     add(f"cartseesaw simulate_batch, N = {batch_n:,} (prange, {os.cpu_count()} cores)",
         warm["wall"], batch_n, None, f"peak RSS {warm['maxrss_mb']:.0f} MB")  # fmt: skip
 
+    batch_row = rows[-1]
+    print("pneumatic rig ...", flush=True)
+    for name, wall, count in pneumatic_rows(repeats):
+        add(name, wall, count, None, "no python-control peer")
     base = next((r["wall_s"] for r in rows if r["approach"].startswith("python-control")), None)
     flops = flops_per_second()
     limit = flops / FLOP_PER_STATE_STEP
-    batch_rate = rows[-1]["state_steps_per_s"]
+    batch_rate = batch_row["state_steps_per_s"]
     single = next(r for r in rows if "engine='compiled'" in r["approach"])
     lines = [
         f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
@@ -372,7 +389,7 @@ def main():
         f"- first call with an empty numba cache: {cold['first_call']:.2f} s (compile); "
         f"cached start in a new process: {warm['first_call']:.3f} s for the first call after "
         f"{warm['import']:.2f} s of imports (target < 1 s)",
-        f"- arithmetic limit: {flops:.3g} flop/s measured (vectorised FMA loop, all cores) / "
+        f"- arithmetic limit: {flops:.3g} flop/s measured (BLAS dgemm, all cores) / "
         f"{FLOP_PER_STATE_STEP} flop per state-step = {limit:.3g} state-steps/s; the batch runs "
         f"at {batch_rate / limit * 100:.1f} % of it",
     ]

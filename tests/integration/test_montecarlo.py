@@ -209,3 +209,16 @@ def test_sweep_over_lqr_weights_by_entry(capsys):
     assert f"--set q=[{q_r!r}," in summary["best"]["command"]
     code, _, err = run_cli(capsys, "sweep", "--controller", "lqr", "--grid", "q_x=1,2")
     assert code == 2 and "q_theta_dot" in err
+
+
+def test_rerun_command_keeps_lqr_weights(capsys):
+    args = ["montecarlo", "--controller", "lqr", "--q", "50,1,10,100", "--x0", "0.05,0,0,0",
+            "--duration", "0.5", "--n", "3", "--vary", "cart_mass=5%", "--workers", "1",
+            "--json"]  # fmt: skip
+    code, text, err = run_cli(capsys, *args)
+    assert code == 0, err
+    rerun = json.loads(text)["worst"][0]["rerun"]
+    assert "--q 50,1,10,100" in rerun
+    code, text, _ = run_cli(capsys, *rerun.split()[1:], "--json")
+    assert code == 0
+    assert json.loads(text)["metrics"]["status"] == "ok"

@@ -90,7 +90,8 @@ def _scenario_flags(args: argparse.Namespace, scenario: Any) -> list[str]:
     flags += ["--controller", scenario.controller]
     for text in args.settings:
         flags += ["--set", text]
-    for name in ("x0", "setpoint", "setpoint_mm", "rig", "plant", "duration", "dt", "n_sub"):
+    names = ("q", "r", "x0", "setpoint", "setpoint_mm", "rig", "plant", "estimator", "duration")
+    for name in (*names, "dt", "n_sub"):
         value = getattr(args, name, None)
         if value is not None:
             flags += [f"--{name.replace('_', '-')}", str(value)]
