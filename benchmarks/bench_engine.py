@@ -216,10 +216,13 @@ SUBPROCESS = textwrap.dedent(
     simulate_batch(PAPER, ctl, x0=[0.08, 0, 0, 0], duration=0.01, n=2, timing=Timing(n_sub=1))
     t_first = time.perf_counter() - t
     t = time.perf_counter()
+    cpu0 = resource.getrusage(resource.RUSAGE_SELF)
     res = simulate_batch(PAPER, ctl, x0=[0.08, 0, 0, 0], duration=duration, n=n,
                          timing=Timing(n_sub=1))
     wall = time.perf_counter() - t
-    print(json.dumps({"import": t_import, "first_call": t_first, "wall": wall,
+    cpu1 = resource.getrusage(resource.RUSAGE_SELF)
+    cpu = (cpu1.ru_utime - cpu0.ru_utime) + (cpu1.ru_stime - cpu0.ru_stime)
+    print(json.dumps({"import": t_import, "first_call": t_first, "wall": wall, "cpu": cpu,
                       "maxrss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
                       "stable": float(res.metrics["stable"].mean())}))
     """
@@ -384,7 +387,10 @@ def main():
         "(target >= 2,000x)"
         if base
         else "",
-        f"- batch: {batch_rate:.3g} state-steps/s (target >= 4e7), peak RSS of the process "
+        f"- batch: {batch_rate:.3g} state-steps/s of wall time (target >= 4e7); "
+        f"{batch_n * N_STEPS / warm['cpu']:.3g} state-steps per CPU-second, so "
+        f"{2 * batch_n * N_STEPS / warm['cpu']:.3g}/s on 2 cores the batch had to itself; "
+        f"peak RSS of the process "
         f"{warm['maxrss_mb']:.0f} MB (target < 1 GB), {warm['stable'] * 100:.0f} % stable",
         f"- first call with an empty numba cache: {cold['first_call']:.2f} s (compile); "
         f"cached start in a new process: {warm['first_call']:.3f} s for the first call after "

@@ -32,6 +32,7 @@ def read_rows(path):
         return list(csv.DictReader(fh))
 
 
+@pytest.mark.slow
 def test_montecarlo_writes_folder_and_rerun_reproduces_a_row(tmp_path, capsys):
     out = tmp_path / "mc"
     code, text, err = run_cli(capsys, *MC, "--out", str(out), "--chunk-size", "5", "--json")
@@ -56,6 +57,7 @@ def test_montecarlo_writes_folder_and_rerun_reproduces_a_row(tmp_path, capsys):
     )
 
 
+@pytest.mark.slow
 def test_resume_reruns_only_missing_chunks(tmp_path, capsys):
     out = tmp_path / "mc"
     args = [*MC, "--out", str(out), "--chunk-size", "4", "--json"]
@@ -146,6 +148,7 @@ def test_bad_input_is_one_line_exit_2(capsys, args, match):
     assert err.count("\n") == 1 and match in err
 
 
+@pytest.mark.slow
 def test_sweep_best_design_command_reproduces_it(tmp_path, capsys):
     args = ["sweep", "--controller", "state-feedback", "--x0", "0.08,0,0,0", "--duration", "6",
             "--grid", "cart_mass=0.3:0.45:lin:3", "--grid", "spring_stiffness=7,9,11",
@@ -185,6 +188,7 @@ def test_progress_bar_on_a_terminal_only():
     assert pipe.getvalue() == ""
 
 
+@pytest.mark.slow
 def test_cli_subprocess_montecarlo_is_quiet_when_piped(tmp_path):
     env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[2] / "src")}
     proc = subprocess.run(
@@ -197,6 +201,7 @@ def test_cli_subprocess_montecarlo_is_quiet_when_piped(tmp_path):
     assert_array_equal(0, 0)
 
 
+@pytest.mark.slow
 def test_sweep_over_lqr_weights_by_entry(capsys):
     args = ["sweep", "--controller", "lqr-ff", "--x0", "0.08,0,0,0", "--duration", "4",
             "--grid", "q_r=1:1000:log:3", "--grid", "q_theta_dot=10,100", "--workers", "2",
@@ -211,6 +216,7 @@ def test_sweep_over_lqr_weights_by_entry(capsys):
     assert code == 2 and "q_theta_dot" in err
 
 
+@pytest.mark.slow
 def test_rerun_command_keeps_lqr_weights(capsys):
     args = ["montecarlo", "--controller", "lqr", "--q", "50,1,10,100", "--x0", "0.05,0,0,0",
             "--duration", "0.5", "--n", "3", "--vary", "cart_mass=5%", "--workers", "1",
