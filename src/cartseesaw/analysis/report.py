@@ -21,11 +21,11 @@ METRIC_COLUMNS: tuple[tuple[str, str, float, str], ...] = (
     ("overshoot_r_worst", "overshoot r [%]", 1.0, "{:.2f}"),
     ("settling_time_r_worst", "settling r (2 %) [s]", 1.0, "{:.2f}"),
     ("steady_state_error_r_worst", "steady-state error r [mm]", 1 / MM, "{:+.3f}"),
-    ("iae_r", "IAE r [mm·s]", 1 / MM, "{:.1f}"),
+    ("iae_r", "IAE r [mm·s]", 1 / MM, "{:.4g}"),
     ("overshoot_theta_worst", "overshoot θ [%]", 1.0, "{:.1f}"),
     ("settling_time_theta_worst", "settling θ [s]", 1.0, "{:.2f}"),
     ("steady_state_error_theta_worst", "steady-state error θ [deg]", 1 / DEG, "{:+.4f}"),
-    ("iae_theta", "IAE θ [deg·s]", 1 / DEG, "{:.2f}"),
+    ("iae_theta", "IAE θ [deg·s]", 1 / DEG, "{:.3g}"),
     ("peak_force", "peak force [N]", 1.0, "{:.3f}"),
     ("force_rate_rms", "force rate RMS, steady [N/s]", 1.0, "{:.3g}"),
     ("switch_count", "switches", 1.0, "{:.0f}"),
@@ -97,7 +97,8 @@ def metrics_table_html(
         cells = "".join(f"<td>{_fmt(m.get(k), f, p)}</td>" for k, _, f, p in cols)
         status = "" if m.get("status", "ok") == "ok" else f" ({html.escape(str(m['status']))})"
         rows.append(f'<tr class="{cls}"><td>{html.escape(label)}{status}</td>{cells}</tr>')
-    return f"<table><tr><th>controller</th>{head}</tr>{''.join(rows)}</table>"
+    table = f"<table><tr><th>controller</th>{head}</tr>{''.join(rows)}</table>"
+    return f"<div style='overflow-x:auto'>{table}</div>"
 
 
 def _design_rows(runs: Sequence[Any]) -> str:
@@ -113,6 +114,8 @@ def _design_rows(runs: Sequence[Any]) -> str:
             for re, im in design["closed_loop_poles"]
         )
         zeta = min(design["damping"])
+        resid = design.get("riccati_residual")
+        resid_text = f"{resid:.1e}" if resid is not None else "–"
         extra = ""
         if "k_i" in info:
             extra = f"k_I = {info['k_i']:g}"
@@ -124,12 +127,14 @@ def _design_rows(runs: Sequence[Any]) -> str:
             extra += f", integrates {info['integrate']}"
         rows.append(
             f"<tr><td>{html.escape(run.entry.label)}</td><td>{gains}</td><td>{poles}</td>"
-            f"<td>{zeta:.4f}</td><td>{'yes' if info.get('feedforward') else 'no'}</td>"
+            f"<td>{zeta:.4f}</td><td>{resid_text}</td>"
+            f"<td>{'yes' if info.get('feedforward') else 'no'}</td>"
             f"<td>{html.escape(extra.strip(', '))}</td></tr>"
         )
     return (
         "<table><tr><th>controller</th><th>K [N/m, N·s/m, N/rad, N·s/rad]</th>"
-        "<th>closed-loop poles [1/s]</th><th>min ζ</th><th>τ* fed forward</th>"
+        "<th>closed-loop poles [1/s]</th><th>min ζ</th><th>Riccati residual</th>"
+        "<th>τ* fed forward</th>"
         f"<th>integral</th></tr>{''.join(rows)}</table>"
     )
 
@@ -139,13 +144,14 @@ def _params_html(rig: RigParams) -> str:
     for row in parameter_table(rig):
         v = row["value"]
         text = f"{v:.6g}" if isinstance(v, float) else html.escape(str(v))
-        mark = " (assumed)" if row["assumed"] else ""
+        mark = " (assumed)" if row["assumed"] and "assumed" not in row["source"] else ""
         rows.append(
             f"<tr><td>{row['group']}.{row['name']}</td><td>{text}</td><td>{row['unit']}</td>"
             f"<td style='text-align:left'>{html.escape(row['source'])}{mark}</td></tr>"
         )
     return (
-        "<table><tr><th>parameter</th><th>value</th><th>unit</th><th>source</th></tr>"
+        "<table><tr><th>parameter</th><th>value</th><th>unit</th>"
+        "<th style='text-align:left'>source</th></tr>"
         f"{''.join(rows)}</table>"
     )
 
@@ -182,8 +188,11 @@ def build_report(
         "<p class='note'>Chen et al.'s pneumatic cart-seesaw, simulated on the corrected rigid "
         "model of Eq. (3) (MODEL.md) with an ideal force actuator and ideal sensors, sampled "
         "at 1 ms with a zero-order hold. Every number on this page was computed from the runs "
-        "it describes.</p>",
-        f"<h2>Findings ({n_pass} of {len(findings)} hold)</h2>",
+        "it describes. Regenerate it with <code>cartseesaw reproduce --out DIR</code>.</p>",
+        "<p>Contents: <a href='#findings'>findings</a> · <a href='#controllers'>controllers</a> · "
+        + " · ".join(f"<a href='#{html.escape(n)}'>{html.escape(n)}</a>" for n in results)
+        + " · <a href='#parameters'>parameters</a> · <a href='#versions'>versions</a></p>",
+        f"<h2 id='findings'>Findings ({n_pass} of {len(findings)} hold)</h2>",
     ]
     for f in findings:
         badge = "<span class='pass'>holds</span>" if f.passed else "<span class='fail'>FAILS</span>"
@@ -192,10 +201,10 @@ def build_report(
             f"<br>{html.escape(f.text)}</div>"
         )
     parts.append(
-        "<h2>Controllers</h2><p>paper-lqr and paper-supervisory are the paper's controllers as "
-        "printed (the latter is Eq. (12) read literally, with the stabilising sign); the others "
-        "are baselines and improvements. Poles are those of the linearisation at the design "
-        "point.</p>"
+        "<h2 id='controllers'>Controllers</h2>"
+        "<p>paper-lqr and paper-supervisory are the paper's controllers as printed (the latter "
+        "is Eq. (12) read literally, with the stabilising sign); the others are baselines and "
+        "improvements. Poles are those of the linearisation at the design point.</p>"
     )
     seen, all_runs = set(), []
     for res in results.values():
@@ -236,9 +245,9 @@ def build_report(
             "<details><summary>experiment spec (TOML, with the documented choices)</summary>"
             f"<pre>{html.escape(spec.source)}</pre></details>"
         )
-    parts.append("<h2>Rig parameters</h2>")
+    parts.append("<h2 id='parameters'>Rig parameters</h2>")
     parts.append(_params_html(rig))
-    parts.append("<h2>Versions and provenance</h2><table>")
+    parts.append("<h2 id='versions'>Versions and provenance</h2><table>")
     for key, value in meta.items():
         if key == "argv":
             value = " ".join(map(str, value))
