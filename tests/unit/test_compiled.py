@@ -295,3 +295,14 @@ def test_pneumatic_batch_equals_single_calls():
                         atol=ENGINE_EQUIVALENCE_ATOL)  # fmt: skip
         assert_allclose(res.row(i)["iae_r"], compute_metrics(single)["iae_r"],
                         rtol=STREAMING_METRICS_RTOL)  # fmt: skip
+
+
+@pytest.mark.parametrize("name", ["supervisory-smooth", "pid", "paper-supervisory", "lqr-ff"])
+def test_compiled_equals_interpreted_through_long_saturation(name):
+    # Anti-windup (back-calculation, clamping) only acts while the actuator sits at its limit.
+    rig = with_overrides(NOISY, {"force_limit": 0.2})
+    controller = make_controller(name, rig)
+    ref = SetPointSequence(((0.0, 0.0), (1.0, 0.06), (3.0, -0.04)))
+    a, b = both(rig, controller, x0=X0, reference=ref, duration=5.0, seed=1)
+    assert np.count_nonzero(np.abs(a.force) >= 0.2) > 100
+    assert_same_run(a, b)

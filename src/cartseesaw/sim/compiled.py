@@ -146,6 +146,18 @@ def _step_paper_supervisory(pc, cs, xh, ref, t, lg):
 
 
 @njit(cache=True, inline="always")
+def _anti_windup(v, h, rate, bleed, u_max):
+    # Back-calculation only of an integral pushing into the limit, never past zero, and the
+    # integral alone within the limit (SmoothSupervisory and PositionPID, same order).
+    if bleed * v >= 0.0:
+        bleed = 0.0
+    v_new = v + h * (rate + bleed)
+    if bleed != 0.0 and v_new * v < 0.0:
+        v_new = 0.0
+    return min(max(v_new, -u_max), u_max)
+
+
+@njit(cache=True, inline="always")
 def _smoothstep(w):
     return w * w * (3.0 - 2.0 * w)
 
@@ -180,7 +192,7 @@ def _step_smooth_supervisory(pc, cs, xh, ref, t, lg):
     excess = cs[3]
     if excess * rate < 0.0:
         rate = 0.0
-    v = cs[0] + h * (rate + excess / pc[7])
+    v = _anti_windup(cs[0], h, rate, excess / pc[7], pc[13])
     u = _feedback(pc, xh, ref)
     if pc[12] != 0.0:
         u = u + ref[4]
@@ -206,7 +218,7 @@ def _step_pid(pc, cs, xh, ref, t, lg):
     excess = cs[2]
     if excess * rate < 0.0:
         rate = 0.0
-    v = cs[0] + h * (rate + excess / pc[3])
+    v = _anti_windup(cs[0], h, rate, excess / pc[3], pc[5])
     u = -(pc[0] * e + pc[2] * (xh[1] - ref[1]))
     if pc[4] != 0.0:
         u = u + ref[4]
