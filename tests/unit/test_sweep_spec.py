@@ -67,3 +67,22 @@ def test_pareto_front():
     obj = np.array([[1, 5, 1], [2, 2, 2], [3, 3, 3], [0.5, 9, 9], [1, 5, 1]], dtype=float)
     front = pareto_front(obj, np.array([True, True, True, True, False]))
     assert sorted(front.tolist()) == [0, 1, 3]
+
+
+def test_random_search_draws_within_the_axes():
+    from cartseesaw.scenario import Scenario
+    from cartseesaw.sweep.grid import SweepPlan
+
+    axes = (
+        parse_grid("q_r=1:1000:log:2", PAPER, {"q": [1.0, 1, 1, 1]}),
+        parse_grid("cart_mass=0.3:0.4:lin:2", PAPER, {}),
+        parse_grid("spring_stiffness=8,9", PAPER, {}),
+    )
+    plan = SweepPlan(Scenario(), axes, random=500)
+    pts = plan.points()
+    assert plan.n == 500 and pts["q_r"].size == 500
+    assert 1 <= pts["q_r"].min() and pts["q_r"].max() <= 1000
+    assert np.mean(pts["q_r"] < 31.6) == pytest.approx(0.5, abs=0.1)  # log-uniform
+    assert 0.3 <= pts["cart_mass"].min() and pts["cart_mass"].max() <= 0.4
+    assert set(pts["spring_stiffness"]) == {8.0, 9.0}
+    assert_allclose(SweepPlan(Scenario(), axes, random=500).points()["q_r"], pts["q_r"])

@@ -23,6 +23,7 @@ SWEEP_EXAMPLES = """  cartseesaw sweep --controller state-feedback --x0 0.08,0,0
       --grid cart_mass=0.3:0.45:lin:4 --grid spring_stiffness=6:12:lin:4
   cartseesaw sweep scenario.toml --controller lqr --grid q_r=1:1000:log:7 --out runs/sweep
   cartseesaw sweep --controller constant --grid force=-0.2,0,0.2 --json
+  cartseesaw sweep --controller lqr-ff --grid q_r=1:1000:log:2 --grid r=0.1:10:log:2 --random 200
 """
 
 
@@ -79,6 +80,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         default=[],
         metavar="NAME=LO:HI:log:N",
         help="a grid axis: LO:HI:log:N, LO:HI:lin:N or V1,V2,... (repeatable)",
+    )
+    p.add_argument(
+        "--random",
+        type=int,
+        metavar="N",
+        help="random search: N points drawn over the axes' ranges (log axes log-uniformly)",
     )
     _executor_args(p)
     p.set_defaults(func=run_sweep_cmd)
@@ -240,7 +247,9 @@ def run_sweep_cmd(args: argparse.Namespace) -> int:
     if len(set(names)) != len(names):
         raise field_error("--grid", names, "each axis named once")
     check_axes(axes, scenario)
-    plan = SweepPlan(scenario, axes)
+    if args.random is not None and args.random < 1:
+        raise field_error("--random", args.random, "a number of points >= 1")
+    plan = SweepPlan(scenario, axes, args.random)
     out = _check_out(args)
     prefix = shlex.join(["cartseesaw", "simulate", *_scenario_flags(args, scenario)])
     start = time.perf_counter()

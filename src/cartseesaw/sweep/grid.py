@@ -34,14 +34,21 @@ class SweepPlan:
 
     scenario: Any
     axes: tuple[GridAxis, ...]
+    random: int | None = None
+    """Draw this many random points over the axes' ranges instead of the full grid."""
 
     @property
     def n(self) -> int:
-        """Number of grid points."""
+        """Number of points."""
+        if self.random is not None:
+            return self.random
         return int(np.prod([len(a.values) for a in self.axes]))
 
     def points(self) -> dict[str, np.ndarray]:
-        """The value of every axis at every point (the cartesian product)."""
+        """The value of every axis at every point (the cartesian product, or random draws)."""
+        if self.random is not None:
+            rng = np.random.default_rng([self.scenario.seed, 0x5EE7])
+            return {a.name: a.draw(rng, self.random) for a in self.axes}
         combos = np.array(list(itertools.product(*[a.values for a in self.axes])), dtype=float)
         return {a.name: combos[:, j] for j, a in enumerate(self.axes)}
 
@@ -51,6 +58,7 @@ class SweepPlan:
             "kind": "sweep",
             "scenario": self.scenario.to_dict(),
             "axes": {a.name: list(a.values) for a in self.axes},
+            "random": self.random,
             "chunk_size": chunk_size,
         }
 

@@ -109,6 +109,17 @@ class GridAxis:
     values: tuple[float, ...]
     kind: str
     """``param`` (rig parameter) or ``setting`` (controller setting)."""
+    scale: str = "list"
+    """``log``, ``lin`` or ``list``: how a random search draws along this axis."""
+
+    def draw(self, rng: np.random.Generator, n: int) -> np.ndarray:
+        """``n`` random values: log-uniform or uniform over [LO, HI], or picks from the list."""
+        lo, hi = min(self.values), max(self.values)
+        if self.scale == "log":
+            return np.exp(rng.uniform(np.log(lo), np.log(hi), n))
+        if self.scale == "lin":
+            return rng.uniform(lo, hi, n)
+        return rng.choice(np.array(self.values), n)
 
 
 def parse_grid(text: str, rig: RigParams, settings: dict[str, Any]) -> GridAxis:
@@ -154,7 +165,9 @@ def parse_grid(text: str, rig: RigParams, settings: dict[str, Any]) -> GridAxis:
         raise field_error(f"--grid {name}", spec, "a grid with at least one point")
     if not np.all(np.isfinite(values)):
         raise field_error(f"--grid {name}", spec, "finite values")
-    return GridAxis(name, tuple(float(v) for v in values), kind)
+    return GridAxis(
+        name, tuple(float(v) for v in values), kind, scale if len(parts) == 4 else "list"
+    )
 
 
 STATE_SUFFIXES = ("r", "r_dot", "theta", "theta_dot")
