@@ -137,6 +137,7 @@ def test_unreachable_scheduler_is_a_quick_clear_error(capsys):
         (["montecarlo", "--n", "5", "--vary", "cart_mass=200%"], "non-physical"),
         (["montecarlo", "--n", "5", "--scheduler", "localhost"], "tcp://HOST:PORT"),
         (["montecarlo", "--n", "5", "--resume"], "--resume"),
+        (["montecarlo", "--n", "5", "--estimator", "kalman"], "ideal estimator"),
         (["sweep", "--grid", "cart_mass=1:2:lin:0"], "at least one point"),
         (["sweep"], "at least one grid axis"),
         (["sweep", "--grid", "cart_mass=-1,0.3"], "cart_mass: got -1.0"),

@@ -131,10 +131,12 @@ def _check_out(args: argparse.Namespace) -> Path | None:
 def run_montecarlo_cmd(args: argparse.Namespace) -> int:
     """Run the Monte-Carlo study and report it."""
     from ..sweep.montecarlo import MonteCarloPlan, check_count, run_montecarlo
+    from ..sweep.tasks import check_compiled
     from ..sweep.spec import parse_variation
 
     n = check_count(args.n)
     scenario = scenario_from_args(args)
+    check_compiled(scenario)
     rig = scenario.rig()
     variations = tuple(parse_variation(t, rig) for t in args.vary)
     plan = MonteCarloPlan(scenario, variations, n, scenario.seed)
@@ -235,8 +237,10 @@ def run_sweep_cmd(args: argparse.Namespace) -> int:
     from ..sweep.executor import open_pool
     from ..sweep.grid import SweepPlan, run_sweep
     from ..sweep.spec import check_axes, parse_grid
+    from ..sweep.tasks import check_compiled
 
     scenario = scenario_from_args(args)
+    check_compiled(scenario)
     if not args.grid:
         raise field_error(
             "--grid", None, "at least one grid axis, e.g. --grid cart_mass=0.3:0.4:lin:5"

@@ -40,6 +40,21 @@ class ChunkTask:
     """Build the controller once on the nominal rig (robustness), or on each rollout's rig."""
 
 
+def check_compiled(scenario: Any) -> None:
+    """Fail fast, in one line, if the compiled engine cannot run ``scenario``."""
+    from ..controllers.registry import make_controller
+    from ..sim.compiled import twin_of
+
+    if scenario.estimator != "ideal":
+        raise field_error(
+            "estimator",
+            scenario.estimator,
+            "the ideal estimator for the compiled batch engine",
+            hint="montecarlo and sweep run compiled; use simulate to try an estimator",
+        )
+    twin_of(make_controller(scenario.controller, scenario.rig(), scenario.controller_settings))
+
+
 def run_chunk(task: ChunkTask) -> dict[str, np.ndarray]:
     """Run one chunk on the compiled engine; return its metrics columns and its index range."""
     from ..controllers.registry import controller_spec, make_controller
@@ -50,10 +65,7 @@ def run_chunk(task: ChunkTask) -> dict[str, np.ndarray]:
     from .spec import apply_setting
 
     scenario = scenario_from_dict(task.scenario)
-    if scenario.estimator != "ideal":
-        raise field_error(
-            "estimator", scenario.estimator, "the ideal estimator for the compiled batch engine"
-        )
+    check_compiled(scenario)
     nominal = scenario.rig()
     m = int(task.seeds.size)
     rigs = []
