@@ -131,8 +131,8 @@ def _check_out(args: argparse.Namespace) -> Path | None:
 def run_montecarlo_cmd(args: argparse.Namespace) -> int:
     """Run the Monte-Carlo study and report it."""
     from ..sweep.montecarlo import MonteCarloPlan, check_count, run_montecarlo
-    from ..sweep.tasks import check_compiled
     from ..sweep.spec import parse_variation
+    from ..sweep.tasks import check_compiled
 
     n = check_count(args.n)
     scenario = scenario_from_args(args)
