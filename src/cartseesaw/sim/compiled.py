@@ -806,27 +806,27 @@ def rollout(
                 active_count += 1.0
             prev_active = active
         if every > 0 and k % every == 0:
-            row = trace[k // every]
+            jr = k // every  # index, not a view: no reference counting per sample
             for j in range(nx):
-                row[j] = x[j]
-            row[c_f] = force
-            row[c_f + 1] = cmd
-            row[c_meas] = y[0]
-            row[c_meas + 1] = y[1]
+                trace[jr, j] = x[j]
+            trace[jr, c_f] = force
+            trace[jr, c_f + 1] = cmd
+            trace[jr, c_meas] = y[0]
+            trace[jr, c_meas + 1] = y[1]
             for j in range(4):
-                row[c_est + j] = xh[j]
+                trace[jr, c_est + j] = xh[j]
             for j in range(nu):
-                row[c_u + j] = u[j]
+                trace[jr, c_u + j] = u[j]
             for j in range(n_log):
-                row[c_log + j] = lg[j]
+                trace[jr, c_log + j] = lg[j]
             c = c_extra
             if pneumatic:
-                row[c] = a_log0
-                row[c + 1] = a_log1
-                row[c + 2] = a_log2
+                trace[jr, c] = a_log0
+                trace[jr, c + 1] = a_log1
+                trace[jr, c + 2] = a_log2
                 c += 3
             if friction:
-                row[c] = friction_forces(x, pa)[0]
+                trace[jr, c] = friction_forces(x, pa)[0]
         if k == n:
             break
         if fast:
@@ -852,9 +852,8 @@ def rollout(
             if abs(x[2]) > max_th:
                 max_th = abs(x[2])
             if every > 0 and (k + 1) % every == 0:
-                row = trace[(k + 1) // every]
                 for j in range(nx):
-                    row[j] = x[j]
+                    trace[(k + 1) // every, j] = x[j]
             break
     if status != STATUS_OK and mode_col >= 0 and prev_active:
         switches += 1.0  # the rows after a stop read as inactive, as in compute_metrics
@@ -1030,19 +1029,19 @@ def simulate_compiled(
     nx, nu = model.nx, model.nu
     c = nx
     names = (*controller.log_names, *extra_log_names(model))
-    logs = {name: trace[:, c + 8 + nu + j].copy() for j, name in enumerate(names)}
+    logs = {name: trace[:, c + 8 + nu + j] for j, name in enumerate(names)}
     n_act = len(model.actuator_state_names)
     return SimResult(
         time=time,
-        states=trace[:, :4].copy(),
-        actuator_states=trace[:, 4 : 4 + n_act].copy(),
-        force=trace[:, c].copy(),
-        force_cmd=trace[:, c + 1].copy(),
-        inputs=trace[:, c + 8 : c + 8 + nu].copy() if model.input_names else np.zeros((n + 1, 0)),
+        states=trace[:, :4],
+        actuator_states=trace[:, 4 : 4 + n_act],
+        force=trace[:, c],
+        force_cmd=trace[:, c + 1],
+        inputs=trace[:, c + 8 : c + 8 + nu] if model.input_names else np.zeros((n + 1, 0)),
         reference=ref_rows if ref_times is time else reference.evaluate(time, model.plant),
         disturbance=disturbance.at(time),
-        measurements=trace[:, c + 2 : c + 4].copy(),
-        estimates=trace[:, c + 4 : c + 8].copy(),
+        measurements=trace[:, c + 2 : c + 4],
+        estimates=trace[:, c + 4 : c + 8],
         controller_log=logs,
         actuator_state_names=model.actuator_state_names,
         input_names=model.input_names,
