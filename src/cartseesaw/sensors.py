@@ -75,7 +75,7 @@ def quantise(value, gain, levels, half_range):
     return (counts / levels * 2.0 * half_range - half_range) / gain
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def measure(x, noise, ps, y, t=0.0):
     """Write the measurement [r, θ] of state ``x`` at time ``t`` into ``y``.
 

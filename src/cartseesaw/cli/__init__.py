@@ -19,6 +19,7 @@ SUBCOMMAND_MODULES = [
     "cartseesaw.cli.design",
     "cartseesaw.cli.run",
     "cartseesaw.cli.lab",
+    "cartseesaw.cli.montecarlo",
 ]
 """Modules that each add one or more subcommands."""
 
