@@ -212,27 +212,32 @@ SUBPROCESS = textwrap.dedent(
     t_import = time.perf_counter() - t0
     n, duration, name = int(sys.argv[1]), float(sys.argv[2]), sys.argv[3]
     ctl = make_controller(name, PAPER, json.loads(sys.argv[4]))
+    kernel = sys.argv[5]
     t = time.perf_counter()
-    simulate_batch(PAPER, ctl, x0=[0.08, 0, 0, 0], duration=0.01, n=2, timing=Timing(n_sub=1))
+    simulate_batch(PAPER, ctl, x0=[0.08, 0, 0, 0], duration=0.01, n=2, timing=Timing(n_sub=1),
+                   kernel=kernel)
     t_first = time.perf_counter() - t
     t = time.perf_counter()
     cpu0 = resource.getrusage(resource.RUSAGE_SELF)
     res = simulate_batch(PAPER, ctl, x0=[0.08, 0, 0, 0], duration=duration, n=n,
-                         timing=Timing(n_sub=1))
+                         timing=Timing(n_sub=1), kernel=kernel)
     wall = time.perf_counter() - t
     cpu1 = resource.getrusage(resource.RUSAGE_SELF)
     cpu = (cpu1.ru_utime - cpu0.ru_utime) + (cpu1.ru_stime - cpu0.ru_stime)
     print(json.dumps({"import": t_import, "first_call": t_first, "wall": wall, "cpu": cpu,
                       "maxrss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
-                      "stable": float(res.metrics["stable"].mean())}))
+                      "stable": float(res.metrics["stable"].mean()),
+                      "iae_r": float(res.metrics["iae_r"][0]),
+                      "max_abs_error_r": float(res.metrics["max_abs_error_r"][0])}))
     """
 )
 
 
-def batch_subprocess(n, duration, name, settings, cache_dir):
+def batch_subprocess(n, duration, name, settings, cache_dir, kernel="exact"):
     env = {**os.environ, "PYTHONPATH": str(ROOT / "src"), "NUMBA_CACHE_DIR": cache_dir}
     out = subprocess.run(
-        [sys.executable, "-c", SUBPROCESS, str(n), str(duration), name, json.dumps(settings)],
+        [sys.executable, "-c", SUBPROCESS, str(n), str(duration), name, json.dumps(settings),
+         kernel],
         capture_output=True, text=True, env=env, check=True,
     )  # fmt: skip
     return json.loads(out.stdout.strip().splitlines()[-1])
@@ -347,13 +352,20 @@ def main():
     )
     add("cartseesaw simulate(engine='compiled'), one rollout", wall, 1, res.states)
 
+    # iae_r of the tight reference (trapezoid, as the streaming metrics), to check the batches
+    iae_ref = float(np.sum(0.5 * (np.abs(ref[1:, 0]) + np.abs(ref[:-1, 0]))) * DT)
     with tempfile.TemporaryDirectory() as cache:
         cold = batch_subprocess(2, 0.01, args.controller, settings, cache)
         warm = batch_subprocess(batch_n, DURATION, args.controller, settings, cache)
-    add(f"cartseesaw simulate_batch, N = {batch_n:,} (prange, {os.cpu_count()} cores)",
-        warm["wall"], batch_n, None, f"peak RSS {warm['maxrss_mb']:.0f} MB")  # fmt: skip
-
-    batch_row = rows[-1]
+        cold_fast = batch_subprocess(2, 0.01, args.controller, settings, cache, "fast")
+        fast = batch_subprocess(batch_n, DURATION, args.controller, settings, cache, "fast")
+    for label, w in (("", warm), (", kernel='fast'", fast)):
+        add(f"cartseesaw simulate_batch{label}, N = {batch_n:,} (prange, {os.cpu_count()} cores)",
+            w["wall"], batch_n, None,
+            f"peak RSS {w['maxrss_mb']:.0f} MB; |iae_r - reference| = "
+            f"{abs(w['iae_r'] - iae_ref):.1e} m s")  # fmt: skip
+    batch_row = rows[-2]
+    fast_row = rows[-1]
     print("pneumatic rig ...", flush=True)
     for name, wall, count in pneumatic_rows(repeats):
         add(name, wall, count, None, "no python-control peer")
@@ -392,18 +404,27 @@ def main():
         f"{2 * batch_n * N_STEPS / warm['cpu']:.3g}/s on 2 cores the batch had to itself; "
         f"peak RSS of the process "
         f"{warm['maxrss_mb']:.0f} MB (target < 1 GB), {warm['stable'] * 100:.0f} % stable",
+        f"- batch, kernel='fast': {fast_row['state_steps_per_s']:.3g} state-steps/s of wall time, "
+        f"{batch_n * N_STEPS / fast['cpu']:.3g} per CPU-second "
+        f"({2 * batch_n * N_STEPS / fast['cpu']:.3g}/s on 2 free cores), "
+        f"{fast_row['state_steps_per_s'] / batch_rate:.2f}x the exact kernel; peak RSS "
+        f"{fast['maxrss_mb']:.0f} MB; compile {cold_fast['first_call']:.2f} s, cached start "
+        f"{fast['first_call']:.3f} s",
         f"- first call with an empty numba cache: {cold['first_call']:.2f} s (compile); "
         f"cached start in a new process: {warm['first_call']:.3f} s for the first call after "
         f"{warm['import']:.2f} s of imports (target < 1 s)",
         f"- arithmetic limit: {flops:.3g} flop/s measured (BLAS dgemm, all cores) / "
         f"{FLOP_PER_STATE_STEP} flop per state-step = {limit:.3g} state-steps/s; the batch runs "
-        f"at {batch_rate / limit * 100:.1f} % of it",
+        f"at {batch_rate / limit * 100:.1f} % of it, kernel='fast' at "
+        f"{fast_row['state_steps_per_s'] / limit * 100:.1f} %",
     ]
     text = "\n".join(lines)
     print()
     print(text)
     if args.json:
-        Path(args.json).write_text(json.dumps({"rows": rows, "cold": cold, "warm": warm}, indent=2))
+        Path(args.json).write_text(
+            json.dumps({"rows": rows, "cold": cold, "warm": warm, "fast": fast}, indent=2)
+        )
 
 
 if __name__ == "__main__":

@@ -112,3 +112,12 @@ STREAMING_METRICS_RTOL = 1e-9
 """In-kernel streaming sums vs NumPy's pairwise sums over 10^3-10^4 samples: round-off ~1e-13."""
 STREAMING_METRICS_ATOL = 1e-12
 """Absolute floor for metrics near zero (steady-state errors) [SI]."""
+FAST_SINCOS_ATOL = 5e-16
+"""The fast kernel's polynomial sin/cos vs libm on |x| < 2: fdlibm's polynomials are within 1 ulp
+and the three-part pi/2 reduction adds none; 5e-16 is ~2 ulp of values of magnitude <= 1."""
+FAST_KERNEL_RTOL = 1e-9
+"""Fast vs exact batch kernel metrics: ulp-level differences per sin/cos and FMA contraction, fed
+through a stable closed loop for 2e3-1e4 samples, stay near 1e-12 relative; 1e-9 leaves room
+for sums of many terms and still catches any wrong equation (those differ by > 1e-4)."""
+FAST_KERNEL_ATOL = 1e-12
+"""Absolute floor for fast-kernel metrics near zero (steady-state errors) [SI]."""

@@ -50,9 +50,33 @@ from ..controllers.supervisory import PaperSupervisory, SmoothSupervisory
 from ..disturbances import Disturbance
 from ..errors import ParameterError, field_error
 from ..params import RigParams
-from ..plant import P_RMAX, accelerations
+from ..plant import (
+    P_C_PIVOT,
+    P_C_STOP,
+    P_G,
+    P_J,
+    P_K,
+    P_K_STOP,
+    P_L,
+    P_M,
+    P_RMAX,
+    P_STOPS,
+    P_W,
+    accelerations,
+)
 from ..pneumatics import delay_samples
-from ..sensors import N_MEAS, N_NOISE, S_R_NOISE, S_TH_NOISE, measure, measure_pressures
+from ..sensors import (
+    N_MEAS,
+    N_NOISE,
+    S_LEVELS,
+    S_R_NOISE,
+    S_R_OFFSET,
+    S_TH_DRIFT,
+    S_TH_NOISE,
+    S_TH_OFFSET,
+    measure,
+    measure_pressures,
+)
 from ..trajectories import SetPoint, SetPointSequence
 from .model import (
     A_FORCE_LIMIT,
@@ -445,40 +469,46 @@ def _tail_starts(ref_times, ref_rows, n, dt, period, acc):
 
 
 @njit(cache=True, inline="always")
-def _observe(acc, s, k, y, ref_value, dt):
-    """Fold sample k of signal s (value y, reference ref_value) into its accumulators."""
+def _observe_at(acc, row, s, k, y, ref_value, dt):
+    """Fold sample k of signal s (value y, reference ref_value) into accumulator row ``row``."""
     err = y - ref_value
     a = abs(err)
     if k > 0:
-        acc[s, _A_SUM_ABS] += acc[s, _A_PREV_ABS]
-        acc[s, _A_SUM_SQ] += acc[s, _A_PREV_SQ]
-    acc[s, _A_PREV_ABS] = a
-    acc[s, _A_PREV_SQ] = err * err
-    if a > acc[s, _A_MAX_ERR]:
-        acc[s, _A_MAX_ERR] = a
-    if k == 0 or ref_value != acc[s, _A_REF_PREV]:
+        acc[row, _A_SUM_ABS] += acc[row, _A_PREV_ABS]
+        acc[row, _A_SUM_SQ] += acc[row, _A_PREV_SQ]
+    acc[row, _A_PREV_ABS] = a
+    acc[row, _A_PREV_SQ] = err * err
+    if a > acc[row, _A_MAX_ERR]:
+        acc[row, _A_MAX_ERR] = a
+    if k == 0 or ref_value != acc[row, _A_REF_PREV]:
         # A new step (the last one counts): restart its overshoot and settling.
-        acc[s, _A_I0] = k
-        acc[s, _A_START] = y
-        acc[s, _A_FINAL] = ref_value
-        acc[s, _A_BEYOND] = -math.inf
-        acc[s, _A_LAST_OUT] = -1.0
-    acc[s, _A_REF_PREV] = ref_value
-    step = acc[s, _A_FINAL] - acc[s, _A_START]
-    beyond = (y - acc[s, _A_FINAL]) * math.copysign(1.0, step)
-    if beyond > acc[s, _A_BEYOND]:
-        acc[s, _A_BEYOND] = beyond
+        acc[row, _A_I0] = k
+        acc[row, _A_START] = y
+        acc[row, _A_FINAL] = ref_value
+        acc[row, _A_BEYOND] = -math.inf
+        acc[row, _A_LAST_OUT] = -1.0
+    acc[row, _A_REF_PREV] = ref_value
+    step = acc[row, _A_FINAL] - acc[row, _A_START]
+    beyond = (y - acc[row, _A_FINAL]) * math.copysign(1.0, step)
+    if beyond > acc[row, _A_BEYOND]:
+        acc[row, _A_BEYOND] = beyond
     band = max(_SETTLE * abs(step), _MIN_BAND[s])
     if a > band:
-        acc[s, _A_LAST_OUT] = k
-    acc[s, _A_LAST_K] = k
-    if k >= acc[s, _A_TAIL]:
-        acc[s, _A_SS_SUM] += err
-        acc[s, _A_SS_N] += 1.0
-        if y < acc[s, _A_TAIL_MIN]:
-            acc[s, _A_TAIL_MIN] = y
-        if y > acc[s, _A_TAIL_MAX]:
-            acc[s, _A_TAIL_MAX] = y
+        acc[row, _A_LAST_OUT] = k
+    acc[row, _A_LAST_K] = k
+    if k >= acc[row, _A_TAIL]:
+        acc[row, _A_SS_SUM] += err
+        acc[row, _A_SS_N] += 1.0
+        if y < acc[row, _A_TAIL_MIN]:
+            acc[row, _A_TAIL_MIN] = y
+        if y > acc[row, _A_TAIL_MAX]:
+            acc[row, _A_TAIL_MAX] = y
+
+
+@njit(cache=True, inline="always")
+def _observe(acc, s, k, y, ref_value, dt):
+    """Fold sample k of signal s (value y, reference ref_value) into its accumulators."""
+    _observe_at(acc, s, s, k, y, ref_value, dt)
 
 
 @njit(cache=True)
@@ -903,6 +933,363 @@ def _batch_serial(
 
 
 # --------------------------------------------------------------------------------------------
+# The fast batch kernel: lanes of rollouts, structure-of-arrays, polynomial sin/cos
+# --------------------------------------------------------------------------------------------
+
+LANES = 32
+"""Rollouts advanced together by one prange task of the fast kernel (its inner loops run over
+lanes, so LLVM vectorises the plant and the integrator)."""
+FAST_CODES = (CTL_STATE_FEEDBACK, CTL_LINEAR, CTL_PAPER_SUPERVISORY)
+"""Controller families the fast kernel runs."""
+
+# fdlibm's Cody-Waite split of pi/2 and its __kernel_sin / __kernel_cos minimax polynomials
+# (error < 1 ulp on [-pi/4, pi/4]).
+_TWO_OVER_PI = 6.36619772367581382433e-01
+_PIO2_1 = 1.57079632673412561417e00
+_PIO2_2 = 6.07710050630396597660e-11
+_PIO2_2T = 2.02226624879595063154e-21
+_S1 = -1.66666666666666324348e-01
+_S2 = 8.33333333332248946124e-03
+_S3 = -1.98412698298579493134e-04
+_S4 = 2.75573137070700676789e-06
+_S5 = -2.50507602534068634195e-08
+_S6 = 1.58969099521155010221e-10
+_C1 = 4.16666666666666019037e-02
+_C2 = -1.38888888888741095749e-03
+_C3 = 2.48015872894767294178e-05
+_C4 = -2.75573143513906633035e-07
+_C5 = 2.08757232129817482790e-09
+_C6 = -1.13596475577881948265e-11
+
+
+@njit(cache=True, inline="always", fastmath={"contract"})
+def fast_sincos(x):
+    """(sin x, cos x) without libm calls, so a loop over lanes vectorises.
+
+    Range reduction by a three-part pi/2 (exact for |x| < 1e5 to well below an ulp), then the
+    fdlibm polynomials and a branch-free quadrant select: within 2 ulp of libm for the angles a
+    seesaw can reach (|x| < 2). NaN in, NaN out.
+    """
+    n = np.floor(x * _TWO_OVER_PI + 0.5)
+    y = ((x - n * _PIO2_1) - n * _PIO2_2) - n * _PIO2_2T
+    z = y * y
+    s = y + y * z * (_S1 + z * (_S2 + z * (_S3 + z * (_S4 + z * (_S5 + z * _S6)))))
+    hz = 0.5 * z
+    w = 1.0 - hz
+    poly = _C1 + z * (_C2 + z * (_C3 + z * (_C4 + z * (_C5 + z * _C6))))
+    c = w + (((1.0 - w) - hz) + z * z * poly)
+    q = n - 4.0 * np.floor(0.25 * n)
+    sn = s if q == 0.0 else (c if q == 1.0 else (-s if q == 2.0 else -c))
+    cs = c if q == 0.0 else (-s if q == 1.0 else (-c if q == 2.0 else s))
+    return sn, cs
+
+
+@njit(cache=True, inline="always", fastmath={"contract"})
+def _acc_lane(r, rd, th, thd, force, m, g, jj, kk, wl, cp, rmax, stops, kst, cst):
+    # accelerations() of the rigid plant with its end stops, branch-free, fast sin/cos.
+    sn, cs = fast_sincos(th)
+    over = kst * (r - rmax) + cst * rd
+    under = kst * (-rmax - r) - cst * rd
+    f_stop = (-max(over, 0.0) if r > rmax else 0.0) + (max(under, 0.0) if r < -rmax else 0.0)
+    f_stop = f_stop if stops != 0.0 else 0.0
+    r_ddot = (force + f_stop) / m - g * sn + r * thd * thd
+    torque = -2.0 * m * r * rd * thd - m * g * r * cs - kk * th - wl * sn - cp * thd
+    return r_ddot, torque / (m * r * r + jj)
+
+
+@njit(cache=True, parallel=True, fastmath={"contract"}, error_model="numpy")
+def _batch_fast(
+    code, x0, pp, pa, pc, cs0, ref_times, ref_rows, dt, n_sub, delay, n, period, mode_col, out
+):
+    """The ideal rigid rig, one constant reference, ideal sensors, no disturbance, no traces.
+
+    ``x0`` etc. have a multiple of :data:`LANES` rows; each prange task advances LANES rollouts
+    together. The physics and the RK4 stages are those of :func:`_advance_rigid`; the metrics are
+    the same streaming accumulators (:func:`_observe_at`, :func:`_finish`), per lane.
+    """
+    n_blocks = x0.shape[0] // LANES
+    ref0 = ref_rows[0, 0]
+    ref1 = ref_rows[0, 1]
+    ref2 = ref_rows[0, 2]
+    ref3 = ref_rows[0, 3]
+    ref4 = ref_rows[0, 4]
+    h = dt / n_sub
+    for b in prange(n_blocks):
+        a0 = b * LANES
+        r = np.empty(LANES)
+        rd = np.empty(LANES)
+        th = np.empty(LANES)
+        thd = np.empty(LANES)
+        m = np.empty(LANES)
+        g = np.empty(LANES)
+        jj = np.empty(LANES)
+        kk = np.empty(LANES)
+        wl = np.empty(LANES)
+        cp = np.empty(LANES)
+        rmax = np.empty(LANES)
+        stops = np.empty(LANES)
+        kst = np.empty(LANES)
+        cst = np.empty(LANES)
+        lim = np.empty(LANES)
+        k0 = np.empty(LANES)
+        k1 = np.empty(LANES)
+        k2 = np.empty(LANES)
+        k3 = np.empty(LANES)
+        ff = np.empty(LANES)
+        umax = np.empty(LANES)
+        ki = np.empty(LANES)
+        band = np.empty(LANES)
+        cz = np.empty(LANES)
+        ctp = np.empty(LANES)
+        mode = np.zeros(LANES)
+        cmd = np.empty(LANES)
+        force = np.empty(LANES)
+        pending = np.zeros(LANES)
+        alive = np.ones(LANES, dtype=np.bool_)
+        status = np.zeros(LANES)
+        t_stop = np.full(LANES, math.nan)
+        peak = np.zeros(LANES)
+        effort = np.zeros(LANES)
+        max_r = np.zeros(LANES)
+        max_th = np.zeros(LANES)
+        switches = np.zeros(LANES)
+        active_count = np.zeros(LANES)
+        prev_active = np.zeros(LANES, dtype=np.bool_)
+        acc = np.zeros((2 * LANES, _N_ACC))
+        tmp = np.zeros((2, _N_ACC))
+        for ln in range(LANES):
+            i = a0 + ln
+            r[ln] = x0[i, 0]
+            rd[ln] = x0[i, 1]
+            th[ln] = x0[i, 2]
+            thd[ln] = x0[i, 3]
+            m[ln] = pp[i, P_M]
+            g[ln] = pp[i, P_G]
+            jj[ln] = pp[i, P_J]
+            kk[ln] = pp[i, P_K]
+            wl[ln] = pp[i, P_W] * pp[i, P_L]
+            cp[ln] = pp[i, P_C_PIVOT]
+            rmax[ln] = pp[i, P_RMAX]
+            stops[ln] = pp[i, P_STOPS]
+            kst[ln] = pp[i, P_K_STOP]
+            cst[ln] = pp[i, P_C_STOP]
+            lim[ln] = pa[i, A_FORCE_LIMIT]
+            k0[ln] = pc[i, 0]
+            k1[ln] = pc[i, 1]
+            k2[ln] = pc[i, 2]
+            k3[ln] = pc[i, 3]
+            if code == CTL_PAPER_SUPERVISORY:
+                ki[ln] = pc[i, 4]
+                band[ln] = pc[i, 5]
+                umax[ln] = pc[i, 6]
+                ff[ln] = 0.0
+                cz[ln] = cs0[i, 0]
+                ctp[ln] = cs0[i, 1]
+            elif code == CTL_LINEAR:
+                ff[ln] = pc[i, 4]
+                umax[ln] = pc[i, 5]
+            else:
+                ff[ln] = pc[i, 4]
+                umax[ln] = math.inf
+            for s in range(2):
+                tmp[s, :] = 0.0
+            _tail_starts(ref_times, ref_rows, n, dt, period[i], tmp)
+            for s in range(2):
+                acc[2 * ln + s, _A_TAIL_MIN] = math.inf
+                acc[2 * ln + s, _A_TAIL_MAX] = -math.inf
+                acc[2 * ln + s, _A_LAST_K] = -1.0
+                acc[2 * ln + s, _A_TAIL] = tmp[s, _A_TAIL]
+        n_alive = LANES
+        for k in range(n + 1):
+            t = k * dt
+            # controller, over lanes (ideal sensors: the estimate is the state)
+            if code == CTL_PAPER_SUPERVISORY:
+                for ln in range(LANES):
+                    e = r[ln] - ref0
+                    hh = 0.0 if math.isnan(ctp[ln]) else t - ctp[ln]
+                    z = cz[ln] + hh * e
+                    md = 1.0 if abs(e) >= band[ln] else 0.0
+                    u = -(k0[ln] * e + k1[ln] * (rd[ln] - ref1) + k2[ln] * (th[ln] - ref2)
+                          + k3[ln] * (thd[ln] - ref3))  # fmt: skip
+                    u = u + md * (-ki[ln] * z)
+                    cz[ln] = z
+                    ctp[ln] = t
+                    mode[ln] = md
+                    cmd[ln] = min(max(u, -umax[ln]), umax[ln])
+            else:
+                for ln in range(LANES):
+                    u = -(
+                        k0[ln] * (r[ln] - ref0)
+                        + k1[ln] * (rd[ln] - ref1)
+                        + k2[ln] * (th[ln] - ref2)
+                        + k3[ln] * (thd[ln] - ref3)
+                    )
+                    u = u + ref4 if ff[ln] != 0.0 else u
+                    cmd[ln] = min(max(u, -umax[ln]), umax[ln])
+            # held force, metrics of sample k (scalar, per lane)
+            for ln in range(LANES):
+                if not alive[ln]:
+                    continue
+                if not math.isfinite(cmd[ln]):
+                    alive[ln] = False
+                    n_alive -= 1
+                    status[ln] = STATUS_NONFINITE
+                    t_stop[ln] = t
+                    continue
+                u_force = min(max(cmd[ln], -lim[ln]), lim[ln])
+                f = pending[ln] if delay else u_force
+                pending[ln] = u_force
+                force[ln] = f
+                _observe_at(acc, 2 * ln, 0, k, r[ln], ref0, dt)
+                _observe_at(acc, 2 * ln + 1, 1, k, th[ln], ref2, dt)
+                if abs(f) > peak[ln]:
+                    peak[ln] = abs(f)
+                effort[ln] += f * f
+                if abs(r[ln]) > max_r[ln]:
+                    max_r[ln] = abs(r[ln])
+                if abs(th[ln]) > max_th[ln]:
+                    max_th[ln] = abs(th[ln])
+                if mode_col >= 0:
+                    active = mode[ln] > 0.5
+                    if k > 0 and active != prev_active[ln]:
+                        switches[ln] += 1.0
+                    if active and k < n:
+                        active_count[ln] += 1.0
+                    prev_active[ln] = active
+            if k == n or n_alive == 0:
+                break
+            # RK4 over lanes (the stages of _advance_rigid)
+            for _ in range(n_sub):
+                for ln in range(LANES):
+                    x_r = r[ln]
+                    x_rd = rd[ln]
+                    x_th = th[ln]
+                    x_thd = thd[ln]
+                    f = force[ln]
+                    a1, b1 = _acc_lane(
+                        x_r,
+                        x_rd,
+                        x_th,
+                        x_thd,
+                        f,
+                        m[ln],
+                        g[ln],
+                        jj[ln],
+                        kk[ln],
+                        wl[ln],
+                        cp[ln],
+                        rmax[ln],
+                        stops[ln],
+                        kst[ln],
+                        cst[ln],
+                    )
+                    r2 = x_r + 0.5 * h * x_rd
+                    rd2 = x_rd + 0.5 * h * a1
+                    th2 = x_th + 0.5 * h * x_thd
+                    thd2 = x_thd + 0.5 * h * b1
+                    a2, b2 = _acc_lane(
+                        r2,
+                        rd2,
+                        th2,
+                        thd2,
+                        f,
+                        m[ln],
+                        g[ln],
+                        jj[ln],
+                        kk[ln],
+                        wl[ln],
+                        cp[ln],
+                        rmax[ln],
+                        stops[ln],
+                        kst[ln],
+                        cst[ln],
+                    )
+                    r3 = x_r + 0.5 * h * rd2
+                    rd3 = x_rd + 0.5 * h * a2
+                    th3 = x_th + 0.5 * h * thd2
+                    thd3 = x_thd + 0.5 * h * b2
+                    a3, b3 = _acc_lane(
+                        r3,
+                        rd3,
+                        th3,
+                        thd3,
+                        f,
+                        m[ln],
+                        g[ln],
+                        jj[ln],
+                        kk[ln],
+                        wl[ln],
+                        cp[ln],
+                        rmax[ln],
+                        stops[ln],
+                        kst[ln],
+                        cst[ln],
+                    )
+                    r4 = x_r + h * rd3
+                    rd4 = x_rd + h * a3
+                    th4 = x_th + h * thd3
+                    thd4 = x_thd + h * b3
+                    a4, b4 = _acc_lane(
+                        r4,
+                        rd4,
+                        th4,
+                        thd4,
+                        f,
+                        m[ln],
+                        g[ln],
+                        jj[ln],
+                        kk[ln],
+                        wl[ln],
+                        cp[ln],
+                        rmax[ln],
+                        stops[ln],
+                        kst[ln],
+                        cst[ln],
+                    )
+                    x_r += h / 6.0 * (x_rd + 2.0 * rd2 + 2.0 * rd3 + rd4)
+                    x_rd += h / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+                    x_th += h / 6.0 * (x_thd + 2.0 * thd2 + 2.0 * thd3 + thd4)
+                    x_thd += h / 6.0 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
+                    r[ln] = x_r
+                    rd[ln] = x_rd
+                    th[ln] = x_th
+                    thd[ln] = x_thd
+            for ln in range(LANES):
+                if not alive[ln]:
+                    continue
+                if not (math.isfinite(r[ln]) and math.isfinite(rd[ln]) and math.isfinite(th[ln])
+                        and math.isfinite(thd[ln])):  # fmt: skip
+                    alive[ln] = False
+                    n_alive -= 1
+                    status[ln] = STATUS_DIVERGED
+                    t_stop[ln] = t + dt
+                elif abs(th[ln]) >= MAX_ABS_ANGLE:
+                    alive[ln] = False
+                    n_alive -= 1
+                    status[ln] = STATUS_FELL
+                    t_stop[ln] = t + dt
+                    _observe_at(acc, 2 * ln, 0, k + 1, r[ln], ref0, dt)
+                    _observe_at(acc, 2 * ln + 1, 1, k + 1, th[ln], ref2, dt)
+                    if abs(r[ln]) > max_r[ln]:
+                        max_r[ln] = abs(r[ln])
+                    if abs(th[ln]) > max_th[ln]:
+                        max_th[ln] = abs(th[ln])
+            if n_alive == 0:
+                break
+        for ln in range(LANES):
+            i = a0 + ln
+            if status[ln] != STATUS_OK and mode_col >= 0 and prev_active[ln]:
+                switches[ln] += 1.0
+            for s in range(2):
+                for j in range(_N_ACC):
+                    tmp[s, j] = acc[2 * ln + s, j]
+            _finish(
+                tmp, dt, n, int(status[ln]), t_stop[ln], peak[ln], effort[ln], max_r[ln],
+                max_th[ln], pp[i, P_RMAX], switches[ln], active_count[ln] * dt, out[i],
+            )  # fmt: skip
+
+
+# --------------------------------------------------------------------------------------------
 # Python side
 # --------------------------------------------------------------------------------------------
 
@@ -1138,6 +1525,7 @@ def simulate_batch(
     n: int | None = None,
     trace_every: int = 0,
     parallel: bool = True,
+    kernel: str = "exact",
 ) -> BatchResult:
     """Run N rollouts on the compiled engine, each with its own rig, controller, state and seed.
 
@@ -1166,11 +1554,20 @@ def simulate_batch(
         Keep every ``trace_every``-th sample of each rollout's trace (0: none).
     parallel : bool
         Spread rollouts over the cores (numba ``prange``).
+    kernel : {"exact", "fast"}
+        ``"exact"``: the fused loop of :func:`rollout`, equal bit for bit to ``simulate``.
+        ``"fast"``: lanes of :data:`LANES` rollouts in structure-of-arrays with a polynomial
+        sin/cos and FMA contraction (:func:`_batch_fast`), for the ideal rigid rig with
+        state-feedback, linear-feedback or paper-supervisory control, ideal sensors, a constant
+        set point, no disturbance and no traces; it agrees with ``"exact"`` to round-off
+        (docs/batch.md gives the measured difference) and always runs in parallel.
 
     Returns
     -------
     BatchResult
     """
+    if kernel not in ("exact", "fast"):
+        raise field_error("kernel", kernel, "'exact' or 'fast'")
     timing = timing or Timing()
     reference = reference if reference is not None else SetPoint(0.0)
     disturbance = disturbance or Disturbance()
@@ -1292,9 +1689,24 @@ def simulate_batch(
             f"a decimation that keeps the traces under {MAX_BATCH_TRACE_BYTES / 2**20:.0f} MiB",
             hint=f"{count} rollouts x {m_rows} samples x {ncols} columns do not fit",
         )
+    dist_times, dist_values = disturbance.schedule()
+    if kernel == "fast":
+        why = _fast_unsupported(twin.code, uniq, pp, ps, reference, dist_times, dist_values, every)
+        if why:
+            raise field_error("kernel", kernel, "a scenario the fast kernel covers", hint=why)
+        out = _run_fast(twin.code, x_full, pp, pa, pc, cs0, reference, first, timing, n_steps,
+                        period, mode_col)  # fmt: skip
+        return BatchResult(
+            metrics={name: out[:, i].copy() for i, name in enumerate(METRIC_NAMES)},
+            seeds=seeds_arr,
+            trace_time=np.zeros(0),
+            traces=None,
+            nx=first.nx,
+            info={"controller": ctl_items[0].describe(), "dt": timing.dt, "n_sub": timing.n_sub,
+                  "kernel": "fast"},
+        )  # fmt: skip
     traces = np.full((count, m_rows, ncols), np.nan)
     out = np.zeros((count, N_METRICS))
-    dist_times, dist_values = disturbance.schedule()
     kernel = _batch_parallel if parallel else _batch_serial
     use_noise = _uses_noise(ps)
     # Per-rollout tables (noise, a reference that is not piecewise constant) are made for
@@ -1339,3 +1751,62 @@ def simulate_batch(
         nx=first.nx,
         info={"controller": ctl_items[0].describe(), "dt": timing.dt, "n_sub": timing.n_sub},
     )
+
+
+def _fast_unsupported(
+    code: int,
+    models: Sequence[RigModel],
+    pp: np.ndarray,
+    ps: np.ndarray,
+    reference: Any,
+    dist_times: np.ndarray,
+    dist_values: np.ndarray,
+    every: int,
+) -> str:
+    """Why the fast kernel cannot run this batch ('' when it can)."""
+    if code not in FAST_CODES:
+        return "it runs state-feedback, linear-feedback and paper-supervisory controllers"
+    rigid = all(m.nx == 4 and not m.is_pneumatic and not m.rig.friction.enabled for m in models)
+    if not rigid or np.any(pp[:, P_LINEAR] != 0.0):
+        return "it runs the ideal actuator on the nonlinear rigid plant without friction"
+    cols = [S_R_NOISE, S_TH_NOISE, S_LEVELS, S_R_OFFSET, S_TH_OFFSET, S_TH_DRIFT]
+    if np.any(ps[:, cols] != 0.0):
+        return "it runs ideal sensors (no noise, quantisation, offsets or drift)"
+    if not isinstance(reference, SetPoint):
+        return "it runs one constant set point"
+    if dist_times.size > 1 or np.any(dist_values != 0.0):
+        return "it runs without disturbances"
+    if every:
+        return "it keeps no traces (trace_every = 0)"
+    return ""
+
+
+def _run_fast(
+    code: int,
+    x_full: np.ndarray,
+    pp: np.ndarray,
+    pa: np.ndarray,
+    pc: np.ndarray,
+    cs0: np.ndarray,
+    reference: Any,
+    model: RigModel,
+    timing: Timing,
+    n_steps: int,
+    period: np.ndarray,
+    mode_col: int,
+) -> np.ndarray:
+    count = x_full.shape[0]
+    padded = -(-count // LANES) * LANES
+    take = np.minimum(np.arange(padded), count - 1)  # pad with copies of the last rollout
+
+    def pad(a: np.ndarray) -> np.ndarray:
+        return np.ascontiguousarray(a if padded == count else a[take])
+
+    ref_times, ref_rows = reference_schedule(reference, model, np.zeros(1))
+    out = np.zeros((padded, N_METRICS))
+    _batch_fast(
+        code, pad(x_full), pad(pp), pad(pa), pad(pc), pad(cs0), ref_times, ref_rows, timing.dt,
+        timing.n_sub, timing.delay_steps, n_steps, pad(np.asarray(period, dtype=float)),
+        mode_col, out,
+    )  # fmt: skip
+    return out[:count]
