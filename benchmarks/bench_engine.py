@@ -352,8 +352,8 @@ def main():
     )
     add("cartseesaw simulate(engine='compiled'), one rollout", wall, 1, res.states)
 
-    # iae_r of the tight reference (trapezoid, as the streaming metrics), to check the batches
-    iae_ref = float(np.sum(0.5 * (np.abs(ref[1:, 0]) + np.abs(ref[:-1, 0]))) * DT)
+    # iae_r of the tight reference, by the streaming metrics' rule (samples 0..n-1 times dt)
+    iae_ref = float(np.sum(np.abs(ref[:-1, 0])) * DT)
     with tempfile.TemporaryDirectory() as cache:
         cold = batch_subprocess(2, 0.01, args.controller, settings, cache)
         warm = batch_subprocess(batch_n, DURATION, args.controller, settings, cache)
