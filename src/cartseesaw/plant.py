@@ -97,6 +97,29 @@ def end_stop_force(r, r_dot, p):
 
 
 @njit(cache=True, inline="always")
+def eq3_accelerations(
+    r, r_dot, theta, theta_dot, sin_theta, cos_theta, f_total, tau_d, m, g, jj, k, wl, c
+):
+    """Eq. (3) solved for (r̈, θ̈), given sinθ and cosθ and the total force on the cart.
+
+    The one place the equations of motion are written. ``wl`` is W·l [N·m]; the other arguments
+    are the fields of the module docstring. Taking sinθ and cosθ as arguments lets the lane-batched
+    kernel supply its own vectorisable sin/cos; :func:`accelerations` passes libm's.
+    """
+    r_ddot = f_total / m - g * sin_theta + r * theta_dot * theta_dot
+    inertia = m * r * r + jj
+    torque = (
+        tau_d
+        - 2.0 * m * r * r_dot * theta_dot
+        - m * g * r * cos_theta
+        - k * theta
+        - wl * sin_theta
+        - c * theta_dot
+    )
+    return r_ddot, torque / inertia
+
+
+@njit(cache=True, inline="always")
 def accelerations(r, r_dot, theta, theta_dot, force, tau_d, p):
     """Accelerations (r̈, θ̈) of Eq. (3) for a total force on the cart along the beam.
 
@@ -104,19 +127,23 @@ def accelerations(r, r_dot, theta, theta_dot, force, tau_d, p):
     added here: the actuator force, friction and any external push [N]. ``tau_d`` is the load
     torque on the seesaw [N·m].
     """
-    m = p[P_M]
     f_total = force + end_stop_force(r, r_dot, p)
-    r_ddot = f_total / m - p[P_G] * math.sin(theta) + r * theta_dot * theta_dot
-    inertia = m * r * r + p[P_J]
-    torque = (
-        tau_d
-        - 2.0 * m * r * r_dot * theta_dot
-        - m * p[P_G] * r * math.cos(theta)
-        - p[P_K] * theta
-        - p[P_W] * p[P_L] * math.sin(theta)
-        - p[P_C_PIVOT] * theta_dot
+    return eq3_accelerations(
+        r,
+        r_dot,
+        theta,
+        theta_dot,
+        math.sin(theta),
+        math.cos(theta),
+        f_total,
+        tau_d,
+        p[P_M],
+        p[P_G],
+        p[P_J],
+        p[P_K],
+        p[P_W] * p[P_L],
+        p[P_C_PIVOT],
     )
-    return r_ddot, torque / inertia
 
 
 @njit(cache=True)

@@ -63,6 +63,7 @@ from ..plant import (
     P_STOPS,
     P_W,
     accelerations,
+    eq3_accelerations,
 )
 from ..pneumatics import delay_samples
 from ..sensors import (
@@ -986,15 +987,13 @@ def fast_sincos(x):
 
 @njit(cache=True, inline="always", fastmath={"contract"})
 def _acc_lane(r, rd, th, thd, force, m, g, jj, kk, wl, cp, rmax, stops, kst, cst):
-    # accelerations() of the rigid plant with its end stops, branch-free, fast sin/cos.
+    # plant.accelerations() with fast sin/cos and a branch-free copy of end_stop_force().
     sn, cs = fast_sincos(th)
     over = kst * (r - rmax) + cst * rd
     under = kst * (-rmax - r) - cst * rd
     f_stop = (-max(over, 0.0) if r > rmax else 0.0) + (max(under, 0.0) if r < -rmax else 0.0)
     f_stop = f_stop if stops != 0.0 else 0.0
-    r_ddot = (force + f_stop) / m - g * sn + r * thd * thd
-    torque = -2.0 * m * r * rd * thd - m * g * r * cs - kk * th - wl * sn - cp * thd
-    return r_ddot, torque / (m * r * r + jj)
+    return eq3_accelerations(r, rd, th, thd, sn, cs, force + f_stop, 0.0, m, g, jj, kk, wl, cp)
 
 
 @njit(cache=True, parallel=True, fastmath={"contract"}, error_model="numpy")
