@@ -21,7 +21,7 @@ from ..errors import field_error
 from ..params import RigParams
 from .base import AbstractController
 from .lqr import STABILITY_MARGIN, analyze_gains, as_floats, force_bound, require_stable
-from .supervisory import _positive
+from .supervisory import _positive, integrate_with_anti_windup
 
 
 class PositionPID(AbstractController):
@@ -85,16 +85,8 @@ class PositionPID(AbstractController):
         e = x0 - ref0
         h = 0.0 if math.isnan(t_prev) else t - t_prev
         rate = -self.ki * e
-        if excess * rate < 0.0:
-            rate = 0.0
-        bleed = excess / self.tracking_time
-        if bleed * v >= 0.0:
-            bleed = 0.0
-        v_new = v + h * (rate + bleed)
-        if bleed != 0.0 and v_new * v < 0.0:
-            v_new = 0.0
         u_max = self.force_max
-        v = min(max(v_new, -u_max), u_max)
+        v = integrate_with_anti_windup(v, h, rate, excess, self.tracking_time, u_max)
         u = -(self.kp * e + self.kd * (x1 - ref1))
         if self.feedforward:
             u = u + ref4

@@ -62,6 +62,27 @@ def _positive(name: str, value: Any, unit: str, allow_zero: bool = False) -> flo
     return float(value)
 
 
+def integrate_with_anti_windup(
+    v: float, h: float, rate: float, excess: float, tracking_time: float, u_max: float
+) -> float:
+    """Advance an integral force ``v`` [N] by one step ``h`` [s] with anti-windup.
+
+    Conditional integration drops a ``rate`` [N/s] that would push further into the saturation
+    ``excess`` (u_sat − u of the last sample, [N]); back-calculation bleeds ``excess /
+    tracking_time`` only toward zero and never through it; the result is clamped to ±u_max.
+    The compiled twins (sim/compiled.py) follow this arithmetic exactly.
+    """
+    if excess * rate < 0.0:
+        rate = 0.0
+    bleed = excess / tracking_time
+    if bleed * v >= 0.0:
+        bleed = 0.0
+    v_new = v + h * (rate + bleed)
+    if bleed != 0.0 and v_new * v < 0.0:
+        v_new = 0.0
+    return min(max(v_new, -u_max), u_max)
+
+
 class PaperSupervisory(AbstractController):
     """Eq. (12) implemented literally: LQR plus an integral switched by I* on |r − r*| ≥ M_x.
 
@@ -261,16 +282,8 @@ class SmoothSupervisory(AbstractController):
         e = x0 - ref0 if self.channel == 0 else x2 - ref2
         h = 0.0 if math.isnan(t_prev) else t - t_prev
         rate = self.sign * self.k_i * sigma * e
-        if excess * rate < 0.0:
-            rate = 0.0
-        bleed = excess / self.tracking_time
-        if bleed * v >= 0.0:
-            bleed = 0.0
-        v_new = v + h * (rate + bleed)
-        if bleed != 0.0 and v_new * v < 0.0:
-            v_new = 0.0
         u_max = self.force_max
-        v = min(max(v_new, -u_max), u_max)
+        v = integrate_with_anti_windup(v, h, rate, excess, self.tracking_time, u_max)
         u = -(k0 * (x0 - ref0) + k1 * (x1 - ref1) + k2 * (x2 - ref2) + k3 * (x3 - ref3))
         if self.feedforward:
             u = u + ref4
