@@ -208,7 +208,7 @@ SUBPROCESS = textwrap.dedent(
     from cartseesaw.controllers.registry import make_controller
     from cartseesaw.params import PAPER
     from cartseesaw.sim import Timing
-    from cartseesaw.sim.compiled import simulate_batch
+    from cartseesaw.sim.batch import simulate_batch
     t_import = time.perf_counter() - t0
     n, duration, name = int(sys.argv[1]), float(sys.argv[2]), sys.argv[3]
     ctl = make_controller(name, PAPER, json.loads(sys.argv[4]))
@@ -258,7 +258,7 @@ def flops_per_second():
 def pneumatic_rows(repeats):
     """The same scenario on the pneumatic rig (adapter, valves, chambers, friction, ADC)."""
     from cartseesaw.params import preset
-    from cartseesaw.sim.compiled import simulate_batch
+    from cartseesaw.sim.batch import simulate_batch
 
     rig = preset("pneumatic")
     ctl = make_controller("paper-supervisory", rig)

@@ -67,3 +67,30 @@ def require_extra(module: str, extra: str) -> None:
             f"{module} is not installed; it comes with the '{extra}' extra: "
             f"pip install 'cartseesaw[{extra}]'"
         )
+
+
+def check_number(
+    field: str, value: object, unit: str, *, minimum: float = 0.0, inclusive: bool = False
+) -> float:
+    """``value`` as a float if it is a finite number above ``minimum`` (or at it, ``inclusive``).
+
+    The one validator of bounded settings; the error names the field, the value and the range.
+
+    Examples
+    --------
+    >>> check_number("controller.k_i", 2, "N/(m*s)")
+    2.0
+    >>> check_number("runner.spin", 0.0, "s", inclusive=True)
+    0.0
+    """
+    bound = f"{'>=' if inclusive else '>'} {minimum:g}"
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, (int, float))
+        or value != value
+        or value in (float("inf"), float("-inf"))
+    ):
+        raise field_error(field, value, f"a finite number {bound} [{unit}]")
+    if value < minimum or (value == minimum and not inclusive):
+        raise field_error(field, value, f"a finite number {bound} [{unit}]")
+    return float(value)

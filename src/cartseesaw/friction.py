@@ -31,23 +31,28 @@ import math
 import numpy as np
 from numba import njit
 
+from .layout import declare, pack
 from .params import FrictionParams
 
-FR_SEAL_ON = 0
-FR_SEAL_FC = 1
-FR_SEAL_FS = 2
-FR_SEAL_VS = 3
-FR_SEAL_VISCOUS = 4
-FR_SEAL_S0 = 5
-FR_SEAL_S1 = 6
-FR_PIVOT_ON = 7
-FR_PIVOT_FC = 8
-FR_PIVOT_FS = 9
-FR_PIVOT_VS = 10
-FR_PIVOT_S0 = 11
-FR_PIVOT_S1 = 12
-FR_RATE_LIMIT = 13
-N_FRICTION_PARAMS = 14
+FRICTION = declare(
+    "FrictionVector",
+    "has_seal_friction",
+    "seal_coulomb_friction",
+    "seal_static_friction",
+    "seal_stribeck_velocity",
+    "seal_viscous_friction",
+    "seal_bristle_stiffness",
+    "seal_bristle_damping",
+    "has_pivot_friction",
+    "pivot_coulomb_friction",
+    "pivot_static_friction",
+    "pivot_stribeck_velocity",
+    "pivot_bristle_stiffness",
+    "pivot_bristle_damping",
+    "bristle_rate_limit",
+)
+"""Layout of the friction block (:func:`friction_vector`); the ``has_*`` slots are 1.0 or 0.0."""
+N_FRICTION_PARAMS = FRICTION.size
 
 FRICTION_STATE_NAMES = ("z_seal", "z_pivot")
 """Bristle deflections of the seal [m] and the pivot [rad] models."""
@@ -55,22 +60,7 @@ FRICTION_STATE_NAMES = ("z_seal", "z_pivot")
 
 def friction_vector(params: FrictionParams) -> np.ndarray:
     """Pack :class:`FrictionParams` for the compiled code."""
-    f = np.zeros(N_FRICTION_PARAMS)
-    f[FR_SEAL_ON] = 1.0 if params.has_seal_friction else 0.0
-    f[FR_SEAL_FC] = params.seal_coulomb_friction
-    f[FR_SEAL_FS] = params.seal_static_friction
-    f[FR_SEAL_VS] = params.seal_stribeck_velocity
-    f[FR_SEAL_VISCOUS] = params.seal_viscous_friction
-    f[FR_SEAL_S0] = params.seal_bristle_stiffness
-    f[FR_SEAL_S1] = params.seal_bristle_damping
-    f[FR_PIVOT_ON] = 1.0 if params.has_pivot_friction else 0.0
-    f[FR_PIVOT_FC] = params.pivot_coulomb_friction
-    f[FR_PIVOT_FS] = params.pivot_static_friction
-    f[FR_PIVOT_VS] = params.pivot_stribeck_velocity
-    f[FR_PIVOT_S0] = params.pivot_bristle_stiffness
-    f[FR_PIVOT_S1] = params.pivot_bristle_damping
-    f[FR_RATE_LIMIT] = params.bristle_rate_limit
-    return f
+    return pack(FRICTION, {name: float(getattr(params, name)) for name in FRICTION.names})
 
 
 @njit(cache=True, inline="always")
@@ -99,34 +89,34 @@ def lugre(v, z, f_coulomb, f_static, v_stribeck, sigma0, sigma1, sigma2, rate_li
 @njit(cache=True, inline="always")
 def seal_friction(v, z, f, o):
     """(F, ż) of the cylinder seal model in block ``f`` at offset ``o`` [N, m/s]."""
-    if f[o + FR_SEAL_ON] == 0.0:
-        return f[o + FR_SEAL_VISCOUS] * v, 0.0
+    if f[o + FRICTION.has_seal_friction] == 0.0:
+        return f[o + FRICTION.seal_viscous_friction] * v, 0.0
     return lugre(
         v,
         z,
-        f[o + FR_SEAL_FC],
-        f[o + FR_SEAL_FS],
-        f[o + FR_SEAL_VS],
-        f[o + FR_SEAL_S0],
-        f[o + FR_SEAL_S1],
-        f[o + FR_SEAL_VISCOUS],
-        f[o + FR_RATE_LIMIT],
+        f[o + FRICTION.seal_coulomb_friction],
+        f[o + FRICTION.seal_static_friction],
+        f[o + FRICTION.seal_stribeck_velocity],
+        f[o + FRICTION.seal_bristle_stiffness],
+        f[o + FRICTION.seal_bristle_damping],
+        f[o + FRICTION.seal_viscous_friction],
+        f[o + FRICTION.bristle_rate_limit],
     )
 
 
 @njit(cache=True, inline="always")
 def pivot_friction(w, z, f, o):
     """(T, ż) of the pivot model in block ``f`` at offset ``o`` [N·m, rad/s]."""
-    if f[o + FR_PIVOT_ON] == 0.0:
+    if f[o + FRICTION.has_pivot_friction] == 0.0:
         return 0.0, 0.0
     return lugre(
         w,
         z,
-        f[o + FR_PIVOT_FC],
-        f[o + FR_PIVOT_FS],
-        f[o + FR_PIVOT_VS],
-        f[o + FR_PIVOT_S0],
-        f[o + FR_PIVOT_S1],
+        f[o + FRICTION.pivot_coulomb_friction],
+        f[o + FRICTION.pivot_static_friction],
+        f[o + FRICTION.pivot_stribeck_velocity],
+        f[o + FRICTION.pivot_bristle_stiffness],
+        f[o + FRICTION.pivot_bristle_damping],
         0.0,
-        f[o + FR_RATE_LIMIT],
+        f[o + FRICTION.bristle_rate_limit],
     )

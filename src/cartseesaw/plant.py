@@ -43,22 +43,26 @@ import numpy as np
 from numba import njit
 
 from .errors import field_error
+from .layout import declare
 from .params import SeesawParams
 
-# Layout of the mechanical block of the parameter vector. Other blocks (actuator, friction,
-# sensors) follow at their own offsets.
-P_M = 0
-P_J = 1
-P_K = 2
-P_G = 3
-P_L = 4
-P_W = 5
-P_C_PIVOT = 6
-P_RMAX = 7
-P_STOPS = 8
-P_K_STOP = 9
-P_C_STOP = 10
-N_SEESAW_PARAMS = 11
+SEESAW = declare(
+    "SeesawVector",
+    "cart_mass",
+    "seesaw_inertia",
+    "spring_stiffness",
+    "gravity",
+    "pivot_offset",
+    "seesaw_weight",
+    "pivot_damping",
+    "half_stroke",
+    "end_stops",
+    "end_stop_stiffness",
+    "end_stop_damping",
+)
+"""Layout of the mechanical block of the parameter vector (:func:`seesaw_vector`). Other blocks
+(actuator, friction, sensors) follow at their own offsets."""
+N_SEESAW_PARAMS = SEESAW.size
 
 N_MECH = 4
 """Number of mechanical states: [r, r_dot, theta, theta_dot]."""
@@ -66,34 +70,45 @@ N_MECH = 4
 
 def seesaw_vector(params: SeesawParams) -> np.ndarray:
     """Pack :class:`SeesawParams` into the float64 vector read by the compiled functions."""
-    p = np.zeros(N_SEESAW_PARAMS)
-    p[P_M] = params.cart_mass
-    p[P_J] = params.seesaw_inertia
-    p[P_K] = params.spring_stiffness
-    p[P_G] = params.gravity
-    p[P_L] = params.pivot_offset
-    p[P_W] = params.seesaw_weight
-    p[P_C_PIVOT] = params.pivot_damping
-    p[P_RMAX] = params.half_stroke
-    p[P_STOPS] = 1.0 if params.end_stops else 0.0
-    p[P_K_STOP] = params.end_stop_stiffness
-    p[P_C_STOP] = params.end_stop_damping
-    return p
+    values = {
+        "seesaw_weight": params.seesaw_weight,
+        "end_stops": 1.0 if params.end_stops else 0.0,
+    }
+    return np.array([values.get(name, getattr(params, name, None)) for name in SEESAW.names])
+
+
+def mode_period(p: SeesawParams) -> float:
+    """Period [s] of the undamped seesaw mode at the origin (about 0.62 s on Table I)."""
+    jj, k, m, g = p.seesaw_inertia, p.spring_stiffness, p.cart_mass, p.gravity
+    lam2 = (-k - math.sqrt(k * k + 4 * jj * m * g * g)) / (2 * jj)  # J λ⁴ + k λ² − M g² = 0
+    return 2 * math.pi / math.sqrt(-lam2)
+
+
+@njit(cache=True, inline="always")
+def end_stop_contact(r, r_dot, half_stroke, on, stiffness, damping):
+    """Contact force of the end stops on the cart [N] (zero inside the stroke, or when off).
+
+    Written without branches (selects only), so a loop over lanes of rollouts vectorises.
+    """
+    over = stiffness * (r - half_stroke) + damping * r_dot
+    under = stiffness * (-half_stroke - r) - damping * r_dot
+    f = (-max(over, 0.0) if r > half_stroke else 0.0) + (
+        max(under, 0.0) if r < -half_stroke else 0.0
+    )
+    return f if on != 0.0 else 0.0
 
 
 @njit(cache=True, inline="always")
 def end_stop_force(r, r_dot, p):
-    """Contact force of the end stops on the cart [N] (zero inside the stroke)."""
-    if p[P_STOPS] == 0.0:
-        return 0.0
-    rmax = p[P_RMAX]
-    if r > rmax:
-        push = p[P_K_STOP] * (r - rmax) + p[P_C_STOP] * r_dot
-        return -push if push > 0.0 else 0.0
-    if r < -rmax:
-        push = p[P_K_STOP] * (-rmax - r) - p[P_C_STOP] * r_dot
-        return push if push > 0.0 else 0.0
-    return 0.0
+    """Contact force of the end stops on the cart [N] for the parameter vector ``p``."""
+    return end_stop_contact(
+        r,
+        r_dot,
+        p[SEESAW.half_stroke],
+        p[SEESAW.end_stops],
+        p[SEESAW.end_stop_stiffness],
+        p[SEESAW.end_stop_damping],
+    )
 
 
 @njit(cache=True, inline="always")
@@ -137,27 +152,30 @@ def accelerations(r, r_dot, theta, theta_dot, force, tau_d, p):
         math.cos(theta),
         f_total,
         tau_d,
-        p[P_M],
-        p[P_G],
-        p[P_J],
-        p[P_K],
-        p[P_W] * p[P_L],
-        p[P_C_PIVOT],
+        p[SEESAW.cart_mass],
+        p[SEESAW.gravity],
+        p[SEESAW.seesaw_inertia],
+        p[SEESAW.spring_stiffness],
+        p[SEESAW.seesaw_weight] * p[SEESAW.pivot_offset],
+        p[SEESAW.pivot_damping],
     )
 
 
 @njit(cache=True)
 def mechanical_energy(r, r_dot, theta, theta_dot, p):
     """Total mechanical energy [J]: kinetic + gravity + springs + pendulum (+ end-stop spring)."""
-    m = p[P_M]
+    m = p[SEESAW.cart_mass]
     kinetic = 0.5 * m * (r_dot * r_dot + r * r * theta_dot * theta_dot)
-    kinetic += 0.5 * p[P_J] * theta_dot * theta_dot
-    potential = m * p[P_G] * r * math.sin(theta) + 0.5 * p[P_K] * theta * theta
-    potential += p[P_W] * p[P_L] * (1.0 - math.cos(theta))
-    if p[P_STOPS] != 0.0:
-        excess = abs(r) - p[P_RMAX]
+    kinetic += 0.5 * p[SEESAW.seesaw_inertia] * theta_dot * theta_dot
+    potential = (
+        m * p[SEESAW.gravity] * r * math.sin(theta)
+        + 0.5 * p[SEESAW.spring_stiffness] * theta * theta
+    )
+    potential += p[SEESAW.seesaw_weight] * p[SEESAW.pivot_offset] * (1.0 - math.cos(theta))
+    if p[SEESAW.end_stops] != 0.0:
+        excess = abs(r) - p[SEESAW.half_stroke]
         if excess > 0.0:
-            potential += 0.5 * p[P_K_STOP] * excess * excess
+            potential += 0.5 * p[SEESAW.end_stop_stiffness] * excess * excess
     return kinetic + potential
 
 

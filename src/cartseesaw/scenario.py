@@ -27,7 +27,8 @@ from .params import RigParams, preset, with_overrides
 from .signals import STATE_NAMES
 from .sim.model import PLANT_KINDS, build_model
 from .sim.result import SimResult
-from .sim.sampled_data import Timing, check_initial_state, sample_count, simulate
+from .sim.sampled_data import simulate
+from .timing import Timing, check_initial_state, sample_count
 from .trajectories import SetPoint, SetPointSequence, Transfer, TransferSequence
 from .units import split_suffix
 

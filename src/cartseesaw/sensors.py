@@ -21,20 +21,25 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from .layout import declare, pack
 from .params import SensorParams
 
-S_R_NOISE = 0
-S_TH_NOISE = 1
-S_LEVELS = 2
-"""2^bits − 1, or 0 for an ideal ADC."""
-S_RANGE = 3
-S_R_GAIN = 4
-S_TH_GAIN = 5
-S_R_OFFSET = 6
-S_TH_OFFSET = 7
-S_TH_DRIFT = 8
-S_P_NOISE = 9
-N_SENSOR_PARAMS = 10
+SENSORS = declare(
+    "SensorVector",
+    "position_noise_std",
+    "angle_noise_std",
+    "adc_levels",
+    "adc_range",
+    "position_sensor_gain",
+    "angle_sensor_gain",
+    "position_offset_error",
+    "angle_offset_error",
+    "angle_offset_drift",
+    "pressure_noise_std",
+)
+"""Layout of the sensor vector (:func:`sensor_vector`); ``adc_levels`` is 2^bits − 1, or 0 for an
+ideal ADC."""
+N_SENSOR_PARAMS = SENSORS.size
 N_MEAS = 2
 """Measured outputs: r [m] and θ [rad]."""
 N_NOISE = 2
@@ -43,18 +48,9 @@ N_NOISE = 2
 
 def sensor_vector(params: SensorParams) -> np.ndarray:
     """Pack :class:`SensorParams` for the compiled code."""
-    ps = np.zeros(N_SENSOR_PARAMS)
-    ps[S_R_NOISE] = params.position_noise_std
-    ps[S_TH_NOISE] = params.angle_noise_std
-    ps[S_LEVELS] = float(2**params.adc_bits - 1) if params.adc_bits else 0.0
-    ps[S_RANGE] = params.adc_range
-    ps[S_R_GAIN] = params.position_sensor_gain
-    ps[S_TH_GAIN] = params.angle_sensor_gain
-    ps[S_R_OFFSET] = params.position_offset_error
-    ps[S_TH_OFFSET] = params.angle_offset_error
-    ps[S_TH_DRIFT] = params.angle_offset_drift
-    ps[S_P_NOISE] = params.pressure_noise_std
-    return ps
+    values = {name: getattr(params, name, 0.0) for name in SENSORS.names}
+    values["adc_levels"] = float(2**params.adc_bits - 1) if params.adc_bits else 0.0
+    return pack(SENSORS, values)
 
 
 @njit(cache=True, inline="always")
@@ -81,20 +77,22 @@ def measure(x, noise, ps, y, t=0.0):
 
     ``noise`` is one row of standard normals (length :data:`N_NOISE`).
     """
-    y[0] = x[0] + ps[S_R_NOISE] * noise[0]
-    y[1] = x[2] + ps[S_TH_NOISE] * noise[1]
-    if ps[S_R_OFFSET] != 0.0:
-        y[0] += ps[S_R_OFFSET]
-    if ps[S_TH_OFFSET] != 0.0 or ps[S_TH_DRIFT] != 0.0:
-        y[1] += ps[S_TH_OFFSET] + ps[S_TH_DRIFT] * t
-    levels = ps[S_LEVELS]
+    y[0] = x[0] + ps[SENSORS.position_noise_std] * noise[0]
+    y[1] = x[2] + ps[SENSORS.angle_noise_std] * noise[1]
+    if ps[SENSORS.position_offset_error] != 0.0:
+        y[0] += ps[SENSORS.position_offset_error]
+    if ps[SENSORS.angle_offset_error] != 0.0 or ps[SENSORS.angle_offset_drift] != 0.0:
+        y[1] += ps[SENSORS.angle_offset_error] + ps[SENSORS.angle_offset_drift] * t
+    levels = ps[SENSORS.adc_levels]
     if levels > 0.0:
-        y[0] = quantise(y[0], ps[S_R_GAIN], levels, ps[S_RANGE])
-        y[1] = quantise(y[1], ps[S_TH_GAIN], levels, ps[S_RANGE])
+        y[0] = quantise(y[0], ps[SENSORS.position_sensor_gain], levels, ps[SENSORS.adc_range])
+        y[1] = quantise(y[1], ps[SENSORS.angle_sensor_gain], levels, ps[SENSORS.adc_range])
 
 
-@njit(cache=True)
-def measure_pressures(p_a, p_b, noise, ps, out):
-    """Write measured chamber pressures [Pa abs] into ``out`` (two standard normals)."""
-    out[0] = p_a + ps[S_P_NOISE] * noise[0]
-    out[1] = p_b + ps[S_P_NOISE] * noise[1]
+@njit(cache=True, inline="always")
+def measure_pressures(p_a, p_b, noise, ps):
+    """Measured chamber pressures (p_A, p_B) [Pa abs] for one row of two standard normals."""
+    return (
+        p_a + ps[SENSORS.pressure_noise_std] * noise[0],
+        p_b + ps[SENSORS.pressure_noise_std] * noise[1],
+    )

@@ -15,7 +15,7 @@ from cartseesaw.app.session import (
 from cartseesaw.controllers.registry import make_controller
 from cartseesaw.io.runfolder import trace_table
 from cartseesaw.params import preset
-from cartseesaw.sim.sampled_data import Timing, simulate
+from cartseesaw.sim import Timing, simulate
 from cartseesaw.trajectories import SetPoint
 
 

@@ -16,7 +16,7 @@ from cartseesaw.pneumatics import (
     valve_opening,
 )
 from cartseesaw.sim import build_model
-from cartseesaw.sim.model import A_PNEUMATIC, advance
+from cartseesaw.sim.model import ACTUATOR, advance
 from tests.tolerances import (
     CLOSED_CHAMBER_RTOL,
     FLOW_CONTINUITY_RTOL,
@@ -149,7 +149,7 @@ def test_closed_chamber_conserves_mass(alpha):
 def test_closed_valves_give_zero_pressure_rate_at_rest():
     model = build_model(closed_rig(1.2))
     rates = pneumatic_rates(
-        0.03, 0.0, 5e5, 3e5, 0.0, 0.0, 5.5e5, 5.0, 5.0, 5.0, model.pa, A_PNEUMATIC
+        0.03, 0.0, 5e5, 3e5, 0.0, 0.0, 5.5e5, 5.0, 5.0, 5.0, model.pa, ACTUATOR.pneumatic
     )
     assert rates[0] == 0.0 and rates[1] == 0.0
 
@@ -189,7 +189,7 @@ def test_balance_pressure_is_an_equilibrium():
     model = build_model(PNEUMATIC)
     x = model.initial_state(np.zeros(4))
     rates = pneumatic_rates(
-        0.0, 0.0, *x[4:9], 5.0, 5.0, PN.regulator_voltage, model.pa, A_PNEUMATIC
+        0.0, 0.0, *x[4:9], 5.0, 5.0, PN.regulator_voltage, model.pa, ACTUATOR.pneumatic
     )
     assert_allclose(rates, 0.0, atol=1e-6)
     assert PN.atmospheric_pressure < balance_pressure(PN, PN.regulated_pressure_abs) < 5.6e5

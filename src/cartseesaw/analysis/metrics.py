@@ -16,28 +16,17 @@ from typing import Any
 
 import numpy as np
 
+from ..metric_rules import MIN_BAND as MIN_BAND
+from ..metric_rules import MIN_STEP as MIN_STEP
+from ..metric_rules import SETTLING_BAND as SETTLING_BAND
+from ..metric_rules import STEADY_WINDOW as STEADY_WINDOW
+from ..plant import mode_period as mode_period
 from ..sim.result import SimResult
-
-SETTLING_BAND = 0.02
-"""Settling band: 2 % of the step size."""
-MIN_BAND = {"r": 0.5e-3, "theta": 0.02 * math.pi / 180}
-"""Smallest settling band [SI], so a tiny step is not judged against sensor-noise-sized bands."""
-MIN_STEP = {"r": 1e-3, "theta": 0.05 * math.pi / 180}
-"""Steps smaller than this have no overshoot in percent (reported as NaN)."""
-STEADY_WINDOW = 2.0
-"""Steady-state window [s]: the error is averaged over whole seesaw periods within the last 2 s."""
 
 
 def seesaw_period(result: SimResult) -> float:
     """Period [s] of the undamped seesaw mode at the origin (about 0.62 s on Table I)."""
     return mode_period(result.params.seesaw)
-
-
-def mode_period(p: Any) -> float:
-    """Period [s] of the undamped seesaw mode at the origin for :class:`SeesawParams` ``p``."""
-    jj, k, m, g = p.seesaw_inertia, p.spring_stiffness, p.cart_mass, p.gravity
-    lam2 = (-k - math.sqrt(k * k + 4 * jj * m * g * g)) / (2 * jj)  # J λ⁴ + k λ² − M g² = 0
-    return 2 * math.pi / math.sqrt(-lam2)
 
 
 def _last_change(ref: np.ndarray) -> int:

@@ -15,7 +15,8 @@ import numpy as np
 from ..controllers.registry import make_controller
 from ..params import RigParams
 from ..plant import CartSeesawPlant
-from ..sim.sampled_data import Timing, simulate
+from ..sim.sampled_data import simulate
+from ..timing import Timing
 from ..trajectories import SetPoint
 from ..units import MM
 

@@ -27,12 +27,12 @@ from ..controllers.force_adapter import ForceAdapter
 from ..controllers.registry import controller_names, controller_spec, make_controller
 from ..errors import CartSeesawError
 from ..params import RigParams, preset, preset_names, with_overrides
-from ..pneumatics import delay_samples
-from ..sensors import N_MEAS, measure, measure_pressures
-from ..sim.model import A_FORCE_LIMIT, build_model
-from ..sim.model import advance as advance_rig
+from ..sensors import measure
+from ..sim.loop import SamplePath
+from ..sim.model import ACTUATOR, build_model, cart_force
 from ..sim.result import SimResult
-from ..sim.sampled_data import MAX_ABS_ANGLE, Timing
+from ..sim.sample import WIRE, advance_sample
+from ..timing import MAX_ABS_ANGLE, Timing
 from ..units import DEG, MM
 from .protocol import TORQUE_LIMIT, ProtocolError
 
@@ -59,6 +59,8 @@ DEFAULT_CONTROLLERS = (("lqr-ff", {}), ("state-feedback", {"feedforward": True})
 """First registered wins: the controller a new session starts with."""
 N_MECH_STATES = 4
 """[r, r_dot, theta, theta_dot] come first in the full rig state."""
+SEQUENCE_TIME_TOLERANCE = 1e-12
+"""A set-point change due at t counts as due at a sample time within this [s] (float sums)."""
 STREAMED_ACTUATOR_STATES = ("p_a", "p_b")
 """Actuator states streamed to the panel (recordings keep all of them)."""
 
@@ -238,14 +240,15 @@ class LabSession:
         self.model = build_model(self.rig)
         self.plant = self.model.plant
         self.half_stroke = self.rig.seesaw.half_stroke
-        self.force_limit = float(self.model.pa[A_FORCE_LIMIT])
+        self.force_limit = float(self.model.pa[ACTUATOR.force_limit])
         self.controller = make_controller(self.controller_name, self.rig, self.controller_settings)
         self._log_names = tuple(self.controller.log_names)
-        # The pneumatic rig's command path, exactly as in simulate(): force -> adapter -> valve
-        # voltages -> tube delay line (whole samples).
-        self.adapter = ForceAdapter(self.rig) if self.model.is_pneumatic else None
+        # The sample path of simulate(): force -> adapter -> valve voltages -> tube delay line.
+        self.path = SamplePath(self.model, self.controller, self.timing)
+        self.pneumatic = self.model.is_pneumatic
         self.use_pressure = bool(self.rig.sensors.pressure_sensors)
         self.friction_on = bool(self.rig.friction.enabled)
+        self._work = tuple(np.empty(self.model.nx) for _ in range(5))
         names = self.model.actuator_state_names
         picked = [i for i, n in enumerate(names) if n in STREAMED_ACTUATOR_STATES]
         self._streamed = tuple(N_MECH_STATES + i for i in picked)  # indices into the full state
@@ -255,8 +258,7 @@ class LabSession:
         """Back to the start: cart at rest at the pivot, set point 0, no disturbance, t = 0."""
         self.k = 0
         self.x = self.model.initial_state(np.zeros(4))
-        self.y = np.zeros(N_MEAS)
-        self.c_state = self.controller.initial_state()
+        self.path.reset()
         self.paused = False
         self.estop = False
         self.status = "ok"
@@ -269,25 +271,30 @@ class LabSession:
         self.dist_times = np.zeros(1)
         self.dist_values = np.zeros((1, 2))
         self._dist_now = (0.0, 0.0)
-        self._x_hat = np.zeros(4)
-        self.u = np.zeros(self.model.nu)
-        if self.adapter is not None:
-            pn = self.rig.pneumatic
-            self.neutral = np.array([0.5 * pn.valve_voltage_max] * 2 + [0.0])
-            self.neutral[2] = self.adapter.regulator_volts
-            self.exhaust = np.array([0.0, 0.0, self.adapter.regulator_volts])
-            self.a_state = self.adapter.initial_state()
-            self.a_values: tuple[float, ...] = (math.nan,) * len(self.adapter.log_names)
-            self.tube = delay_samples(pn, self.timing.dt)
-            self.delay_line = np.tile(self.neutral, (max(self.tube, 1), 1))
-            self.slot = 0
-            self.p_meas = np.zeros(2)
-            self.u = self.neutral.copy()
+        # The actuator's safe state: zero force, or both valves venting the chambers.
+        self.exhaust = np.zeros(self.model.nu)
+        if self.pneumatic:
+            self.exhaust[2] = self.path.pw[WIRE.v_reg]
         self.force = 0.0
         self.force_cmd = 0.0
         self._zero_noise = np.zeros(2)
         if self.recording is not None:
             self.stop_recording()
+
+    @property
+    def c_state(self) -> Any:
+        """The controller's state."""
+        return self.path.c_state
+
+    @property
+    def u(self) -> np.ndarray:
+        """The actuator input of the last sample."""
+        return self.path.u
+
+    @property
+    def y(self) -> np.ndarray:
+        """The last measurement [r, θ]."""
+        return self.path.y
 
     @property
     def t(self) -> float:
@@ -312,7 +319,8 @@ class LabSession:
             name,
             settings,
         )
-        self.c_state = controller.initial_state()
+        self.path.controller = controller
+        self.path.c_state = controller.initial_state()
         self._log_names = tuple(controller.log_names)
 
     def set_rig(self, name: str | None, noise: bool | None) -> None:
@@ -405,7 +413,7 @@ class LabSession:
         """
         self.estop = True
         self.status = why
-        self.u[:] = 0.0 if self.adapter is None else self.exhaust
+        self.path.u[:] = self.exhaust
         self.force_cmd = 0.0
 
     # -- recording ----------------------------------------------------------------------------
@@ -431,8 +439,8 @@ class LabSession:
     def _record_log_names(self) -> tuple[str, ...]:
         """Log columns in simulate()'s order: controller, adapter, friction."""
         names = list(self._log_names)
-        if self.adapter is not None:
-            names += [n for n in self.adapter.log_names if n not in names]
+        if self.pneumatic:
+            names += [n for n in ForceAdapter.log_names if n not in names]
         if self.friction_on and "friction" not in names:
             names.append("friction")
         return tuple(names)
@@ -498,18 +506,16 @@ class LabSession:
         p_noise = (
             self.rng.standard_normal((n, 2)) if self.noise and self.use_pressure and n else None
         )
-        model, pp, pa, ps = self.model, self.model.pp, self.model.pa, self.model.ps
-        limit = self.force_limit
-        controller = self.controller
-        adapter = self.adapter
+        pp, pa, ps = self.model.pp, self.model.pa, self.model.ps
+        path = self.path
         streamed = self._streamed
         zero = self._zero_noise
-        y = self.y
-        x_hat = self._x_hat
+        y = path.y
         dist_values = self.dist_values
+        k1, k2, k3, k4, xs = self._work
         for i in range(n):
             t = self.k * dt
-            while self.sequence and self.sequence[0][0] <= t + 1e-12:
+            while self.sequence and self.sequence[0][0] <= t + SEQUENCE_TIME_TOLERANCE:
                 self.ref_row = self.sequence.pop(0)[1]
                 self.setpoint = float(self.ref_row[0])
                 if not self.sequence:
@@ -520,37 +526,20 @@ class LabSession:
                 self._dist_now = (tau_d, push)
             x = self.x
             measure(x, noise[i] if noise is not None else zero, ps, y, t)
-            x_hat[0], x_hat[1], x_hat[2], x_hat[3] = y[0], x[1], y[1], x[3]
-            if self.estop:
-                cmd = 0.0
-            else:
-                cmd, self.c_state = controller.step(self.c_state, x_hat, self.ref_row, t)
-                cmd = float(cmd)
+            x_hat = path.estimate(x, t)
+            cmd = 0.0
+            if not self.estop:
+                cmd = path.control(self.ref_row, t)
                 if not math.isfinite(cmd):
                     self.emergency_stop(f"controller returned a non-finite force at t = {t:g} s")
                     cmd = 0.0
             self.force_cmd = cmd
-            u_force = min(max(cmd, -limit), limit)
-            if adapter is None:
-                self.u[0] = u_force
-            elif self.estop:
-                self.u = self.exhaust.copy()
+            if self.estop:
+                path.u[:] = self.exhaust
             else:
-                if self.use_pressure:
-                    measure_pressures(
-                        x[4], x[5], p_noise[i] if p_noise is not None else zero, ps, self.p_meas
-                    )
-                volts, self.a_values, self.a_state = adapter.step(
-                    self.a_state, u_force, x_hat, self.p_meas if self.use_pressure else None, dt
-                )
-                if self.tube:
-                    self.u = self.delay_line[self.slot].copy()
-                    self.delay_line[self.slot] = volts
-                    self.slot = (self.slot + 1) % self.tube
-                else:
-                    self.u = volts
-            self.force = model.force_from(x, self.u)
-            logs = controller.log_values(self.c_state) if self._log_names else ()
+                path.actuate(cmd, x, p_noise[i] if p_noise is not None else None)
+            self.force = cart_force(x, path.u, pa)
+            logs = path.logs() if self._log_names else ()
             if self.recording is not None:
                 self._record(t, x, x_hat, tau_d, push, logs)
             if self.k % dec == 0:
@@ -571,7 +560,11 @@ class LabSession:
                 )
                 for lst, v in zip(columns, vals, strict=True):
                     lst.append(float(v))
-            x_next = advance_rig(x, self.u, t, dt, n_sub, pp, pa, self.dist_times, dist_values)
+            x_next = x.copy()
+            advance_sample(
+                x_next, path.u, self.force, t, dt, n_sub, pp, pa, self.dist_times, dist_values,
+                k1, k2, k3, k4, xs,
+            )  # fmt: skip
             self.k += 1
             self.samples_total += 1
             if not math.isfinite(x_next.sum()):  # NaN and inf propagate through the sum
@@ -590,8 +583,8 @@ class LabSession:
         if rec is None:
             return
         values = dict(zip(self._log_names, logs, strict=True))
-        if self.adapter is not None:
-            values.update(zip(self.adapter.log_names, self.a_values, strict=True))
+        if self.pneumatic:
+            values.update(zip(ForceAdapter.log_names, self.path.adapter_logs(), strict=True))
         if self.friction_on:
             values["friction"] = self.model.friction_from(x)[0]
         n_act = len(rec.actuator_state_names)

@@ -17,6 +17,9 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import field_error
+from .kernels import kernel_logs, kernel_step
+
 
 class AbstractController(abc.ABC):
     """Base of every controller. Concrete controllers are final: compose, don't subclass."""
@@ -42,3 +45,57 @@ class AbstractController(abc.ABC):
     def describe(self) -> dict[str, Any]:
         """Settings that reproduce this controller (scenario data)."""
         return {"name": self.name}
+
+
+def _row(values: Any, n: int, field: str) -> np.ndarray:
+    """``values`` as a float64 vector of at least ``n`` entries (no copy when it already is)."""
+    if (
+        type(values) is np.ndarray
+        and values.dtype == np.float64
+        and values.ndim == 1
+        and values.flags.c_contiguous
+    ):
+        row = values
+    else:
+        row = np.ascontiguousarray(values, dtype=float).reshape(-1)
+    if row.size < n:
+        raise field_error(field, values, f"at least {n} numbers")
+    return row
+
+
+class AbstractKernelController(AbstractController):
+    """A controller whose law is a kernel of :mod:`cartseesaw.controllers.kernels`.
+
+    Subclasses set :attr:`family` (a code of ``kernels.FAMILY``), :attr:`params` (the parameter
+    row, shape (1, n)) and :attr:`state0` (the initial state row). :meth:`step` and
+    :meth:`log_values` call the kernel; the compiled engines call the same kernel on the same
+    rows, so every engine computes the same command. The state is a float64 array, returned
+    new by each step (the one given is never changed).
+    """
+
+    family: int = 0
+    params: np.ndarray = np.zeros((1, 1))
+    state0: np.ndarray = np.zeros(1)
+
+    def initial_state(self) -> np.ndarray:
+        """The kernel's state row at t = 0 (a copy)."""
+        return self.state0.copy()
+
+    def step(self, state, measurement, reference, t):
+        """The law of the class docstring, evaluated by the family's kernel."""
+        u, new = kernel_step(
+            self.family,
+            self.params,
+            _row(state, self.state0.size, "controller state"),
+            _row(measurement, 4, "measurement"),
+            _row(reference, 5, "reference"),
+            float(t),
+        )
+        return float(u), new
+
+    def log_values(self, state) -> tuple[float, ...]:
+        """The family's log values of ``state``, one per name in :attr:`log_names`."""
+        if not self.log_names:
+            return ()
+        row = _row(state, self.state0.size, "controller state")
+        return tuple(kernel_logs(self.family, self.params, row, len(self.log_names)).tolist())

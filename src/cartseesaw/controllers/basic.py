@@ -8,27 +8,25 @@ from typing import Any
 import numpy as np
 
 from ..errors import field_error
-from .base import AbstractController
+from ..layout import pack
+from .base import AbstractKernelController
+from .kernels import CONSTANT, FAMILY, LINEAR
 
 
-class ZeroForce(AbstractController):
-    """No actuation: the open-loop plant."""
+class ZeroForce(AbstractKernelController):
+    """No actuation: the open-loop plant. No state (an empty row)."""
 
     name = "none"
-
-    def initial_state(self) -> None:
-        """No state."""
-        return None
-
-    def step(self, state, measurement, reference, t):
-        """Always 0 N."""
-        return 0.0, state
+    family = FAMILY.none
+    params = np.zeros((1, 1))
+    state0 = np.zeros(0)
 
 
-class ConstantForce(AbstractController):
-    """A constant force ``force`` [N] on the cart."""
+class ConstantForce(AbstractKernelController):
+    """A constant force ``force`` [N] on the cart. No state."""
 
     name = "constant"
+    family = FAMILY.constant
 
     def __init__(self, force: float = 0.0) -> None:
         if (
@@ -38,14 +36,8 @@ class ConstantForce(AbstractController):
         ):
             raise field_error("controller.force", force, "a finite force [N]")
         self.force = float(force)
-
-    def initial_state(self) -> None:
-        """No state."""
-        return None
-
-    def step(self, state, measurement, reference, t):
-        """The constant force."""
-        return self.force, state
+        self.params = pack(CONSTANT, {"force": self.force}).reshape(1, -1)
+        self.state0 = np.zeros(0)
 
     def describe(self) -> dict[str, Any]:
         """Settings."""
@@ -67,42 +59,37 @@ def check_gains(gains: Any, field: str = "controller.gains") -> np.ndarray:
     return k
 
 
-class StateFeedback(AbstractController):
+class StateFeedback(AbstractKernelController):
     """Linear state feedback ``u = −K (x̂ − x*) [+ τ*]`` (Eq. 11 in the paper's u_δ form).
+
+    The ``linear`` kernel with no saturation (u_max = ∞): the law of
+    :class:`~cartseesaw.controllers.lqr.LinearFeedback`. No state.
 
     Parameters
     ----------
     gains : array_like, shape (4,)
         K in SI units [N/m, N·s/m, N/rad, N·s/rad].
     feedforward : bool
-        Add the holding force τ* of the reference (MODEL.md §5 removes the gravity offset so).
+        Add the holding force τ* of the reference (docs/model.md §5 removes the gravity offset so).
     """
 
     name = "state-feedback"
+    family = FAMILY.linear
 
     def __init__(self, gains: Any, feedforward: bool = False) -> None:
         self.gains = check_gains(gains)
         if not isinstance(feedforward, bool):
             raise field_error("controller.feedforward", feedforward, "true or false")
         self.feedforward = feedforward
-
-    def initial_state(self) -> None:
-        """No state."""
-        return None
-
-    def step(self, state, measurement, reference, t):
-        """Feedback on the error from the reference's nominal state."""
-        k = self.gains
-        u = -(
-            k[0] * (measurement[0] - reference[0])
-            + k[1] * (measurement[1] - reference[1])
-            + k[2] * (measurement[2] - reference[2])
-            + k[3] * (measurement[3] - reference[3])
-        )
-        if self.feedforward:
-            u += reference[4]
-        return float(u), state
+        self.params = linear_params(self.gains, feedforward, math.inf)
+        self.state0 = np.zeros(0)
 
     def describe(self) -> dict[str, Any]:
         """Settings."""
         return {"name": self.name, "gains": self.gains.tolist(), "feedforward": self.feedforward}
+
+
+def linear_params(gains: Any, feedforward: bool, force_max: float) -> np.ndarray:
+    """The parameter row of the ``linear`` kernel, shape (1, n)."""
+    values = {"gains": gains, "feedforward": 1.0 if feedforward else 0.0, "force_max": force_max}
+    return pack(LINEAR, values).reshape(1, -1)

@@ -34,6 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from ..layout import declare
 from ..params import RigParams
 from ..pneumatics import (
     balance_pressure,
@@ -51,44 +52,63 @@ MODEL_SUBSTEPS = 10
 """Explicit Euler sub-steps of the adapter's pressure model per sample (0.1 ms at 1 ms: the
 laminar end region relaxes at up to ~1e4 1/s)."""
 
-# Layout of the adapter's parameter vector.
-AD_AREA = 0
-AD_V0A = 1
-AD_V0B = 2
-AD_HALF = 3
-AD_P_ATM = 4
-AD_P_REG = 5
-AD_P_MID = 6
-AD_C = 7
-AD_B = 8
-AD_LAM = 9
-AD_TEMP = 10
-AD_R = 11
-AD_AIN = 12
-AD_AOUT = 13
-AD_ALPHA = 14
-AD_LEAK = 15
-AD_TAU = 16
-AD_DB = 17
-AD_VMAX = 18
-AD_GAIN_MEAS = 19
-AD_TAU_SPOOL = 20
-AD_SMOOTH = 21
-N_ADAPTER_PARAMS = 22
+ADAPTER = declare(
+    "AdapterVector",
+    "piston_area",
+    "dead_volume_a",
+    "dead_volume_b",
+    "half_stroke",
+    "atmospheric_pressure",
+    "regulated_pressure",
+    "mean_pressure",
+    "sonic_conductance",
+    "critical_ratio",
+    "laminar_ratio",
+    "air_temperature",
+    "gas_constant",
+    "heat_ratio_in",
+    "heat_ratio_out",
+    "heat_ratio_chamber",
+    "leakage",
+    "time_constant",
+    "dead_band",
+    "valve_voltage_max",
+    "pressure_gain",
+    "spool_time_constant",
+    "smoothing",
+)
+"""Layout of the adapter's parameter vector (SI; dead volumes include the tube volume)."""
+N_ADAPTER_PARAMS = ADAPTER.size
 
 
 @njit(cache=True)
 def _opening_for(p, p_target, volume, volume_rate, q):
     """Opening o ∈ [−1, 1] that drives a chamber at ``p`` towards ``p_target`` in τ_f."""
-    rt = q[AD_R] * q[AD_TEMP]
-    rate = (p_target - p) / q[AD_TAU] + q[AD_ALPHA] * p / volume * volume_rate
-    full = q[AD_C]
+    rt = q[ADAPTER.gas_constant] * q[ADAPTER.air_temperature]
+    rate = (p_target - p) / q[ADAPTER.time_constant] + q[
+        ADAPTER.heat_ratio_chamber
+    ] * p / volume * volume_rate
+    full = q[ADAPTER.sonic_conductance]
     if rate >= 0.0:
-        need = rate * volume / (rt * q[AD_AIN])
-        cap = iso6358_flow(q[AD_P_REG], p, full, q[AD_B], q[AD_LAM], q[AD_TEMP])
+        need = rate * volume / (rt * q[ADAPTER.heat_ratio_in])
+        cap = iso6358_flow(
+            q[ADAPTER.regulated_pressure],
+            p,
+            full,
+            q[ADAPTER.critical_ratio],
+            q[ADAPTER.laminar_ratio],
+            q[ADAPTER.air_temperature],
+        )
     else:
-        need = -rate * volume / (rt * q[AD_AOUT])
-        cap = iso6358_flow(p, q[AD_P_ATM], full, q[AD_B], q[AD_LAM], q[AD_TEMP])
+        need = -rate * volume / (rt * q[ADAPTER.heat_ratio_out])
+        cap = iso6358_flow(
+            p,
+            q[ADAPTER.atmospheric_pressure],
+            full,
+            q[ADAPTER.critical_ratio],
+            q[ADAPTER.laminar_ratio],
+            q[ADAPTER.air_temperature],
+        )
     if cap <= 0.0:
         o = 1.0 if need > 0.0 else 0.0
     else:
@@ -123,20 +143,20 @@ def adapter_step(force_cmd, r, r_dot, p_a, p_b, s_a, s_b, p_meas_a, p_meas_b, us
     ``[v_a, v_b, p̂_a_next, p̂_b_next, p̂_a, p̂_b, ŝ_a_next, ŝ_b_next]`` into ``out``: the valve
     voltages, the model state at the next sample and the pressures the adapter acted on.
     """
-    w = q[AD_GAIN_MEAS] if use_meas else 0.0
+    w = q[ADAPTER.pressure_gain] if use_meas else 0.0
     pa = (1.0 - w) * p_a + w * p_meas_a
     pb = (1.0 - w) * p_b + w * p_meas_b
-    p_atm = q[AD_P_ATM]
-    p_reg = q[AD_P_REG]
-    area = q[AD_AREA]
+    p_atm = q[ADAPTER.atmospheric_pressure]
+    p_reg = q[ADAPTER.regulated_pressure]
+    area = q[ADAPTER.piston_area]
     span = FEASIBLE_FRACTION * (p_reg - p_atm)
     dp = force_cmd / area
     if dp > span:
         dp = span
     elif dp < -span:
         dp = -span
-    ta = q[AD_P_MID] + 0.5 * dp
-    tb = q[AD_P_MID] - 0.5 * dp
+    ta = q[ADAPTER.mean_pressure] + 0.5 * dp
+    tb = q[ADAPTER.mean_pressure] - 0.5 * dp
     hi = max(ta, tb)
     lo = min(ta, tb)
     if hi > p_reg:
@@ -145,21 +165,23 @@ def adapter_step(force_cmd, r, r_dot, p_a, p_b, s_a, s_b, p_meas_a, p_meas_b, us
     elif lo < p_atm:
         ta += p_atm - lo
         tb += p_atm - lo
-    va, vb = chamber_volumes(r, area, q[AD_V0A], q[AD_V0B], q[AD_HALF])
+    va, vb = chamber_volumes(
+        r, area, q[ADAPTER.dead_volume_a], q[ADAPTER.dead_volume_b], q[ADAPTER.half_stroke]
+    )
     o_a = _opening_for(pa, ta, va, area * r_dot, q)
     o_b = _opening_for(pb, tb, vb, -area * r_dot, q)
-    db = q[AD_DB]
-    half = 0.5 * q[AD_VMAX]
+    db = q[ADAPTER.dead_band]
+    half = 0.5 * q[ADAPTER.valve_voltage_max]
     cmd_a = 0.0
     cmd_b = 0.0
     for i in range(2):
         o = o_a if i == 0 else o_b
-        s = dead_band_inverse(o, db, q[AD_SMOOTH])
+        s = dead_band_inverse(o, db, q[ADAPTER.smoothing])
         v = half * (1.0 + s)
         if v < 0.0:
             v = 0.0
-        elif v > q[AD_VMAX]:
-            v = q[AD_VMAX]
+        elif v > q[ADAPTER.valve_voltage_max]:
+            v = q[ADAPTER.valve_voltage_max]
         out[i] = v
         if i == 0:
             cmd_a = (v - half) / half
@@ -171,12 +193,20 @@ def adapter_step(force_cmd, r, r_dot, p_a, p_b, s_a, s_b, p_meas_a, p_meas_b, us
     # so the model sees the same spool lag and dead band as the valves.
     h = dt / MODEL_SUBSTEPS
     for _ in range(MODEL_SUBSTEPS):
-        s_a += h * spool_rate(s_a, cmd_a, q[AD_TAU_SPOOL])
-        s_b += h * spool_rate(s_b, cmd_b, q[AD_TAU_SPOOL])
+        s_a += h * spool_rate(s_a, cmd_a, q[ADAPTER.spool_time_constant])
+        s_b += h * spool_rate(s_b, cmd_b, q[ADAPTER.spool_time_constant])
         o_a = valve_opening(s_a, db)
         o_b = valve_opening(s_b, db)
         m_in, m_out = valve_flows(
-            pa, p_reg, p_atm, o_a, q[AD_C], q[AD_LEAK], q[AD_B], q[AD_LAM], q[AD_TEMP]
+            pa,
+            p_reg,
+            p_atm,
+            o_a,
+            q[ADAPTER.sonic_conductance],
+            q[ADAPTER.leakage],
+            q[ADAPTER.critical_ratio],
+            q[ADAPTER.laminar_ratio],
+            q[ADAPTER.air_temperature],
         )
         dpa = chamber_pressure_rate(
             pa,
@@ -184,14 +214,22 @@ def adapter_step(force_cmd, r, r_dot, p_a, p_b, s_a, s_b, p_meas_a, p_meas_b, us
             area * r_dot,
             m_in,
             m_out,
-            q[AD_R],
-            q[AD_TEMP],
-            q[AD_AIN],
-            q[AD_AOUT],
-            q[AD_ALPHA],
+            q[ADAPTER.gas_constant],
+            q[ADAPTER.air_temperature],
+            q[ADAPTER.heat_ratio_in],
+            q[ADAPTER.heat_ratio_out],
+            q[ADAPTER.heat_ratio_chamber],
         )
         m_in, m_out = valve_flows(
-            pb, p_reg, p_atm, o_b, q[AD_C], q[AD_LEAK], q[AD_B], q[AD_LAM], q[AD_TEMP]
+            pb,
+            p_reg,
+            p_atm,
+            o_b,
+            q[ADAPTER.sonic_conductance],
+            q[ADAPTER.leakage],
+            q[ADAPTER.critical_ratio],
+            q[ADAPTER.laminar_ratio],
+            q[ADAPTER.air_temperature],
         )
         dpb = chamber_pressure_rate(
             pb,
@@ -199,11 +237,11 @@ def adapter_step(force_cmd, r, r_dot, p_a, p_b, s_a, s_b, p_meas_a, p_meas_b, us
             -area * r_dot,
             m_in,
             m_out,
-            q[AD_R],
-            q[AD_TEMP],
-            q[AD_AIN],
-            q[AD_AOUT],
-            q[AD_ALPHA],
+            q[ADAPTER.gas_constant],
+            q[ADAPTER.air_temperature],
+            q[ADAPTER.heat_ratio_in],
+            q[ADAPTER.heat_ratio_out],
+            q[ADAPTER.heat_ratio_chamber],
         )
         pa = min(max(pa + h * dpa, p_atm), p_reg)
         pb = min(max(pb + h * dpb, p_atm), p_reg)
@@ -240,28 +278,28 @@ class ForceAdapter:
         pn = rig.pneumatic
         p_reg = pn.regulated_pressure_abs
         q = np.zeros(N_ADAPTER_PARAMS)
-        q[AD_AREA] = pn.piston_area
-        q[AD_V0A] = pn.dead_volume_a + pn.tube_volume
-        q[AD_V0B] = pn.dead_volume_b + pn.tube_volume
-        q[AD_HALF] = rig.seesaw.half_stroke
-        q[AD_P_ATM] = pn.atmospheric_pressure
-        q[AD_P_REG] = p_reg
-        q[AD_P_MID] = balance_pressure(pn, p_reg)
-        q[AD_C] = pn.valve_sonic_conductance
-        q[AD_B] = pn.valve_critical_ratio
-        q[AD_LAM] = pn.valve_laminar_ratio
-        q[AD_TEMP] = pn.air_temperature
-        q[AD_R] = pn.gas_constant
-        q[AD_AIN] = pn.heat_ratio_in
-        q[AD_AOUT] = pn.heat_ratio_out
-        q[AD_ALPHA] = pn.heat_ratio_chamber
-        q[AD_LEAK] = pn.valve_leakage
-        q[AD_TAU] = pn.adapter_time_constant
-        q[AD_DB] = pn.adapter_dead_band
-        q[AD_VMAX] = pn.valve_voltage_max
-        q[AD_GAIN_MEAS] = pn.adapter_pressure_gain
-        q[AD_TAU_SPOOL] = pn.valve_time_constant
-        q[AD_SMOOTH] = pn.adapter_smoothing
+        q[ADAPTER.piston_area] = pn.piston_area
+        q[ADAPTER.dead_volume_a] = pn.dead_volume_a + pn.tube_volume
+        q[ADAPTER.dead_volume_b] = pn.dead_volume_b + pn.tube_volume
+        q[ADAPTER.half_stroke] = rig.seesaw.half_stroke
+        q[ADAPTER.atmospheric_pressure] = pn.atmospheric_pressure
+        q[ADAPTER.regulated_pressure] = p_reg
+        q[ADAPTER.mean_pressure] = balance_pressure(pn, p_reg)
+        q[ADAPTER.sonic_conductance] = pn.valve_sonic_conductance
+        q[ADAPTER.critical_ratio] = pn.valve_critical_ratio
+        q[ADAPTER.laminar_ratio] = pn.valve_laminar_ratio
+        q[ADAPTER.air_temperature] = pn.air_temperature
+        q[ADAPTER.gas_constant] = pn.gas_constant
+        q[ADAPTER.heat_ratio_in] = pn.heat_ratio_in
+        q[ADAPTER.heat_ratio_out] = pn.heat_ratio_out
+        q[ADAPTER.heat_ratio_chamber] = pn.heat_ratio_chamber
+        q[ADAPTER.leakage] = pn.valve_leakage
+        q[ADAPTER.time_constant] = pn.adapter_time_constant
+        q[ADAPTER.dead_band] = pn.adapter_dead_band
+        q[ADAPTER.valve_voltage_max] = pn.valve_voltage_max
+        q[ADAPTER.pressure_gain] = pn.adapter_pressure_gain
+        q[ADAPTER.spool_time_constant] = pn.valve_time_constant
+        q[ADAPTER.smoothing] = pn.adapter_smoothing
         self.q = q
         self.use_pressure = bool(rig.sensors.pressure_sensors)
         self.regulator_volts = float(pn.regulator_voltage)
@@ -270,7 +308,7 @@ class ForceAdapter:
     @property
     def mean_pressure(self) -> float:
         """Common-mode chamber pressure p_m [Pa abs]."""
-        return float(self.q[AD_P_MID])
+        return float(self.q[ADAPTER.mean_pressure])
 
     def initial_state(self) -> AdapterState:
         """Both model chambers at the common-mode pressure (the simulated rig starts so)."""
@@ -309,6 +347,6 @@ class ForceAdapter:
         )
         volts = np.array([out[0], out[1], self.regulator_volts])
         pa, pb = float(out[4]), float(out[5])
-        logs = (pa, pb, float(self.q[AD_AREA] * (pa - pb)))
+        logs = (pa, pb, float(self.q[ADAPTER.piston_area] * (pa - pb)))
         nxt = AdapterState(float(out[2]), float(out[3]), float(out[6]), float(out[7]))
         return volts, logs, nxt

@@ -26,8 +26,9 @@ import numpy as np
 from ..errors import field_error
 from ..params import RigParams, SeesawParams
 from ..plant import CartSeesawPlant, is_controllable
-from .base import AbstractController
-from .basic import check_gains
+from .base import AbstractKernelController
+from .basic import check_gains, linear_params
+from .kernels import FAMILY
 
 PAPER_GAINS = (6.73, 2.23, -0.38, -0.16)
 """The paper's printed gains k = [k1, k2, k3, k4] (Sec. 5), in SI units (MODEL.md §5)."""
@@ -433,29 +434,29 @@ def force_bound(
     return float(min(force_limit, rig.actuator.force_limit))
 
 
-class LinearFeedback(AbstractController):
+class LinearFeedback(AbstractKernelController):
     """Linear state feedback about the reference, with optional τ* feedforward and saturation.
 
-    The control law, evaluated exactly in this order (the compiled twins must match it)::
+    The law (the ``linear`` kernel of :mod:`cartseesaw.controllers.kernels`), with
+    ``x = measurement`` ([r, ṙ, θ, θ̇]) and ``ref = reference`` ([r*, ṙ*, θ*, θ̇*, τ*])::
 
-        u = -(k0*(x0 - ref0) + k1*(x1 - ref1) + k2*(x2 - ref2) + k3*(x3 - ref3))
-        if feedforward: u = u + ref4
-        u = min(max(u, -u_max), u_max)
+        u = sat(−K (x − x*) + [feedforward] τ*)    with sat(u) = min(max(u, −u_max), u_max)
 
-    with ``x = measurement`` ([r, ṙ, θ, θ̇]) and ``ref = reference`` ([r*, ṙ*, θ*, θ̇*, τ*]).
-    The controller has no state (``None``).
+    The four products of K are summed in the order r, ṙ, θ, θ̇. No state (an empty row).
 
     Parameters
     ----------
     design : FeedbackDesign
         The gain and its analysis.
     feedforward : bool
-        Add τ* (MODEL.md §5: this removes the gravity offset exactly).
+        Add τ* (docs/model.md §5: this removes the gravity offset exactly).
     force_max : float
         Saturation bound u_max [N] (inf for none).
     name : str
         Registered name, for the trace.
     """
+
+    family = FAMILY.linear
 
     def __init__(
         self, design: FeedbackDesign, *, feedforward: bool, force_max: float, name: str
@@ -467,21 +468,8 @@ class LinearFeedback(AbstractController):
         self.feedforward = feedforward
         self.force_max = float(force_max)
         self.name = name
-
-    def initial_state(self) -> None:
-        """No state."""
-        return None
-
-    def step(self, state, measurement, reference, t):
-        """The law of the class docstring."""
-        x0, x1, x2, x3 = as_floats(measurement, 4)
-        ref0, ref1, ref2, ref3, ref4 = as_floats(reference, 5)
-        k0, k1, k2, k3 = self.k
-        u = -(k0 * (x0 - ref0) + k1 * (x1 - ref1) + k2 * (x2 - ref2) + k3 * (x3 - ref3))
-        if self.feedforward:
-            u = u + ref4
-        u_max = self.force_max
-        return float(min(max(u, -u_max), u_max)), state
+        self.params = linear_params(self.k, feedforward, self.force_max)
+        self.state0 = np.zeros(0)
 
     def describe(self) -> dict[str, Any]:
         """Settings and the closed-loop analysis."""

@@ -17,40 +17,27 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import field_error
+from ..errors import check_number, field_error
+from ..layout import pack
 from ..params import RigParams
-from .base import AbstractController
-from .lqr import STABILITY_MARGIN, analyze_gains, as_floats, force_bound, require_stable
-from .supervisory import _positive, integrate_with_anti_windup
+from .base import AbstractKernelController
+from .kernels import FAMILY, PID, PID_STATE
+from .lqr import STABILITY_MARGIN, analyze_gains, force_bound, require_stable
 
 
-class PositionPID(AbstractController):
+class PositionPID(AbstractKernelController):
     """PID on r with back-calculation anti-windup and optional τ* feedforward.
 
-    State ``(v, t_prev, excess)``: integral force v [N], previous sample time [s] (NaN before
-    the first) and the last saturation excess ``u_sat − u`` [N]. Initial ``(0.0, nan, 0.0)``.
-    Per sample, exactly in this order::
-
-        e = x0 - ref0
-        h = 0.0 if isnan(t_prev) else t - t_prev
-        rate = -k_i * e
-        if excess * rate < 0.0: rate = 0.0
-        bleed = excess / tracking_time
-        if bleed * v >= 0.0: bleed = 0.0
-        v_new = v + h * (rate + bleed)
-        if bleed != 0.0 and v_new * v < 0.0: v_new = 0.0
-        v = min(max(v_new, -u_max), u_max)
-        u = -(k_p * e + k_d * (x1 - ref1))
-        if feedforward: u = u + ref4
-        u = u + v
-        u_sat = min(max(u, -u_max), u_max)
-        state = (v, t, u_sat - u)
-
-    Logs ``integral_force`` (v).
+    The command is sat(−k_p e − k_d (ṙ − ṙ*) [+ τ*] + v) at ±u_max, e = r − r*, where the
+    integral force v [N] grows at −k_I e with the anti-windup of ``supervisory-smooth``
+    (:func:`~cartseesaw.controllers.kernels.integrate_with_anti_windup`). State
+    ``[v, t_prev, u_sat − u]`` (:data:`~cartseesaw.controllers.kernels.PID_STATE`), initially
+    ``[0, NaN, 0]``. Logs ``integral_force`` (v).
     """
 
     log_names = ("integral_force",)
     name = "pid"
+    family = FAMILY.pid
 
     def __init__(
         self,
@@ -63,40 +50,25 @@ class PositionPID(AbstractController):
         force_max: float,
         design: Any = None,
     ) -> None:
-        self.kp = _positive("controller.kp", kp, "N/m")
-        self.ki = _positive("controller.ki", ki, "N/(m*s)", allow_zero=True)
-        self.kd = _positive("controller.kd", kd, "N*s/m", allow_zero=True)
-        self.tracking_time = _positive("controller.tracking_time", tracking_time, "s")
+        self.kp = check_number("controller.kp", kp, "N/m")
+        self.ki = check_number("controller.ki", ki, "N/(m*s)", inclusive=True)
+        self.kd = check_number("controller.kd", kd, "N*s/m", inclusive=True)
+        self.tracking_time = check_number("controller.tracking_time", tracking_time, "s")
         if not isinstance(feedforward, bool):
             raise field_error("controller.feedforward", feedforward, "true or false")
         self.feedforward = feedforward
         self.force_max = float(force_max)
         self.design = design
-
-    def initial_state(self) -> tuple[float, float, float]:
-        """(v, t_prev, excess) = (0, NaN, 0)."""
-        return (0.0, math.nan, 0.0)
-
-    def step(self, state, measurement, reference, t):
-        """The law of the class docstring."""
-        x0, x1, x2, x3 = as_floats(measurement, 4)
-        ref0, ref1, ref2, ref3, ref4 = as_floats(reference, 5)
-        v, t_prev, excess = state
-        e = x0 - ref0
-        h = 0.0 if math.isnan(t_prev) else t - t_prev
-        rate = -self.ki * e
-        u_max = self.force_max
-        v = integrate_with_anti_windup(v, h, rate, excess, self.tracking_time, u_max)
-        u = -(self.kp * e + self.kd * (x1 - ref1))
-        if self.feedforward:
-            u = u + ref4
-        u = u + v
-        u_sat = min(max(u, -u_max), u_max)
-        return float(u_sat), (float(v), float(t), float(u_sat - u))
-
-    def log_values(self, state):
-        """(v,)."""
-        return (state[0],)
+        values = {
+            "kp": self.kp,
+            "ki": self.ki,
+            "kd": self.kd,
+            "tracking_time": self.tracking_time,
+            "feedforward": 1.0 if feedforward else 0.0,
+            "force_max": self.force_max,
+        }
+        self.params = pack(PID, values).reshape(1, -1)
+        self.state0 = pack(PID_STATE, {"integral_force": 0.0, "t_prev": math.nan, "excess": 0.0})
 
     def describe(self) -> dict[str, Any]:
         """Settings."""
@@ -115,12 +87,12 @@ class PositionPID(AbstractController):
 
 
 def _make_pid(rig: RigParams, kp, ki, kd, tracking_time, feedforward, force_limit):
-    _positive("controller.kp", kp, "N/m")
-    _positive("controller.kd", kd, "N*s/m", allow_zero=True)
+    check_number("controller.kp", kp, "N/m")
+    check_number("controller.kd", kd, "N*s/m", inclusive=True)
     design = require_stable(
         analyze_gains(rig, [kp, kd, 0.0, 0.0], field_name="controller.kp,kd"), "controller.kp,kd"
     )
-    _positive("controller.ki", ki, "N/(m*s)", allow_zero=True)
+    check_number("controller.ki", ki, "N/(m*s)", inclusive=True)
     a5 = np.zeros((5, 5))
     a5[:4, :4] = design.a - design.b @ design.K.reshape(1, 4)
     a5[:4, 4] = design.b[:, 0]

@@ -1,7 +1,7 @@
 r"""The paper's supervisory integral (Eq. 12), literally, and an improved smooth variant.
 
 Eq. (12): ``u = u_δ + I*·u_s`` with ``u_s = k_I ∫ x_δ dt`` and ``I* = 1`` when ``|x| ≥ M_x``.
-The paper leaves open which signal is integrated and with which sign (MODEL.md §5):
+The paper leaves open which signal is integrated and with which sign (docs/model.md §5):
 
 - ``paper-supervisory`` (:class:`PaperSupervisory`) integrates the cart-position error
   ``r − r*`` with the **stabilising negative sign**, ``u_s = −k_I ∫ (r − r*) dt`` (the printed
@@ -20,7 +20,8 @@ The paper leaves open which signal is integrated and with which sign (MODEL.md �
 
 Both controllers measure the integration step ``h = t − t_prev`` from the sample times they are
 given (0 at the first sample), so they run unchanged at any sample period and on a real-time
-loop. State and arithmetic are plain floats, documented per class for the compiled twins.
+loop. Their laws are the ``paper_supervisory`` and ``smooth_supervisory`` kernels of
+:mod:`cartseesaw.controllers.kernels`, which every engine runs.
 """
 
 from __future__ import annotations
@@ -28,10 +29,12 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from ..errors import field_error
+from ..errors import check_number, field_error
+from ..layout import pack
 from ..params import RigParams
 from ..signals import Signal, register_signal
-from .base import AbstractController
+from .base import AbstractKernelController
+from .kernels import FAMILY, PAPER, PAPER_STATE, SMOOTH, SMOOTH_STATE
 from .lqr import (
     DEFAULT_DT,
     DEFAULT_Q,
@@ -39,7 +42,6 @@ from .lqr import (
     PAPER_GAINS,
     FeedbackDesign,
     analyze_gains,
-    as_floats,
     design_lqr,
     force_bound,
     require_stable,
@@ -54,89 +56,32 @@ PAPER_BAND = 0.002
 """M_x [m]: the paper gives none; 2 mm is about 1 % of the stroke (an assumed choice)."""
 
 
-def _positive(name: str, value: Any, unit: str, allow_zero: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise field_error(name, value, f"a finite number {'>=' if allow_zero else '>'} 0 [{unit}]")
-    if value < 0 or (value == 0 and not allow_zero):
-        raise field_error(name, value, f"a finite number {'>=' if allow_zero else '>'} 0 [{unit}]")
-    return float(value)
-
-
-def integrate_with_anti_windup(
-    v: float, h: float, rate: float, excess: float, tracking_time: float, u_max: float
-) -> float:
-    """Advance an integral force ``v`` [N] by one step ``h`` [s] with anti-windup.
-
-    Conditional integration drops a ``rate`` [N/s] that would push further into the saturation
-    ``excess`` (u_sat − u of the last sample, [N]); back-calculation bleeds ``excess /
-    tracking_time`` only toward zero and never through it; the result is clamped to ±u_max.
-    The compiled twins (sim/compiled.py) follow this arithmetic exactly.
-    """
-    if excess * rate < 0.0:
-        rate = 0.0
-    bleed = excess / tracking_time
-    if bleed * v >= 0.0:
-        bleed = 0.0
-    v_new = v + h * (rate + bleed)
-    if bleed != 0.0 and v_new * v < 0.0:
-        v_new = 0.0
-    return min(max(v_new, -u_max), u_max)
-
-
-class PaperSupervisory(AbstractController):
+class PaperSupervisory(AbstractKernelController):
     """Eq. (12) implemented literally: LQR plus an integral switched by I* on |r − r*| ≥ M_x.
 
-    State ``(z, t_prev, mode)``: the integral z = ∫(r − r*) dt [m·s], the previous sample time
-    [s] (NaN before the first sample) and the last I* (0.0 or 1.0). Initial state
-    ``(0.0, nan, 0.0)``. Per sample, exactly in this order::
-
-        e = x0 - ref0
-        h = 0.0 if isnan(t_prev) else t - t_prev
-        z = z + h * e
-        mode = 1.0 if abs(e) >= band else 0.0
-        u = -(k0*(x0 - ref0) + k1*(x1 - ref1) + k2*(x2 - ref2) + k3*(x3 - ref3))
-        u = u + mode * (-k_i * z)
-        u = min(max(u, -u_max), u_max)
-        state = (z, t, mode)
-
-    No feedforward and no anti-windup: the paper has neither. Logs ``mode`` (I*) and
-    ``integral_force`` (−k_I z, what the supervisor adds when it acts).
+    Each sample the integral z = ∫(r − r*) dt grows by h·(r − r*) (h the time since the last
+    sample, 0 at the first), I* is 1 while |r − r*| ≥ M_x (``band``) and 0 otherwise, and the
+    command is sat(−K (x̂ − x*) + I*·(−k_I z)) at ±u_max. No feedforward and no anti-windup: the
+    paper has neither. State ``[z, t_prev, I*]`` (:data:`~cartseesaw.controllers.kernels
+    .PAPER_STATE`), initially ``[0, NaN, 0]``. Logs ``mode`` (I*) and ``integral_force`` (−k_I z,
+    what the supervisor adds when it acts).
     """
 
     log_names = ("mode", "integral_force")
+    family = FAMILY.paper_supervisory
 
     def __init__(
         self, design: FeedbackDesign, *, k_i: float, band: float, force_max: float
     ) -> None:
         self.design = design
         self.k = design.gains
-        self.k_i = _positive("controller.k_i", k_i, "N/(m*s)")
-        self.band = _positive("controller.band", band, "m")
+        self.k_i = check_number("controller.k_i", k_i, "N/(m*s)")
+        self.band = check_number("controller.band", band, "m")
         self.force_max = float(force_max)
         self.name = "paper-supervisory"
-
-    def initial_state(self) -> tuple[float, float, float]:
-        """(z, t_prev, mode) = (0, NaN, 0)."""
-        return (0.0, math.nan, 0.0)
-
-    def step(self, state, measurement, reference, t):
-        """The law of the class docstring."""
-        x0, x1, x2, x3 = as_floats(measurement, 4)
-        ref0, ref1, ref2, ref3, ref4 = as_floats(reference, 5)
-        z, t_prev, _ = state
-        k0, k1, k2, k3 = self.k
-        e = x0 - ref0
-        h = 0.0 if math.isnan(t_prev) else t - t_prev
-        z = z + h * e
-        mode = 1.0 if abs(e) >= self.band else 0.0
-        u = -(k0 * (x0 - ref0) + k1 * (x1 - ref1) + k2 * (x2 - ref2) + k3 * (x3 - ref3))
-        u = u + mode * (-self.k_i * z)
-        u_max = self.force_max
-        return float(min(max(u, -u_max), u_max)), (float(z), float(t), mode)
-
-    def log_values(self, state):
-        """(I*, −k_I z)."""
-        return (state[2], -self.k_i * state[0])
+        values = {"gains": self.k, "k_i": self.k_i, "band": self.band, "force_max": self.force_max}
+        self.params = pack(PAPER, values).reshape(1, -1)
+        self.state0 = pack(PAPER_STATE, {"integral": 0.0, "t_prev": math.nan, "mode": 0.0})
 
     def describe(self) -> dict[str, Any]:
         """Settings."""
@@ -153,64 +98,39 @@ class PaperSupervisory(AbstractController):
 INTEGRATE_CHANNELS = {"r": (0, -1.0), "theta": (2, 1.0)}
 """Integrated error -> (index in x, sign of dv/dt per unit error).
 
-Integrating r − r* needs dv/dt = −k_I e (more force when the cart lags, MODEL.md §5). A positive
-force bias moves the cart right and tips the seesaw clockwise (θ decreases), so integrating
-θ − θ* needs the opposite sign."""
+Integrating r − r* needs dv/dt = −k_I e (more force when the cart lags, docs/model.md §5). A
+positive force bias moves the cart right and tips the seesaw clockwise (θ decreases), so
+integrating θ − θ* needs the opposite sign."""
 
 
-class SmoothSupervisory(AbstractController):
+class SmoothSupervisory(AbstractKernelController):
     """LQR + τ* feedforward + a smoothly blended, anti-windup integral (bumpless).
 
     The supervisor's blend σ = σ_band · σ_time ∈ [0, 1] sets the rate of integration:
 
     - σ_band, conditional integration: 1 within ``band_in`` of the target, 0 beyond
-      ``band_out``, a C¹ smoothstep between. Far from the target the integral is frozen.
+      ``band_out``, a C¹ smoothstep w²(3 − 2w) between. Far from the target the integral is
+      frozen.
     - σ_time, bumpless transfer on set-point changes: whenever r* changes (and at the first
       sample) the integral is held for ``hold_time`` seconds, while the feedback does the move,
       then blended back in over ``blend_time`` seconds by a smoothstep in time. The integral
       is never reset: with τ* fed forward it holds only the disturbance estimate, which a new
       set point does not change.
 
-    State ``(v, t_prev, sigma, excess, r_ref_prev, t_change)``: the integral force v [N], the
-    previous sample time [s] (NaN before the first), the last σ, the last saturation excess
-    ``u_sat − u`` [N], the last r* [m] (NaN before the first) and the time of the last set-point
-    change [s]. Initial state ``(0.0, nan, 0.0, 0.0, nan, 0.0)``. Per sample, exactly in this
-    order (``c, s`` = index and sign of the integrated error, ``(0, -1.0)`` for r, ``(2, +1.0)``
-    for θ)::
+    The integral force v [N] grows at s·k_I·σ·e (e the error of the integrated channel, r or θ,
+    s its sign in :data:`INTEGRATE_CHANNELS`), with anti-windup: a rate that would push further
+    into the last sample's saturation is dropped, back-calculation bleeds (u_sat − u)/
+    ``tracking_time`` only toward zero and never through it, and v alone stays within ±u_max
+    (:func:`~cartseesaw.controllers.kernels.integrate_with_anti_windup`). The command is
+    sat(−K (x̂ − x*) + τ* + v). With an unlimited actuator only the blend acts.
 
-        if isnan(r_ref_prev) or ref0 != r_ref_prev: t_change = t
-        e_r = x0 - ref0
-        a = abs(e_r)
-        if a <= band_in:    s_band = 1.0
-        elif a >= band_out: s_band = 0.0
-        else:
-            w = (band_out - a) / (band_out - band_in)
-            s_band = w * w * (3.0 - 2.0 * w)
-        w = (t - t_change - hold_time) / blend_time
-        if w <= 0.0:   s_time = 0.0
-        elif w >= 1.0: s_time = 1.0
-        else:          s_time = w * w * (3.0 - 2.0 * w)
-        sigma = s_band * s_time
-        e = x[c] - ref[c]
-        h = 0.0 if isnan(t_prev) else t - t_prev
-        rate = s * k_i * sigma * e
-        if excess * rate < 0.0: rate = 0.0        # conditional integration at the limit
-        bleed = excess / tracking_time             # back-calculation ...
-        if bleed * v >= 0.0: bleed = 0.0           # ... only of an integral pushing into the limit
-        v_new = v + h * (rate + bleed)
-        if bleed != 0.0 and v_new * v < 0.0: v_new = 0.0   # ... and never past zero
-        v = min(max(v_new, -u_max), u_max)         # the integral alone stays within the limit
-        u = -(k0*(x0 - ref0) + k1*(x1 - ref1) + k2*(x2 - ref2) + k3*(x3 - ref3))
-        if feedforward: u = u + ref4
-        u = u + v
-        u_sat = min(max(u, -u_max), u_max)
-        state = (v, t, sigma, u_sat - u, ref0, t_change)
-
-    With an unlimited actuator ``excess`` stays 0 and only the blend acts. Logs ``mode`` (σ) and
-    ``integral_force`` (v).
+    State ``[v, t_prev, σ, u_sat − u, r*_prev, t_change]``
+    (:data:`~cartseesaw.controllers.kernels.SMOOTH_STATE`), initially ``[0, NaN, 0, 0, NaN, 0]``.
+    Logs ``mode`` (σ) and ``integral_force`` (v).
     """
 
     log_names = ("mode", "integral_force")
+    family = FAMILY.smooth_supervisory
 
     def __init__(
         self,
@@ -228,16 +148,16 @@ class SmoothSupervisory(AbstractController):
     ) -> None:
         self.design = design
         self.k = design.gains
-        self.k_i = _positive("controller.k_i", k_i, "N/(m*s) or N/(rad*s)", allow_zero=True)
-        self.band_in = _positive("controller.band_in", band_in, "m", allow_zero=True)
-        self.band_out = _positive("controller.band_out", band_out, "m")
+        self.k_i = check_number("controller.k_i", k_i, "N/(m*s) or N/(rad*s)", inclusive=True)
+        self.band_in = check_number("controller.band_in", band_in, "m", inclusive=True)
+        self.band_out = check_number("controller.band_out", band_out, "m")
         if self.band_out <= self.band_in:
             raise field_error(
                 "controller.band_out", band_out, f"a bound > band_in = {self.band_in:g} m"
             )
-        self.tracking_time = _positive("controller.tracking_time", tracking_time, "s")
-        self.hold_time = _positive("controller.hold_time", hold_time, "s", allow_zero=True)
-        self.blend_time = _positive("controller.blend_time", blend_time, "s")
+        self.tracking_time = check_number("controller.tracking_time", tracking_time, "s")
+        self.hold_time = check_number("controller.hold_time", hold_time, "s", inclusive=True)
+        self.blend_time = check_number("controller.blend_time", blend_time, "s")
         if integrate not in INTEGRATE_CHANNELS:
             raise field_error(
                 "controller.integrate", integrate, f"one of {', '.join(INTEGRATE_CHANNELS)}"
@@ -249,59 +169,23 @@ class SmoothSupervisory(AbstractController):
         self.feedforward = feedforward
         self.force_max = float(force_max)
         self.name = "supervisory-smooth"
-
-    def initial_state(self) -> tuple[float, float, float, float, float, float]:
-        """(v, t_prev, sigma, excess, r_ref_prev, t_change) = (0, NaN, 0, 0, NaN, 0)."""
-        return (0.0, math.nan, 0.0, 0.0, math.nan, 0.0)
-
-    def step(self, state, measurement, reference, t):
-        """The law of the class docstring."""
-        x0, x1, x2, x3 = as_floats(measurement, 4)
-        ref0, ref1, ref2, ref3, ref4 = as_floats(reference, 5)
-        v, t_prev, _, excess, r_ref_prev, t_change = state
-        k0, k1, k2, k3 = self.k
-        if math.isnan(r_ref_prev) or ref0 != r_ref_prev:
-            t_change = t
-        e_r = x0 - ref0
-        a = abs(e_r)
-        if a <= self.band_in:
-            s_band = 1.0
-        elif a >= self.band_out:
-            s_band = 0.0
-        else:
-            w = (self.band_out - a) / (self.band_out - self.band_in)
-            s_band = w * w * (3.0 - 2.0 * w)
-        w = (t - t_change - self.hold_time) / self.blend_time
-        if w <= 0.0:
-            s_time = 0.0
-        elif w >= 1.0:
-            s_time = 1.0
-        else:
-            s_time = w * w * (3.0 - 2.0 * w)
-        sigma = s_band * s_time
-        e = x0 - ref0 if self.channel == 0 else x2 - ref2
-        h = 0.0 if math.isnan(t_prev) else t - t_prev
-        rate = self.sign * self.k_i * sigma * e
-        u_max = self.force_max
-        v = integrate_with_anti_windup(v, h, rate, excess, self.tracking_time, u_max)
-        u = -(k0 * (x0 - ref0) + k1 * (x1 - ref1) + k2 * (x2 - ref2) + k3 * (x3 - ref3))
-        if self.feedforward:
-            u = u + ref4
-        u = u + v
-        u_sat = min(max(u, -u_max), u_max)
-        new_state = (
-            float(v),
-            float(t),
-            float(sigma),
-            float(u_sat - u),
-            ref0,
-            float(t_change),
-        )
-        return float(u_sat), new_state
-
-    def log_values(self, state):
-        """(σ, v)."""
-        return (state[2], state[0])
+        values = {
+            "gains": self.k,
+            "k_i": self.k_i,
+            "band_in": self.band_in,
+            "band_out": self.band_out,
+            "tracking_time": self.tracking_time,
+            "hold_time": self.hold_time,
+            "blend_time": self.blend_time,
+            "channel": float(self.channel),
+            "sign": self.sign,
+            "feedforward": 1.0 if feedforward else 0.0,
+            "force_max": self.force_max,
+        }
+        self.params = pack(SMOOTH, values).reshape(1, -1)
+        state = dict.fromkeys(SMOOTH_STATE.names, 0.0)
+        state.update(t_prev=math.nan, r_ref_prev=math.nan)
+        self.state0 = pack(SMOOTH_STATE, state)
 
     def describe(self) -> dict[str, Any]:
         """Settings."""

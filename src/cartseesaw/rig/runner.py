@@ -42,13 +42,13 @@ import numpy as np
 from ..controllers.base import AbstractController
 from ..controllers.registry import make_controller
 from ..disturbances import CHANNELS
-from ..errors import ParameterError, field_error
+from ..errors import ParameterError, check_number, field_error
 from ..estimators import AbstractEstimator, estimator_names
 from ..params import RigParams
 from ..plant import CartSeesawPlant
 from ..signals import ESTIMATE_NAMES, MEASUREMENT_NAMES, REFERENCE_NAMES, STATE_NAMES
 from ..sim.result import SimResult
-from ..sim.sampled_data import sample_count
+from ..timing import sample_count
 from ..trajectories import N_REF, SetPoint
 from ..units import BAR, DEG
 from .base import AbstractRig, RigError
@@ -57,14 +57,6 @@ MIN_PERIOD = 1e-4
 """Shortest period the runner accepts [s] (0.1 ms)."""
 LATENESS_BINS_US = (0, 10, 20, 50, 100, 200, 500, 1000, 2000, 5000, 10000, math.inf)
 """Edges of the lateness histogram [µs]."""
-
-
-def _positive(name: str, value: Any, unit: str, *, minimum: float = 0.0) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise field_error(name, value, f"a finite number > {minimum:g} [{unit}]")
-    if value <= minimum:
-        raise field_error(name, value, f"a finite number > {minimum:g} [{unit}]")
-    return float(value)
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -87,10 +79,10 @@ class Limits:
     max_supply_pressure: float = 7.0 * BAR
 
     def __post_init__(self) -> None:
-        _positive("limits.stroke", self.stroke, "m")
-        _positive("limits.angle", self.angle, "rad")
-        _positive("limits.min_supply_pressure", self.min_supply_pressure, "Pa", minimum=-1.0)
-        _positive("limits.max_supply_pressure", self.max_supply_pressure, "Pa")
+        check_number("limits.stroke", self.stroke, "m")
+        check_number("limits.angle", self.angle, "rad")
+        check_number("limits.min_supply_pressure", self.min_supply_pressure, "Pa", inclusive=True)
+        check_number("limits.max_supply_pressure", self.max_supply_pressure, "Pa")
         if self.max_supply_pressure <= self.min_supply_pressure:
             raise field_error(
                 "limits.max_supply_pressure",
@@ -155,12 +147,12 @@ class RunnerSettings:
                 f"a period >= {MIN_PERIOD * 1e3:g} ms",
                 hint="the runner cannot keep shorter periods",
             )
-        _positive("runner.spin", self.spin, "s", minimum=-1e-300)
-        _positive("runner.late_fraction", self.late_fraction, "1")
-        _positive("runner.max_lateness", self.max_lateness, "s")
-        _positive("runner.telemetry_hz", self.telemetry_hz, "Hz")
-        _positive("runner.start_delay", self.start_delay, "s", minimum=-1e-300)
-        _positive("runner.timer_slack", self.timer_slack, "s", minimum=-1e-300)
+        check_number("runner.spin", self.spin, "s", inclusive=True)
+        check_number("runner.late_fraction", self.late_fraction, "1")
+        check_number("runner.max_lateness", self.max_lateness, "s")
+        check_number("runner.telemetry_hz", self.telemetry_hz, "Hz")
+        check_number("runner.start_delay", self.start_delay, "s", inclusive=True)
+        check_number("runner.timer_slack", self.timer_slack, "s", inclusive=True)
         for name in (
             "max_late_periods",
             "stuck_samples",

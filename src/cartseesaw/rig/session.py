@@ -31,7 +31,7 @@ from ..controllers.registry import make_controller
 from ..errors import field_error
 from ..estimators import make_estimator
 from ..sim.model import build_model
-from ..sim.sampled_data import Timing
+from ..timing import Timing
 from . import RIG_KINDS, open_rig
 from .config import RigConfig
 from .runner import Runner, RunnerSettings, RunOutcome, TelemetryBatch

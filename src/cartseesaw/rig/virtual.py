@@ -28,8 +28,8 @@ from ..disturbances import Disturbance
 from ..errors import field_error
 from ..scenario import Scenario
 from ..sensors import N_MEAS, N_NOISE, measure
-from ..sim.model import A_FORCE_LIMIT, RigModel, advance, build_model
-from ..sim.sampled_data import check_initial_state
+from ..sim.model import ACTUATOR, RigModel, advance, build_model
+from ..timing import check_initial_state
 from ..units import BAR
 from .base import AbstractRig, Reading, RigDisconnected
 
@@ -161,7 +161,7 @@ class VirtualRig(AbstractRig):
         self.seed = seed
         self.lockstep = bool(lockstep)
         self.clock = clock
-        self.force_limit = float(model.pa[A_FORCE_LIMIT])
+        self.force_limit = float(model.pa[ACTUATOR.force_limit])
         ps = model.ps
         self.channels_flicker = bool(ps[0] > 0 and ps[1] > 0)
         self._x = model.initial_state(check_initial_state(x0, model.rig.seesaw.half_stroke))

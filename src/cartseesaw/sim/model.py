@@ -13,9 +13,10 @@ described to the compiled code by three parameter vectors:
 
 State layout: the 4 mechanical states, then for ``pneumatic`` the 5 actuator states
 ``p_a, p_b`` [Pa abs], ``spool_a, spool_b`` [1], ``p_reg`` [Pa abs], then, when any friction is
-on, the LuGre bristle states ``z_seal`` [m] and ``z_pivot`` [rad]. ``pa[A_FRICTION_INDEX]`` says
-where the friction states start. Input ``u``: the force [N] for ``ideal``; the valve and
-transducer voltages ``[v_a, v_b, v_reg]`` [V] for ``pneumatic``.
+on, the LuGre bristle states ``z_seal`` [m] and ``z_pivot`` [rad];
+``pa[ACTUATOR.friction_index]`` says where the friction states start. Input ``u``: the force
+[N] for ``ideal``; the valve and transducer voltages ``[v_a, v_b, v_reg]`` [V] for
+``pneumatic``.
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ from ..friction import (
     pivot_friction,
     seal_friction,
 )
+from ..layout import declare
 from ..params import RigParams
 from ..plant import N_MECH, N_SEESAW_PARAMS, CartSeesawPlant, accelerations, seesaw_vector
 from ..pneumatics import (
@@ -47,25 +49,29 @@ from ..pneumatics import (
 )
 from ..sensors import sensor_vector
 
-# Plant block, after the seesaw parameters.
-P_LINEAR = N_SEESAW_PARAMS
-P_LIN_A = P_LINEAR + 1
-P_LIN_B = P_LIN_A + 16
-P_LIN_BD = P_LIN_B + 4
-P_LIN_X = P_LIN_BD + 4
-P_LIN_U = P_LIN_X + 4
-N_PLANT_PARAMS = P_LIN_U + 1
-
-# Actuator block.
-A_KIND = 0
-A_FORCE_LIMIT = 1
-A_FRICTION_ON = 2
-A_FRICTION_INDEX = 3
-A_PNEUMATIC = 4
-"""Offset of the pneumatic block in ``pa``."""
-A_FRICTION = A_PNEUMATIC + N_PNEUMATIC_PARAMS
-"""Offset of the friction block in ``pa``."""
-N_ACTUATOR_PARAMS = A_FRICTION + N_FRICTION_PARAMS
+PLANT = declare(
+    "PlantVector",
+    ("seesaw", N_SEESAW_PARAMS),
+    "linear",
+    ("lin_a", 16),
+    ("lin_b", 4),
+    ("lin_bd", 4),
+    ("lin_x", 4),
+    "lin_u",
+)
+"""Layout of ``pp``: the seesaw block, then the flag (1.0) and the matrices of the linearised
+plant, row-major A, B, the load-torque column, the operating state and force."""
+ACTUATOR = declare(
+    "ActuatorVector",
+    "kind",
+    "force_limit",
+    "friction_on",
+    "friction_index",
+    ("pneumatic", N_PNEUMATIC_PARAMS),
+    ("friction", N_FRICTION_PARAMS),
+)
+"""Layout of ``pa``: the actuator kind and force limit [N], whether friction is on and where its
+states start in the full state, then the pneumatic and the friction blocks (zeros when unused)."""
 ACTUATOR_IDEAL = 0.0
 ACTUATOR_PNEUMATIC = 1.0
 I_PA = N_MECH
@@ -83,42 +89,47 @@ def piecewise(t, times, values, col):
     return values[i, col]
 
 
+@njit(cache=True, inline="always")
+def disturbance_at(t, times, values):
+    """(load torque τ_d [N·m], cart push [N]) of a disturbance schedule at ``t``."""
+    return piecewise(t, times, values, 0), piecewise(t, times, values, 1)
+
+
 @njit(cache=True)
 def cart_force(x, u, pa):
     """Actuator force on the cart [N] for state ``x`` and actuator input ``u``.
 
     ``ideal``: the input force. ``pneumatic``: the cylinder force A (p_A − p_B).
     """
-    if pa[A_KIND] == ACTUATOR_PNEUMATIC:
-        return cylinder_force(x[I_PA], x[I_PA + 1], pa[A_PNEUMATIC + PN_AREA])
+    if pa[ACTUATOR.kind] == ACTUATOR_PNEUMATIC:
+        return cylinder_force(x[I_PA], x[I_PA + 1], pa[ACTUATOR.pneumatic + PN_AREA])
     return u[0]
 
 
 @njit(cache=True)
 def friction_forces(x, pa):
     """(seal friction [N], pivot friction torque [N·m], ż_seal, ż_pivot) at state ``x``."""
-    if pa[A_FRICTION_ON] == 0.0:
+    if pa[ACTUATOR.friction_on] == 0.0:
         return 0.0, 0.0, 0.0, 0.0
-    iz = int(pa[A_FRICTION_INDEX])
-    f_seal, dz_seal = seal_friction(x[1], x[iz], pa, A_FRICTION)
-    t_pivot, dz_pivot = pivot_friction(x[3], x[iz + 1], pa, A_FRICTION)
+    iz = int(pa[ACTUATOR.friction_index])
+    f_seal, dz_seal = seal_friction(x[1], x[iz], pa, ACTUATOR.friction)
+    t_pivot, dz_pivot = pivot_friction(x[3], x[iz + 1], pa, ACTUATOR.friction)
     return f_seal, t_pivot, dz_seal, dz_pivot
 
 
 @njit(cache=True)
 def derivative(t, x, u, pp, pa, dist_times, dist_values, dx):
     """Write dx/dt of the full rig state into ``dx``."""
-    tau_d = piecewise(t, dist_times, dist_values, 0)
-    push = piecewise(t, dist_times, dist_values, 1)
+    tau_d, push = disturbance_at(t, dist_times, dist_values)
     force = cart_force(x, u, pa)
-    if pa[A_FRICTION_ON] != 0.0:
+    if pa[ACTUATOR.friction_on] != 0.0:
         f_seal, t_pivot, dz_seal, dz_pivot = friction_forces(x, pa)
         force -= f_seal
         tau_d -= t_pivot
-        iz = int(pa[A_FRICTION_INDEX])
+        iz = int(pa[ACTUATOR.friction_index])
         dx[iz] = dz_seal
         dx[iz + 1] = dz_pivot
-    if pa[A_KIND] == ACTUATOR_PNEUMATIC:
+    if pa[ACTUATOR.kind] == ACTUATOR_PNEUMATIC:
         dp_a, dp_b, ds_a, ds_b, dp_reg = pneumatic_rates(
             x[0],
             x[1],
@@ -131,18 +142,21 @@ def derivative(t, x, u, pp, pa, dist_times, dist_values, dx):
             u[1],
             u[2],
             pa,
-            A_PNEUMATIC,
+            ACTUATOR.pneumatic,
         )
         dx[I_PA] = dp_a
         dx[I_PA + 1] = dp_b
         dx[I_PA + 2] = ds_a
         dx[I_PA + 3] = ds_b
         dx[I_PA + 4] = dp_reg
-    if pp[P_LINEAR] != 0.0:
+    if pp[PLANT.linear] != 0.0:
         for i in range(N_MECH):
-            acc = pp[P_LIN_B + i] * (force + push - pp[P_LIN_U]) + pp[P_LIN_BD + i] * tau_d
+            acc = (
+                pp[PLANT.lin_b + i] * (force + push - pp[PLANT.lin_u])
+                + pp[PLANT.lin_bd + i] * tau_d
+            )
             for j in range(N_MECH):
-                acc += pp[P_LIN_A + 4 * i + j] * (x[j] - pp[P_LIN_X + j])
+                acc += pp[PLANT.lin_a + 4 * i + j] * (x[j] - pp[PLANT.lin_x + j])
             dx[i] = acc
         return
     r_ddot, theta_ddot = accelerations(x[0], x[1], x[2], x[3], force + push, tau_d, pp)
@@ -234,7 +248,7 @@ class RigModel:
     @property
     def is_pneumatic(self) -> bool:
         """Whether the actuator is the pneumatic one."""
-        return self.pa[A_KIND] == ACTUATOR_PNEUMATIC
+        return self.pa[ACTUATOR.kind] == ACTUATOR_PNEUMATIC
 
     def initial_state(self, x0: np.ndarray) -> np.ndarray:
         """The full initial state for a mechanical initial state ``x0``.
@@ -279,28 +293,30 @@ def build_model(rig: RigParams, plant: str = "nonlinear", linearize_at: float = 
     """
     if plant not in PLANT_KINDS:
         raise field_error("plant", plant, f"one of {', '.join(PLANT_KINDS)}")
-    pp = np.zeros(N_PLANT_PARAMS)
+    pp = np.zeros(PLANT.size)
     pp[:N_SEESAW_PARAMS] = seesaw_vector(rig.seesaw)
     if plant == "linear":
         view = CartSeesawPlant(rig.seesaw)
         eq = view.equilibrium(linearize_at)
         a, b = view.jacobian(eq.state(), eq.tau)
-        pp[P_LINEAR] = 1.0
-        pp[P_LIN_A : P_LIN_A + 16] = a.ravel()
-        pp[P_LIN_B : P_LIN_B + 4] = b
-        pp[P_LIN_BD + 3] = 1.0 / (rig.seesaw.seesaw_inertia + rig.seesaw.cart_mass * eq.r**2)
-        pp[P_LIN_X : P_LIN_X + 4] = eq.state()
-        pp[P_LIN_U] = eq.tau
-    pa = np.zeros(N_ACTUATOR_PARAMS)
+        pp[PLANT.linear] = 1.0
+        pp[PLANT.lin_a : PLANT.lin_a + 16] = a.ravel()
+        pp[PLANT.lin_b : PLANT.lin_b + 4] = b
+        pp[PLANT.lin_bd + 3] = 1.0 / (rig.seesaw.seesaw_inertia + rig.seesaw.cart_mass * eq.r**2)
+        pp[PLANT.lin_x : PLANT.lin_x + 4] = eq.state()
+        pp[PLANT.lin_u] = eq.tau
+    pa = np.zeros(ACTUATOR.size)
     pneumatic = rig.actuator.kind == "pneumatic"
-    pa[A_KIND] = ACTUATOR_PNEUMATIC if pneumatic else ACTUATOR_IDEAL
-    pa[A_FORCE_LIMIT] = rig.actuator.force_limit
-    pa[A_PNEUMATIC:A_FRICTION] = pneumatic_vector(rig.pneumatic, rig.seesaw.half_stroke)
-    pa[A_FRICTION:] = friction_vector(rig.friction)
+    pa[ACTUATOR.kind] = ACTUATOR_PNEUMATIC if pneumatic else ACTUATOR_IDEAL
+    pa[ACTUATOR.force_limit] = rig.actuator.force_limit
+    pa[ACTUATOR.pneumatic : ACTUATOR.friction] = pneumatic_vector(
+        rig.pneumatic, rig.seesaw.half_stroke
+    )
+    pa[ACTUATOR.friction :] = friction_vector(rig.friction)
     names: tuple[str, ...] = PNEUMATIC_STATE_NAMES if pneumatic else ()
     if rig.friction.enabled:
-        pa[A_FRICTION_ON] = 1.0
-        pa[A_FRICTION_INDEX] = N_MECH + len(names)
+        pa[ACTUATOR.friction_on] = 1.0
+        pa[ACTUATOR.friction_index] = N_MECH + len(names)
         names = names + FRICTION_STATE_NAMES
     return RigModel(
         rig=rig,

@@ -43,7 +43,7 @@ class ChunkTask:
 def check_compiled(scenario: Any) -> None:
     """Fail fast, in one line, if the compiled engine cannot run ``scenario``."""
     from ..controllers.registry import make_controller
-    from ..sim.compiled import twin_of
+    from ..sim.compiled import kernel_of
 
     if scenario.estimator != "ideal":
         raise field_error(
@@ -52,7 +52,7 @@ def check_compiled(scenario: Any) -> None:
             "the ideal estimator for the compiled batch engine",
             hint="montecarlo and sweep run compiled; use simulate to try an estimator",
         )
-    twin_of(make_controller(scenario.controller, scenario.rig(), scenario.controller_settings))
+    kernel_of(make_controller(scenario.controller, scenario.rig(), scenario.controller_settings))
 
 
 def run_chunk(task: ChunkTask) -> dict[str, np.ndarray]:
@@ -60,7 +60,7 @@ def run_chunk(task: ChunkTask) -> dict[str, np.ndarray]:
     from ..controllers.registry import controller_spec, make_controller
     from ..params import with_overrides
     from ..scenario import scenario_from_dict
-    from ..sim.compiled import simulate_batch
+    from ..sim.batch import simulate_batch
     from ..sim.model import build_model
     from .spec import apply_setting
 

@@ -1,0 +1,407 @@
+"""Batches on the compiled engines: N rollouts, each with its own rig, controller, state, seed.
+
+The exact kernel (:func:`cartseesaw.sim.rollout.batch`) runs :func:`~cartseesaw.sim.rollout
+.rollout` per rollout, so rollout i equals ``simulate(..., engine="compiled")`` with the same
+inputs bit for bit. The fast kernel (:func:`cartseesaw.sim.fast.batch_fast`) advances lanes of
+rollouts together. Inputs are laid out as structure-of-arrays: row i of every table belongs to
+rollout i. Per-rollout tables (pre-drawn noise, sampled references) are made for blocks of
+rollouts, so memory stays bounded whatever N is.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..controllers.base import AbstractController
+from ..disturbances import Disturbance
+from ..errors import field_error
+from ..params import RigParams
+from ..plant import mode_period
+from ..sensors import N_NOISE, SENSORS
+from ..timing import Timing, check_initial_state, sample_count
+from ..trajectories import SetPoint
+from .compiled import kernel_of, log_layout
+from .fast import LANES, batch_fast
+from .model import PLANT, RigModel, build_model
+from .rollout import batch
+from .sample import (
+    WIRE,
+    actuation_vector,
+    extra_log_names,
+    is_piecewise,
+    noise_table,
+    pressure_noise_table,
+    reference_schedule,
+    trace_width,
+    uses_noise,
+)
+from .streaming import METRIC_NAMES, N_METRICS
+from .trace import status_text
+
+BLOCK_BYTES = 128 * 2**20
+"""Per-rollout tables are made for blocks of rollouts of at most this size (128 MiB)."""
+MAX_BATCH_TRACE_BYTES = 512 * 2**20
+"""Largest set of batch traces :func:`simulate_batch` allocates; decimate with trace_every."""
+KERNELS = ("exact", "fast")
+
+
+@dataclass(frozen=True, eq=False)
+class BatchResult:
+    """The outcome of :func:`simulate_batch`: one metrics row per rollout, traces if asked.
+
+    Attributes
+    ----------
+    metrics : dict of str to ndarray, shape (N,)
+        Every column of :data:`METRIC_NAMES` (SI units).
+    seeds : ndarray, shape (N,)
+        The noise seed of each rollout.
+    trace_time : ndarray, shape (m,)
+        Times of the kept trace samples [s] (empty without traces).
+    traces : ndarray, shape (N, m, ncols) or None
+        Columns as in :func:`rollout`; ``states``, ``force`` give the usual views.
+    """
+
+    metrics: dict[str, np.ndarray]
+    seeds: np.ndarray
+    trace_time: np.ndarray
+    traces: np.ndarray | None
+    nx: int
+    info: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def n(self) -> int:
+        """Number of rollouts."""
+        return int(self.seeds.size)
+
+    @property
+    def states(self) -> np.ndarray | None:
+        """Kept mechanical states (N, m, 4), or None."""
+        return None if self.traces is None else self.traces[:, :, :4]
+
+    @property
+    def force(self) -> np.ndarray | None:
+        """Kept actuator forces (N, m), or None."""
+        return None if self.traces is None else self.traces[:, :, self.nx]
+
+    def status_text(self, i: int) -> str:
+        """The status of rollout ``i`` in the words of :class:`SimResult`."""
+        return status_text(int(self.metrics["status"][i]), float(self.metrics["t_stop"][i]))
+
+    def row(self, i: int) -> dict[str, float]:
+        """The metrics of rollout ``i`` as a dict."""
+        return {name: float(col[i]) for name, col in self.metrics.items()}
+
+
+def _count(name: str, value: Any) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise field_error(name, value, "an integer >= 1")
+    return int(value)
+
+
+def _as_list(value: Any) -> list[Any] | None:
+    if isinstance(value, (list, tuple)):
+        return list(value)
+    return None
+
+
+def simulate_batch(
+    rigs: RigParams | RigModel | Sequence[RigParams | RigModel],
+    controller: AbstractController | Sequence[AbstractController],
+    *,
+    x0: Any = (0.0, 0.0, 0.0, 0.0),
+    reference: Any = None,
+    duration: float = 10.0,
+    timing: Timing | None = None,
+    disturbance: Disturbance | None = None,
+    seeds: Any = 0,
+    n: int | None = None,
+    trace_every: int = 0,
+    parallel: bool = True,
+    kernel: str = "exact",
+) -> BatchResult:
+    """Run N rollouts on the compiled engine, each with its own rig, controller, state and seed.
+
+    Parameters
+    ----------
+    rigs : RigParams, RigModel, or a sequence of them (length N)
+        The rig of each rollout; one is shared by all.
+    controller : AbstractController or a sequence of them (length N)
+        Controllers of one compiled family (see :func:`compiled_families`); one is shared.
+    x0 : array_like, shape (4,) or (N, 4)
+        Initial mechanical states [r, r_dot, theta, theta_dot] (SI).
+    reference : SetPoint, SetPointSequence or None
+        The reference (shared); its nominal rows are evaluated on each rollout's own plant.
+    duration : float
+        Simulated time [s].
+    timing : Timing
+        dt, n_sub, delay (shared).
+    disturbance : Disturbance
+        Load-torque and cart-force schedule (shared).
+    seeds : int or array_like of int, shape (N,)
+        Noise seed of each rollout; an int ``s`` gives rollout i the seed ``s + i``. Rollout i
+        sees the noise ``simulate(..., seed=seeds[i])`` sees.
+    n : int, optional
+        Number of rollouts when every other argument is shared.
+    trace_every : int
+        Keep every ``trace_every``-th sample of each rollout's trace (0: none).
+    parallel : bool
+        Spread rollouts over the cores (numba ``prange``).
+    kernel : {"exact", "fast"}
+        ``"exact"``: the loop of :func:`~cartseesaw.sim.rollout.rollout`, equal bit for bit to
+        ``simulate``. ``"fast"``: lanes of :data:`~cartseesaw.sim.fast.LANES` rollouts in
+        structure-of-arrays with a polynomial sin/cos and FMA contraction
+        (:func:`~cartseesaw.sim.fast.batch_fast`), for every built-in controller on the ideal
+        rigid rig with ideal sensors, a constant set point, no disturbance and no traces; it
+        agrees with ``"exact"`` to round-off (docs/batch.md gives the measured difference) and
+        always runs in parallel.
+
+    Returns
+    -------
+    BatchResult
+    """
+    if kernel not in KERNELS:
+        raise field_error("kernel", kernel, "'exact' or 'fast'")
+    timing = timing or Timing()
+    reference = reference if reference is not None else SetPoint(0.0)
+    disturbance = disturbance or Disturbance()
+    n_steps = sample_count(duration, timing.dt)
+
+    rig_list = _as_list(rigs)
+    ctl_list = _as_list(controller)
+    x0_arr = np.asarray(x0, dtype=float)
+    sizes = {}
+    if rig_list is not None:
+        sizes["rigs"] = len(rig_list)
+    if ctl_list is not None:
+        sizes["controller"] = len(ctl_list)
+    if x0_arr.ndim == 2:
+        sizes["x0"] = x0_arr.shape[0]
+    seeds_arr = None if np.isscalar(seeds) else np.asarray(seeds)
+    if seeds_arr is not None:
+        sizes["seeds"] = seeds_arr.size
+    if n is not None:
+        sizes["n"] = _count("n", n)
+    if not sizes:
+        sizes["n"] = 1
+    count = max(sizes.values())
+    for name, size in sizes.items():
+        if size != count:
+            raise field_error(name, f"length {size}", f"length {count} like the other inputs")
+    if count < 1:
+        raise field_error("n", count, "an integer >= 1")
+
+    # Rigs: build each distinct one once; rollout i runs on uniq[rig_index[i]].
+    built: dict[Any, RigModel] = {}
+    uniq: list[RigModel] = []
+    slot: dict[int, int] = {}
+
+    def model_of(r: Any) -> int:
+        m = r if isinstance(r, RigModel) else built.get(r)
+        if m is None:
+            m = built[r] = build_model(r)
+        if id(m) not in slot:
+            slot[id(m)] = len(uniq)
+            uniq.append(m)
+        return slot[id(m)]
+
+    rig_items = rig_list if rig_list is not None else [rigs]
+    rig_index = np.array([model_of(r) for r in rig_items], dtype=np.int64)
+    if rig_index.size == 1:
+        rig_index = np.zeros(count, dtype=np.int64)
+    first = uniq[0]
+    for m in uniq:
+        if (
+            m.nx != first.nx
+            or m.nu != first.nu
+            or m.pp.size != first.pp.size
+            or extra_log_names(m) != extra_log_names(first)
+        ):
+            raise field_error("rigs", m.rig.name, "rigs with the same actuator kind in one batch")
+    pp = np.ascontiguousarray(np.stack([m.pp for m in uniq])[rig_index])
+    pa = np.ascontiguousarray(np.stack([m.pa for m in uniq])[rig_index])
+    ps = np.ascontiguousarray(np.stack([m.ps for m in uniq])[rig_index])
+    period = np.array([mode_period(m.rig.seesaw) for m in uniq])[rig_index]
+    pw = np.ascontiguousarray(np.stack([actuation_vector(m, timing) for m in uniq])[rig_index])
+    time = np.arange(n_steps + 1) * timing.dt
+    piecewise = is_piecewise(reference)
+    if piecewise:
+        schedules = [reference_schedule(reference, m, time) for m in uniq]
+        ref_times = schedules[0][0]
+        ref_all = np.ascontiguousarray(np.stack([rows for _, rows in schedules]))
+    else:
+        ref_times = time
+
+    # Controllers: one family.
+    ctl_items = ctl_list if ctl_list is not None else [controller]
+    family = kernel_of(ctl_items[0]).family
+    packed = []
+    for c in ctl_items:
+        k = kernel_of(c)
+        if k.family != family:
+            raise field_error("controller", c.name, f"the same family as '{ctl_items[0].name}'")
+        packed.append((k.params[0], k.initial_state()))
+    if len(packed) == 1:
+        pc = np.ascontiguousarray(np.broadcast_to(packed[0][0], (count, packed[0][0].size)))
+        cs0 = np.ascontiguousarray(np.broadcast_to(packed[0][1], (count, packed[0][1].size)))
+    else:
+        pc = np.ascontiguousarray(np.stack([p for p, _ in packed]))
+        cs0 = np.ascontiguousarray(np.stack([c for _, c in packed]))
+    logs = log_layout(ctl_items[0])
+
+    # Initial states.
+    rows = x0_arr if x0_arr.ndim == 2 else x0_arr.reshape(1, -1)
+    x_full = np.empty((count, first.nx))
+    if rows.shape[0] == 1 and len(uniq) == 1:
+        x_full[:] = first.initial_state(check_initial_state(rows[0], first.rig.seesaw.half_stroke))
+    else:
+        for i in range(count):
+            m = uniq[rig_index[i]]
+            xi = rows[i if rows.shape[0] > 1 else 0]
+            x_full[i] = m.initial_state(check_initial_state(xi, m.rig.seesaw.half_stroke))
+
+    if seeds_arr is None:
+        if isinstance(seeds, bool) or not isinstance(seeds, (int, np.integer)) or seeds < 0:
+            raise field_error("seeds", seeds, "an integer >= 0 or one per rollout")
+        seeds_arr = int(seeds) + np.arange(count, dtype=np.int64)
+    else:
+        if seeds_arr.dtype.kind not in "iu" or np.any(seeds_arr < 0):
+            raise field_error("seeds", seeds, "integers >= 0, one per rollout")
+        seeds_arr = seeds_arr.astype(np.int64).reshape(count)
+
+    every = int(trace_every)
+    if every < 0:
+        raise field_error("trace_every", trace_every, "an integer >= 0 (0: no traces)")
+    ncols = trace_width(first, tuple(ctl_items[0].log_names))
+    m_rows = n_steps // every + 1 if every else 0
+    if count * m_rows * ncols * 8 > MAX_BATCH_TRACE_BYTES:
+        raise field_error(
+            "trace_every",
+            trace_every,
+            f"a decimation that keeps the traces under {MAX_BATCH_TRACE_BYTES / 2**20:.0f} MiB",
+            hint=f"{count} rollouts x {m_rows} samples x {ncols} columns do not fit",
+        )
+    dist_times, dist_values = disturbance.schedule()
+    if kernel == "fast":
+        why = _fast_unsupported(uniq, pp, ps, reference, dist_times, dist_values, every)
+        if why:
+            raise field_error("kernel", kernel, "a scenario the fast kernel covers", hint=why)
+        out = _run_fast(family, pc, cs0, x_full, pp, pa, reference, first, timing, n_steps,
+                        period, logs)  # fmt: skip
+        return BatchResult(
+            metrics={name: out[:, i].copy() for i, name in enumerate(METRIC_NAMES)},
+            seeds=seeds_arr,
+            trace_time=np.zeros(0),
+            traces=None,
+            nx=first.nx,
+            info={"controller": ctl_items[0].describe(), "dt": timing.dt, "n_sub": timing.n_sub,
+                  "kernel": "fast"},
+        )  # fmt: skip
+    traces = np.full((count, m_rows, ncols), np.nan)
+    out = np.zeros((count, N_METRICS))
+    use_noise = uses_noise(ps)
+    # Per-rollout tables (noise, a reference that is not piecewise constant) are made for
+    # blocks of rollouts, so memory stays bounded whatever N is.
+    use_pressure = bool(np.any(pw[:, WIRE.use_pressure] != 0.0))
+    per_rollout = (
+        (n_steps + 1)
+        * 8
+        * ((N_NOISE if use_noise else 0) + (2 if use_pressure else 0) + (0 if piecewise else 5))
+    )
+    block = max(1, BLOCK_BYTES // per_rollout) if per_rollout else count
+    for a in range(0, count, block):
+        b = min(count, a + block)
+        if piecewise:
+            ref_rows, ref_idx = ref_all, rig_index[a:b]
+        else:
+            used, ref_idx = np.unique(rig_index[a:b], return_inverse=True)
+            ref_rows = np.ascontiguousarray(
+                np.stack([reference_schedule(reference, uniq[u], time)[1] for u in used])
+            )
+            ref_idx = ref_idx.astype(np.int64)
+        if use_noise:
+            noise = np.stack([noise_table(int(s), n_steps) for s in seeds_arr[a:b]])
+        else:
+            noise = np.zeros((b - a, 1, N_NOISE))
+        if use_pressure:
+            p_noise = np.stack(
+                [pressure_noise_table(int(s), n_steps, True) for s in seeds_arr[a:b]]
+            )
+        else:
+            p_noise = np.zeros((b - a, 1, 2))
+        batch(
+            parallel, family, pc[a:b], cs0[a:b], x_full[a:b], (pp[a:b], pa[a:b], ps[a:b], pw[a:b]),
+            (ref_times, ref_rows, np.ascontiguousarray(ref_idx), dist_times, dist_values), noise,
+            p_noise, (timing.dt, timing.n_sub, n_steps), period[a:b], logs, every, traces[a:b],
+            out[a:b],
+        )  # fmt: skip
+    metrics = {name: out[:, i].copy() for i, name in enumerate(METRIC_NAMES)}
+    return BatchResult(
+        metrics=metrics,
+        seeds=seeds_arr,
+        trace_time=(np.arange(m_rows) * every) * timing.dt if every else np.zeros(0),
+        traces=traces if every else None,
+        nx=first.nx,
+        info={"controller": ctl_items[0].describe(), "dt": timing.dt, "n_sub": timing.n_sub},
+    )
+
+
+def _fast_unsupported(
+    models: Sequence[RigModel],
+    pp: np.ndarray,
+    ps: np.ndarray,
+    reference: Any,
+    dist_times: np.ndarray,
+    dist_values: np.ndarray,
+    every: int,
+) -> str:
+    """Why the fast kernel cannot run this batch ('' when it can)."""
+    rigid = all(m.nx == 4 and not m.is_pneumatic and not m.rig.friction.enabled for m in models)
+    if not rigid or np.any(pp[:, PLANT.linear] != 0.0):
+        return "it runs the ideal actuator on the nonlinear rigid plant without friction"
+    s = SENSORS
+    cols = [s.position_noise_std, s.angle_noise_std, s.adc_levels, s.position_offset_error,
+            s.angle_offset_error, s.angle_offset_drift]  # fmt: skip
+    if np.any(ps[:, cols] != 0.0):
+        return "it runs ideal sensors (no noise, quantisation, offsets or drift)"
+    if not isinstance(reference, SetPoint):
+        return "it runs one constant set point"
+    if dist_times.size > 1 or np.any(dist_values != 0.0):
+        return "it runs without disturbances"
+    if every:
+        return "it keeps no traces (trace_every = 0)"
+    return ""
+
+
+def _run_fast(
+    family: int,
+    pc: np.ndarray,
+    cs0: np.ndarray,
+    x_full: np.ndarray,
+    pp: np.ndarray,
+    pa: np.ndarray,
+    reference: Any,
+    model: RigModel,
+    timing: Timing,
+    n_steps: int,
+    period: np.ndarray,
+    logs: tuple[int, int],
+) -> np.ndarray:
+    count = x_full.shape[0]
+    padded = -(-count // LANES) * LANES
+    take = np.minimum(np.arange(padded), count - 1)  # pad with copies of the last rollout
+
+    def pad(a: np.ndarray) -> np.ndarray:
+        return np.ascontiguousarray(a if padded == count else a[take])
+
+    ref_times, ref_rows = reference_schedule(reference, model, np.zeros(1))
+    out = np.zeros((padded, N_METRICS))
+    batch_fast(
+        family, pad(pc), pad(cs0), pad(x_full), pad(pp), pad(pa), ref_times, ref_rows,
+        (timing.dt, timing.n_sub, n_steps), timing.delay_steps != 0,
+        pad(np.asarray(period, dtype=float)), logs, out,
+    )  # fmt: skip
+    return out[:count]

@@ -1,0 +1,238 @@
+"""The fast batch kernel: lanes of rollouts in structure-of-arrays with a polynomial sin/cos.
+
+Each ``prange`` task advances :data:`LANES` rollouts together; the inner loops run over lanes,
+so LLVM vectorises the plant and the integrator. It runs the same controller kernels
+(:func:`cartseesaw.controllers.kernels.controller_step`), the same command path
+(:func:`cartseesaw.sim.sample.hold_force`), the same RK4 stages
+(:func:`cartseesaw.sim.rigid.rk4_rigid`) around the same Eq. (3)
+(:func:`cartseesaw.plant.eq3_accelerations`) and the same streaming metrics as the exact
+kernel; only sin/cos differ (:func:`fast_sincos`, within 2 ulp of libm), so its metrics agree with
+the exact kernel's to round-off. It covers the ideal rigid rig with ideal sensors, one constant set
+point, no disturbance and no traces.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from ..controllers.kernels import controller_logs, controller_step
+from ..plant import SEESAW, end_stop_contact, eq3_accelerations
+from ..timing import MAX_ABS_ANGLE
+from .model import ACTUATOR
+from .rigid import rk4_rigid
+from .sample import hold_force
+from .streaming import (
+    ACC,
+    STATUS_DIVERGED,
+    STATUS_FELL,
+    STATUS_NONFINITE,
+    STATUS_OK,
+    finish,
+    observe_at,
+    start_accumulators,
+)
+
+LANES = 32
+"""Rollouts advanced together by one prange task of the fast kernel."""
+
+# fdlibm's Cody-Waite split of pi/2 and its __kernel_sin / __kernel_cos minimax polynomials
+# (error < 1 ulp on [-pi/4, pi/4]).
+_TWO_OVER_PI = 6.36619772367581382433e-01
+_PIO2_1 = 1.57079632673412561417e00
+_PIO2_2 = 6.07710050630396597660e-11
+_PIO2_2T = 2.02226624879595063154e-21
+_S1 = -1.66666666666666324348e-01
+_S2 = 8.33333333332248946124e-03
+_S3 = -1.98412698298579493134e-04
+_S4 = 2.75573137070700676789e-06
+_S5 = -2.50507602534068634195e-08
+_S6 = 1.58969099521155010221e-10
+_C1 = 4.16666666666666019037e-02
+_C2 = -1.38888888888741095749e-03
+_C3 = 2.48015872894767294178e-05
+_C4 = -2.75573143513906633035e-07
+_C5 = 2.08757232129817482790e-09
+_C6 = -1.13596475577881948265e-11
+
+
+@njit(cache=True, inline="always", fastmath={"contract"})
+def fast_sincos(x):
+    """(sin x, cos x) without libm calls, so a loop over lanes vectorises.
+
+    Range reduction by a three-part pi/2 (exact for |x| < 1e5 to well below an ulp), then the
+    fdlibm polynomials and a branch-free quadrant select: within 2 ulp of libm for the angles a
+    seesaw can reach (|x| < 2). NaN in, NaN out.
+    """
+    n = np.floor(x * _TWO_OVER_PI + 0.5)
+    y = ((x - n * _PIO2_1) - n * _PIO2_2) - n * _PIO2_2T
+    z = y * y
+    s = y + y * z * (_S1 + z * (_S2 + z * (_S3 + z * (_S4 + z * (_S5 + z * _S6)))))
+    hz = 0.5 * z
+    w = 1.0 - hz
+    poly = _C1 + z * (_C2 + z * (_C3 + z * (_C4 + z * (_C5 + z * _C6))))
+    c = w + (((1.0 - w) - hz) + z * z * poly)
+    q = n - 4.0 * np.floor(0.25 * n)
+    sn = s if q == 0.0 else (c if q == 1.0 else (-s if q == 2.0 else -c))
+    cs = c if q == 0.0 else (-s if q == 1.0 else (-c if q == 2.0 else s))
+    return sn, cs
+
+
+@njit(cache=True, inline="always", fastmath={"contract"})
+def _acc_lane(r, rd, th, thd, force, tau_d, p):
+    # plant.accelerations() with fast sin/cos; p = (M, g, J, k, W·l, c, r_max, stops, k_s, c_s).
+    m, g, jj, kk, wl, cp, rmax, stops, k_stop, c_stop = p
+    sn, cs = fast_sincos(th)
+    f_total = force + end_stop_contact(r, rd, rmax, stops, k_stop, c_stop)
+    return eq3_accelerations(r, rd, th, thd, sn, cs, f_total, tau_d, m, g, jj, kk, wl, cp)
+
+
+@njit(cache=True, parallel=True, fastmath={"contract"}, error_model="numpy")
+def batch_fast(code, pc, cs0, x0, pp, pa, ref_times, ref_rows, grid, delay, period, logs, out):
+    """Run ``x0.shape[0]`` rollouts (a multiple of :data:`LANES`); write their metrics rows."""
+    dt, n_sub, n = grid
+    n_log, mode_col = logs
+    n_blocks = x0.shape[0] // LANES
+    ref = ref_rows[0].copy()
+    h = dt / n_sub
+    cs = cs0.copy()
+    for b in prange(n_blocks):
+        a0 = b * LANES
+        r = np.empty(LANES)
+        rd = np.empty(LANES)
+        th = np.empty(LANES)
+        thd = np.empty(LANES)
+        m = np.empty(LANES)
+        g = np.empty(LANES)
+        jj = np.empty(LANES)
+        kk = np.empty(LANES)
+        wl = np.empty(LANES)
+        cp = np.empty(LANES)
+        rmax = np.empty(LANES)
+        stops = np.empty(LANES)
+        k_stop = np.empty(LANES)
+        c_stop = np.empty(LANES)
+        lim = np.empty(LANES)
+        mode = np.zeros(LANES)
+        cmd = np.empty(LANES)
+        force = np.empty(LANES)
+        pending = np.zeros(LANES)
+        lg = np.zeros(max(n_log, 1))
+        alive = np.ones(LANES, dtype=np.bool_)
+        status = np.zeros(LANES)
+        t_stop = np.full(LANES, math.nan)
+        peak = np.zeros(LANES)
+        effort = np.zeros(LANES)
+        max_r = np.zeros(LANES)
+        max_th = np.zeros(LANES)
+        switches = np.zeros(LANES)
+        active_count = np.zeros(LANES)
+        prev_active = np.zeros(LANES, dtype=np.bool_)
+        acc = np.zeros((2 * LANES, ACC.size))
+        tmp = np.zeros((2, ACC.size))
+        for ln in range(LANES):
+            i = a0 + ln
+            r[ln] = x0[i, 0]
+            rd[ln] = x0[i, 1]
+            th[ln] = x0[i, 2]
+            thd[ln] = x0[i, 3]
+            m[ln] = pp[i, SEESAW.cart_mass]
+            g[ln] = pp[i, SEESAW.gravity]
+            jj[ln] = pp[i, SEESAW.seesaw_inertia]
+            kk[ln] = pp[i, SEESAW.spring_stiffness]
+            wl[ln] = pp[i, SEESAW.seesaw_weight] * pp[i, SEESAW.pivot_offset]
+            cp[ln] = pp[i, SEESAW.pivot_damping]
+            rmax[ln] = pp[i, SEESAW.half_stroke]
+            stops[ln] = pp[i, SEESAW.end_stops]
+            k_stop[ln] = pp[i, SEESAW.end_stop_stiffness]
+            c_stop[ln] = pp[i, SEESAW.end_stop_damping]
+            lim[ln] = pa[i, ACTUATOR.force_limit]
+            start_accumulators(tmp, ref_times, ref_rows, n, dt, period[i])
+            for s in range(2):
+                for j in range(ACC.size):
+                    acc[2 * ln + s, j] = tmp[s, j]
+        n_alive = LANES
+        for k in range(n + 1):
+            t = k * dt
+            # the controller kernel, over lanes (ideal sensors: the estimate is the state)
+            for ln in range(LANES):
+                i = a0 + ln
+                cmd[ln] = controller_step(code, pc, cs, i, r[ln], rd[ln], th[ln], thd[ln], ref, t)
+                if mode_col >= 0:
+                    controller_logs(code, pc, cs, i, lg)
+                    mode[ln] = lg[mode_col]
+            # held force, metrics of sample k (scalar, per lane)
+            for ln in range(LANES):
+                if not alive[ln]:
+                    continue
+                if not math.isfinite(cmd[ln]):
+                    alive[ln] = False
+                    n_alive -= 1
+                    status[ln] = STATUS_NONFINITE
+                    t_stop[ln] = t
+                    continue
+                f, pending[ln] = hold_force(cmd[ln], lim[ln], delay, pending[ln])
+                force[ln] = f
+                observe_at(acc, 2 * ln, 0, k, r[ln], ref[0], dt)
+                observe_at(acc, 2 * ln + 1, 1, k, th[ln], ref[2], dt)
+                if abs(f) > peak[ln]:
+                    peak[ln] = abs(f)
+                effort[ln] += f * f
+                if abs(r[ln]) > max_r[ln]:
+                    max_r[ln] = abs(r[ln])
+                if abs(th[ln]) > max_th[ln]:
+                    max_th[ln] = abs(th[ln])
+                if mode_col >= 0:
+                    active = mode[ln] > 0.5
+                    if k > 0 and active != prev_active[ln]:
+                        switches[ln] += 1.0
+                    if active and k < n:
+                        active_count[ln] += 1.0
+                    prev_active[ln] = active
+            if k == n or n_alive == 0:
+                break
+            # RK4 over lanes (the stages of advance_rigid, no disturbance)
+            for _ in range(n_sub):
+                for ln in range(LANES):
+                    f = force[ln]
+                    p = (m[ln], g[ln], jj[ln], kk[ln], wl[ln], cp[ln], rmax[ln], stops[ln],
+                         k_stop[ln], c_stop[ln])  # fmt: skip
+                    r[ln], rd[ln], th[ln], thd[ln] = rk4_rigid(
+                        r[ln], rd[ln], th[ln], thd[ln], h, f, 0.0, f, 0.0, f, 0.0, _acc_lane, p
+                    )
+            for ln in range(LANES):
+                if not alive[ln]:
+                    continue
+                if not (math.isfinite(r[ln]) and math.isfinite(rd[ln]) and math.isfinite(th[ln])
+                        and math.isfinite(thd[ln])):  # fmt: skip
+                    alive[ln] = False
+                    n_alive -= 1
+                    status[ln] = STATUS_DIVERGED
+                    t_stop[ln] = t + dt
+                elif abs(th[ln]) >= MAX_ABS_ANGLE:
+                    alive[ln] = False
+                    n_alive -= 1
+                    status[ln] = STATUS_FELL
+                    t_stop[ln] = t + dt
+                    observe_at(acc, 2 * ln, 0, k + 1, r[ln], ref[0], dt)
+                    observe_at(acc, 2 * ln + 1, 1, k + 1, th[ln], ref[2], dt)
+                    if abs(r[ln]) > max_r[ln]:
+                        max_r[ln] = abs(r[ln])
+                    if abs(th[ln]) > max_th[ln]:
+                        max_th[ln] = abs(th[ln])
+            if n_alive == 0:
+                break
+        for ln in range(LANES):
+            i = a0 + ln
+            if status[ln] != STATUS_OK and mode_col >= 0 and prev_active[ln]:
+                switches[ln] += 1.0
+            for s in range(2):
+                for j in range(ACC.size):
+                    tmp[s, j] = acc[2 * ln + s, j]
+            finish(
+                tmp, dt, n, int(status[ln]), t_stop[ln], peak[ln], effort[ln], max_r[ln],
+                max_th[ln], pp[i, SEESAW.half_stroke], switches[ln], active_count[ln] * dt,
+                out[i],
+            )  # fmt: skip

@@ -1,0 +1,223 @@
+"""The compiled rollout: the samples of :mod:`cartseesaw.sim.sample` in one numba loop.
+
+A rollout is one run of a built-in controller (a kernel of
+:mod:`cartseesaw.controllers.kernels`) on one rig with the ideal estimator. It calls the same
+functions the interpreted engine calls per sample, so the two give the same trace bit for bit.
+Metrics are folded in as it runs (:mod:`cartseesaw.sim.streaming`); a trace is kept only on
+request, every ``every``-th sample. :func:`batch` runs many rollouts, one per row of its
+structure-of-arrays inputs, in parallel with ``prange``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from ..controllers.kernels import controller_logs, controller_step
+from ..plant import SEESAW
+from ..sensors import N_MEAS, N_NOISE, measure
+from ..timing import MAX_ABS_ANGLE
+from .model import ACTUATOR, cart_force, friction_forces
+from .sample import WIRE, actuate, advance_sample, estimate_ideal, initial_actuation, record
+from .streaming import (
+    ACC,
+    STATUS_DIVERGED,
+    STATUS_FELL,
+    STATUS_NONFINITE,
+    STATUS_OK,
+    finish,
+    observe,
+    ref_index,
+    start_accumulators,
+)
+
+
+@njit(cache=True)
+def rollout(
+    code, pc, cs0, x0, rig, schedule, noise, p_noise, grid, period, logs, every, trace, out
+):
+    """Run one rollout; write its metrics into ``out`` and, if ``every`` > 0, its trace.
+
+    Parameters (numba tuples group what belongs together)
+    ----------
+    code, pc, cs0
+        The controller family, its parameter row (1, p) and initial state row (1, s).
+    x0 : ndarray (nx,)
+        The full initial state.
+    rig : tuple (pp, pa, ps, pw)
+        Plant, actuator, sensor and actuation vectors.
+    schedule : tuple (ref_times, ref_rows, dist_times, dist_values)
+        The reference breakpoints (R,) and rows (R, 5), the disturbance schedule.
+    noise, p_noise : ndarray (n + 1, 2) or (1, 2)
+        Pre-drawn measurement and pressure-sensor noise (one row of zeros: none).
+    grid : tuple (dt, n_sub, n)
+        Sample period [s], RK4 sub-steps, number of samples.
+    period : float
+        The seesaw period [s] (the steady window holds whole periods).
+    logs : tuple (n_log, mode_col)
+        Number of controller logs and the column of its ``mode`` log (-1: none).
+    every, trace
+        Keep rows 0, every, 2·every, … in ``trace`` (columns of ``sample.trace_offsets``).
+    """
+    pp, pa, ps, pw = rig
+    ref_times, ref_rows, dist_times, dist_values = schedule
+    dt, n_sub, n = grid
+    n_log, mode_col = logs
+    nx = x0.size
+    x = x0.copy()
+    cs = cs0.copy()
+    k1 = np.empty(nx)
+    k2 = np.empty(nx)
+    k3 = np.empty(nx)
+    k4 = np.empty(nx)
+    xs = np.empty(nx)
+    y = np.zeros(N_MEAS)
+    nz = np.zeros(N_NOISE)
+    pz = np.zeros(2)
+    x_hat = np.zeros(4)
+    lg = np.zeros(max(n_log, 1))
+    pneumatic = pw[WIRE.pneumatic] != 0.0
+    u = np.zeros(3 if pneumatic else 1)
+    work = np.zeros(8)
+    act = initial_actuation(pw)
+    q = pw[WIRE.adapter :]
+    use_noise = noise.shape[0] > 1
+    use_p = p_noise.shape[0] > 1
+    friction_on = pa[ACTUATOR.friction_on] != 0.0
+    acc = np.zeros((2, ACC.size))
+    start_accumulators(acc, ref_times, ref_rows, n, dt, period)
+    ref = ref_rows[0].copy()
+    ri = 0
+    n_ref = ref_times.size
+    status = STATUS_OK
+    t_stop = math.nan
+    peak = 0.0
+    effort = 0.0
+    max_r = 0.0
+    max_th = 0.0
+    switches = 0.0
+    active_count = 0.0
+    prev_active = False
+    for k in range(n + 1):
+        t = k * dt
+        moved = False
+        while ri + 1 < n_ref and ref_times[ri + 1] <= t:
+            ri += 1  # the row np.searchsorted(ref_times, t, "right") - 1 finds
+            moved = True
+        if moved:
+            for j in range(5):
+                ref[j] = ref_rows[ri, j]
+        # Copies, not views: a view per sample costs reference counting in the hot loop.
+        if use_noise:
+            nz[0] = noise[k, 0]
+            nz[1] = noise[k, 1]
+        if use_p:
+            pz[0] = p_noise[k, 0]
+            pz[1] = p_noise[k, 1]
+        measure(x, nz, ps, y, t)
+        estimate_ideal(y, x, x_hat)
+        cmd = controller_step(code, pc, cs, 0, x_hat[0], x_hat[1], x_hat[2], x_hat[3], ref, t)
+        if not math.isfinite(cmd):
+            status = STATUS_NONFINITE
+            t_stop = t
+            break
+        actuate(cmd, x_hat[0], x_hat[1], x, pz, ps, pw, q, act, u, work)
+        force = cart_force(x, u, pa)
+        if n_log:
+            controller_logs(code, pc, cs, 0, lg)
+        observe(acc, 0, k, x[0], ref[0], dt)
+        observe(acc, 1, k, x[2], ref[2], dt)
+        if abs(force) > peak:
+            peak = abs(force)
+        effort += force * force
+        if abs(x[0]) > max_r:
+            max_r = abs(x[0])
+        if abs(x[2]) > max_th:
+            max_th = abs(x[2])
+        if mode_col >= 0:
+            active = lg[mode_col] > 0.5
+            if k > 0 and active != prev_active:
+                switches += 1.0
+            if active and k < n:
+                active_count += 1.0
+            prev_active = active
+        if every > 0 and k % every == 0:
+            seal = friction_forces(x, pa)[0] if friction_on else math.nan
+            record(trace, k // every, x, force, cmd, y, x_hat, u, lg, n_log, act, pneumatic, seal)
+        if k == n:
+            break
+        advance_sample(
+            x, u, force, t, dt, n_sub, pp, pa, dist_times, dist_values, k1, k2, k3, k4, xs
+        )
+        finite = True
+        for j in range(nx):
+            if not math.isfinite(x[j]):
+                finite = False
+        if not finite:
+            status = STATUS_DIVERGED
+            t_stop = t + dt
+            break
+        if abs(x[2]) >= MAX_ABS_ANGLE:
+            status = STATUS_FELL
+            t_stop = t + dt
+            ref1 = ref_rows[ref_index(ref_times, (k + 1) * dt)]  # once, at the stop
+            observe(acc, 0, k + 1, x[0], ref1[0], dt)
+            observe(acc, 1, k + 1, x[2], ref1[2], dt)
+            if abs(x[0]) > max_r:
+                max_r = abs(x[0])
+            if abs(x[2]) > max_th:
+                max_th = abs(x[2])
+            if every > 0 and (k + 1) % every == 0:
+                for j in range(nx):
+                    trace[(k + 1) // every, j] = x[j]
+            break
+    if status != STATUS_OK and mode_col >= 0 and prev_active:
+        switches += 1.0  # the rows after a stop read as inactive, as in compute_metrics
+    finish(
+        acc,
+        dt,
+        n,
+        status,
+        t_stop,
+        peak,
+        effort,
+        max_r,
+        max_th,
+        pp[SEESAW.half_stroke],
+        switches,
+        active_count * dt,
+        out,
+    )
+
+
+@njit(cache=True, parallel=True)
+def _batch_parallel(code, pc, cs0, x0, rigs, schedule, noise, p_noise, grid, period, logs, every,
+                    traces, out):  # fmt: skip
+    pp, pa, ps, pw = rigs
+    ref_times, ref_rows, ref_idx, dist_times, dist_values = schedule
+    for i in prange(x0.shape[0]):
+        rollout(
+            code, pc[i : i + 1], cs0[i : i + 1], x0[i], (pp[i], pa[i], ps[i], pw[i]),
+            (ref_times, ref_rows[ref_idx[i]], dist_times, dist_values), noise[i], p_noise[i],
+            grid, period[i], logs, every, traces[i], out[i],
+        )  # fmt: skip
+
+
+@njit(cache=True)
+def _batch_serial(code, pc, cs0, x0, rigs, schedule, noise, p_noise, grid, period, logs, every,
+                  traces, out):  # fmt: skip
+    pp, pa, ps, pw = rigs
+    ref_times, ref_rows, ref_idx, dist_times, dist_values = schedule
+    for i in range(x0.shape[0]):
+        rollout(
+            code, pc[i : i + 1], cs0[i : i + 1], x0[i], (pp[i], pa[i], ps[i], pw[i]),
+            (ref_times, ref_rows[ref_idx[i]], dist_times, dist_values), noise[i], p_noise[i],
+            grid, period[i], logs, every, traces[i], out[i],
+        )  # fmt: skip
+
+
+def batch(parallel: bool, *args: object) -> None:
+    """Run the rollouts of a batch (the arguments of :func:`rollout`, one row per rollout)."""
+    (_batch_parallel if parallel else _batch_serial)(*args)
