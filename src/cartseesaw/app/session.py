@@ -244,7 +244,7 @@ class LabSession:
         self.controller = make_controller(self.controller_name, self.rig, self.controller_settings)
         self._log_names = tuple(self.controller.log_names)
         # The sample path of simulate(): force -> adapter -> valve voltages -> tube delay line.
-        self.path = SamplePath(self.model, self.controller, self.timing)
+        self.path = SamplePath(self.controller, self.timing, model=self.model)
         self.pneumatic = self.model.is_pneumatic
         self.use_pressure = bool(self.rig.sensors.pressure_sensors)
         self.friction_on = bool(self.rig.friction.enabled)

@@ -183,7 +183,7 @@ class LiveRecorder:
         self._events.close()
 
     def _sync_loop(self) -> None:
-        from ..rig.runner import share_priority
+        from ..rig.settings import share_priority
 
         share_priority(self._priority)
         while not self._stop.is_set():

@@ -13,11 +13,11 @@ from .base import AbstractRig as AbstractRig
 from .base import Reading as Reading
 from .base import RigDisconnected as RigDisconnected
 from .base import RigError as RigError
-from .runner import Limits as Limits
 from .runner import Runner as Runner
-from .runner import RunnerSettings as RunnerSettings
-from .runner import TelemetryBatch as TelemetryBatch
-from .runner import TelemetryQueue as TelemetryQueue
+from .settings import Limits as Limits
+from .settings import RunnerSettings as RunnerSettings
+from .settings import TelemetryBatch as TelemetryBatch
+from .settings import TelemetryQueue as TelemetryQueue
 from .virtual import Fault as Fault
 from .virtual import VirtualRig as VirtualRig
 

@@ -17,7 +17,7 @@ from typing import Any
 
 from ..errors import ParameterError, field_error
 from ..units import BAR, split_suffix
-from .runner import Limits, RunnerSettings
+from .settings import Limits, RunnerSettings
 
 AI_ROLES = ("r", "theta")
 """Analog inputs every NI rig needs: the cart and seesaw potentiometers."""

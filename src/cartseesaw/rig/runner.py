@@ -34,7 +34,6 @@ import sys
 import threading
 import time
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -42,185 +41,26 @@ import numpy as np
 from ..controllers.base import AbstractController
 from ..controllers.registry import make_controller
 from ..disturbances import CHANNELS
-from ..errors import ParameterError, check_number, field_error
+from ..errors import field_error
 from ..estimators import AbstractEstimator, estimator_names
 from ..params import RigParams
 from ..plant import CartSeesawPlant
 from ..signals import ESTIMATE_NAMES, MEASUREMENT_NAMES, REFERENCE_NAMES, STATE_NAMES
+from ..sim.loop import SamplePath
 from ..sim.result import SimResult
-from ..timing import sample_count
-from ..trajectories import N_REF, SetPoint
-from ..units import BAR, DEG
+from ..timing import Timing, sample_count
+from ..trajectories import SetPoint
+from ..units import BAR
 from .base import AbstractRig, RigError
-
-MIN_PERIOD = 1e-4
-"""Shortest period the runner accepts [s] (0.1 ms)."""
-LATENESS_BINS_US = (0, 10, 20, 50, 100, 200, 500, 1000, 2000, 5000, 10000, math.inf)
-"""Edges of the lateness histogram [µs]."""
-
-
-@dataclass(frozen=True, slots=True, kw_only=True)
-class Limits:
-    """Soft limits: crossing one puts the rig in its safe state.
-
-    Attributes
-    ----------
-    stroke : float
-        Largest measured |r| [m]; inside the 0.12 m hard stops.
-    angle : float
-        Largest measured |θ| [rad]; the seesaw tilts 2.76° at full stroke.
-    min_supply_pressure, max_supply_pressure : float
-        Allowed supply pressure, gauge [Pa], checked where the rig measures it.
-    """
-
-    stroke: float = 0.11
-    angle: float = 8.0 * DEG
-    min_supply_pressure: float = 4.0 * BAR
-    max_supply_pressure: float = 7.0 * BAR
-
-    def __post_init__(self) -> None:
-        check_number("limits.stroke", self.stroke, "m")
-        check_number("limits.angle", self.angle, "rad")
-        check_number("limits.min_supply_pressure", self.min_supply_pressure, "Pa", inclusive=True)
-        check_number("limits.max_supply_pressure", self.max_supply_pressure, "Pa")
-        if self.max_supply_pressure <= self.min_supply_pressure:
-            raise field_error(
-                "limits.max_supply_pressure",
-                self.max_supply_pressure,
-                f"more than limits.min_supply_pressure ({self.min_supply_pressure:g} Pa)",
-            )
-
-
-@dataclass(frozen=True, slots=True, kw_only=True)
-class RunnerSettings:
-    """Timing, watchdog and telemetry settings of the runner.
-
-    Attributes
-    ----------
-    dt : float
-        The period [s], at least :data:`MIN_PERIOD`.
-    spin : float
-        How long before each deadline the loop stops sleeping and spins [s].
-    late_fraction : float
-        A sample is late when its lateness exceeds this fraction of ``dt``.
-    max_late_periods : int
-        The watchdog trips after more late samples in a row than this.
-    max_lateness : float
-        The watchdog trips on one sample later than this [s].
-    stuck_samples : int
-        A channel that reads the same value this many samples in a row is frozen (checked only
-        where the rig's sensors have noise; 0 turns the check off).
-    telemetry_hz : float
-        Batches per second sent to subscribers.
-    telemetry_decimation : int
-        Every n-th sample goes into the telemetry.
-    start_delay : float
-        Time from start to the first deadline [s].
-    realtime_priority : int
-        If > 0, run the loop thread under ``SCHED_FIFO`` at this priority (Linux; needs the
-        privilege; refused quietly otherwise, and the metadata says so). 0 leaves it as it is.
-    timer_slack : float
-        The loop thread's timer slack while it runs [s] (Linux ``PR_SET_TIMERSLACK``; the
-        default 50 µs of the kernel makes every sleep overshoot that much).
-    """
-
-    dt: float = 1e-3
-    spin: float = 3e-4
-    late_fraction: float = 0.5
-    max_late_periods: int = 50
-    max_lateness: float = 0.02
-    stuck_samples: int = 200
-    telemetry_hz: float = 50.0
-    telemetry_decimation: int = 5
-    start_delay: float = 0.02
-    realtime_priority: int = 0
-    timer_slack: float = 1e-6
-
-    def __post_init__(self) -> None:
-        dt = self.dt
-        if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not math.isfinite(dt):
-            raise field_error("period", dt, f"a period >= {MIN_PERIOD * 1e3:g} ms")
-        if dt < MIN_PERIOD - 1e-15:
-            raise field_error(
-                "period",
-                f"{dt * 1e3:g} ms",
-                f"a period >= {MIN_PERIOD * 1e3:g} ms",
-                hint="the runner cannot keep shorter periods",
-            )
-        check_number("runner.spin", self.spin, "s", inclusive=True)
-        check_number("runner.late_fraction", self.late_fraction, "1")
-        check_number("runner.max_lateness", self.max_lateness, "s")
-        check_number("runner.telemetry_hz", self.telemetry_hz, "Hz")
-        check_number("runner.start_delay", self.start_delay, "s", inclusive=True)
-        check_number("runner.timer_slack", self.timer_slack, "s", inclusive=True)
-        for name in (
-            "max_late_periods",
-            "stuck_samples",
-            "telemetry_decimation",
-            "realtime_priority",
-        ):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
-                raise field_error(f"runner.{name}", v, "an integer >= 0")
-        if self.telemetry_decimation < 1:
-            raise field_error("runner.telemetry_decimation", self.telemetry_decimation, ">= 1")
-
-
-@dataclass(frozen=True)
-class TelemetryBatch:
-    """Samples for observers: ``rows`` (m, c) named by ``names``, and the runner's status."""
-
-    names: tuple[str, ...]
-    rows: np.ndarray
-    status: dict[str, Any]
-
-
-class TelemetryQueue:
-    """A subscriber that keeps the newest ``maxsize`` batches for a consumer in another thread.
-
-    ``runner.subscribe(q)`` (or ``session.subscribe(q)``), then ``q.get(timeout)`` from the
-    consumer. When the consumer falls behind, the oldest batch is dropped, never the loop's time,
-    and :attr:`dropped` counts them.
-    """
-
-    def __init__(self, maxsize: int = 100) -> None:
-        self._items: collections.deque[TelemetryBatch] = collections.deque(maxlen=maxsize)
-        self._ready = threading.Condition()
-        self.dropped = 0
-
-    def __call__(self, batch: TelemetryBatch) -> None:
-        """Accept a batch (called from the telemetry thread)."""
-        with self._ready:
-            if len(self._items) == self._items.maxlen:
-                self.dropped += 1
-            self._items.append(batch)
-            self._ready.notify()
-
-    def get(self, timeout: float | None = None) -> TelemetryBatch | None:
-        """The oldest kept batch, waiting up to ``timeout`` s; None if none came."""
-        with self._ready:
-            if not self._items:
-                self._ready.wait(timeout)
-            return self._items.popleft() if self._items else None
-
-
-@dataclass
-class RunOutcome:
-    """How a live run went."""
-
-    status: str
-    result: SimResult
-    timing: dict[str, Any]
-    events: list[dict[str, Any]]
-    commands: list[dict[str, Any]]
-    fault: dict[str, Any] | None = None
-    rig_status: dict[str, Any] = field(default_factory=dict)
-
-    @property
-    def ok(self) -> bool:
-        """Whether the run completed its duration."""
-        return self.status == "ok"
-
+from .settings import (
+    Limits,
+    RunnerSettings,
+    RunOutcome,
+    TelemetryBatch,
+    share_priority,
+    timing_statistics,
+    tune_thread,
+)
 
 COMMAND_TYPES = ("setpoint", "gains", "mode", "disturbance", "estop", "stop", "fault")
 """Operator commands :meth:`Runner.post_command` accepts."""
@@ -292,7 +132,6 @@ class Runner:
         self.duration = float(duration)
         self.rig_params = rig_params
         self.plant = CartSeesawPlant(rig_params.seesaw)
-        self.controller = controller
         self.controller_name = controller_name or controller.name
         self.controller_settings = dict(controller_settings or {})
         self.estimator = estimator
@@ -344,9 +183,30 @@ class Runner:
         self._overruns = 0
         self._missed = 0
         self._fault: dict[str, Any] | None = None
+        self.path = SamplePath(
+            controller,
+            Timing(dt=self.dt, delay_steps=self.delay_steps),
+            estimator=estimator,
+            force_limit=rig.force_limit,
+        )
+        self._col = {name: j for j, name in enumerate(self.columns)}
+        self._i_act = self._col[ESTIMATE_NAMES[-1]] + 1
+        self._buffer = np.full(len(self.columns), np.nan)
+        self._consecutive = 0  # late periods in a row
+        self._stuck = [0, 0]  # samples each channel has read the same value
+        self._prev_y = [math.nan, math.nan]
         self._ref_override: np.ndarray | None = None
         self._op_disturbance = [0.0, 0.0]
         self._t0 = math.nan
+
+    @property
+    def controller(self) -> AbstractController:
+        """The controller running now (``gains`` and ``mode`` commands replace it)."""
+        return self.path.controller
+
+    @controller.setter
+    def controller(self, controller: AbstractController) -> None:
+        self.path.set_controller(controller)
 
     # -- observers and operators ---------------------------------------------------------------
 
@@ -458,7 +318,7 @@ class Runner:
         try:
             self._state = "running"
             tele.start()
-            restore_os = _tune_thread(self.settings)
+            restore_os = tune_thread(self.settings)
             self._event({"event": "os", **restore_os["applied"]})
             sys.setswitchinterval(min(switch, self.dt / 5))
             gc.collect()
@@ -498,43 +358,14 @@ class Runner:
         )
 
     def _loop(self, lat: np.ndarray, exec_time: np.ndarray, table: np.ndarray) -> int:
+        """Pace the samples; each is read, checked, computed, written and recorded."""
         rig, dt, n, clock = self.rig, self.dt, self.n, self.clock
-        st, lim = self.settings, self.limits
-        spin, sleep = st.spin, time.sleep
+        st = self.settings
         late_limit = st.late_fraction * dt
         paces, lockstep = rig.paces_loop, rig.lockstep
-        check_supply, check_stuck = rig.has_supply_pressure, rig.channels_flicker
-        stuck_limit = st.stuck_samples if check_stuck else 0
-        force_limit = rig.force_limit
-        has_truth = rig.has_truth
         decim = st.telemetry_decimation
         recorder = self.recorder
-        isfinite = math.isfinite
-        n_log = len(self.log_names)
-        n_act = len(self.actuator_state_names)
-        controller = self.controller
-        c_state = controller.initial_state()
-        estimator = self.estimator
-        e_state = None
-        x_hat = np.zeros(4)
-        pending = 0.0
-        u_prev = 0.0
-        consecutive = 0
-        stuck = [0, 0]
-        prev_y = [math.nan, math.nan]
-        row = np.full(len(self.columns), np.nan)
-        i_force = 5
-        i_ref = 7
-        i_dist = i_ref + N_REF
-        i_meas = i_dist + 2
-        i_est = i_meas + 2
-        i_act = i_est + 4
-        i_log = i_act + n_act
-        i_rig = i_log + n_log
-        i_lat = i_rig + 1
-        first_estimate = True
         overran = 0.0
-
         t0 = clock() + st.start_delay
         self._t0 = t0
         rig.start(t0)
@@ -544,11 +375,7 @@ class Runner:
         while k <= n:
             deadline = t0 + k * dt
             if not paces:
-                remaining = deadline - clock()
-                if remaining > spin:
-                    sleep(remaining - spin)
-                while clock() < deadline:
-                    pass
+                self._wait(deadline)
                 wake = clock()
             self._k = k
             t = k * dt
@@ -565,135 +392,21 @@ class Runner:
                     self._t0 = t0
             lateness = wake - deadline
             lat[i] = lateness
-            if lateness > self._max_lateness:
-                self._max_lateness = lateness
+            self._max_lateness = max(self._max_lateness, lateness)
             if lateness > late_limit:
-                consecutive += 1
+                self._consecutive += 1
                 self._late_count += 1
             else:
-                consecutive = 0
-            y0 = y1 = math.nan
+                self._consecutive = 0
             if fault is None:
-                y0, y1 = float(reading.y[0]), float(reading.y[1])
-                if self._estop is not None:
-                    fault = ("e-stop", self._estop)
-                elif self._stop_requested:
-                    fault = ("stop", self._stop_reason)
-                elif lateness > st.max_lateness:
-                    fault = (
-                        "watchdog",
-                        f"sample {k} was {lateness * 1e3:.3g} ms late "
-                        f"(limit {st.max_lateness * 1e3:g} ms)",
-                    )
-                elif overran > st.max_lateness:
-                    fault = (
-                        "watchdog",
-                        f"the sample before {k} overran its period by {overran * 1e3:.3g} ms "
-                        f"(limit {st.max_lateness * 1e3:g} ms)",
-                    )
-                elif consecutive > st.max_late_periods:
-                    fault = ("watchdog", f"{consecutive} late periods in a row at sample {k}")
-                elif reading.safe:
-                    fault = ("rig", "the rig entered its safe state by itself (its own watchdog)")
-                elif not (isfinite(y0) and isfinite(y1)):
-                    fault = ("limit", f"non-finite measurement r = {y0!r}, theta = {y1!r}")
-                elif abs(y0) > lim.stroke:
-                    fault = ("limit", f"r = {y0 * 1e3:.2f} mm beyond ±{lim.stroke * 1e3:g} mm")
-                elif abs(y1) > lim.angle:
-                    fault = (
-                        "limit",
-                        f"theta = {math.degrees(y1):.3f} deg beyond "
-                        f"±{math.degrees(lim.angle):g} deg",
-                    )
-                elif check_supply and not (
-                    lim.min_supply_pressure <= reading.supply_pressure <= lim.max_supply_pressure
-                ):
-                    fault = (
-                        "limit",
-                        f"supply pressure {reading.supply_pressure / BAR:.3g} bar outside "
-                        f"[{lim.min_supply_pressure / BAR:g}, "
-                        f"{lim.max_supply_pressure / BAR:g}] bar",
-                    )
-                elif stuck_limit:
-                    stuck[0] = stuck[0] + 1 if y0 == prev_y[0] else 0
-                    stuck[1] = stuck[1] + 1 if y1 == prev_y[1] else 0
-                    prev_y[0], prev_y[1] = y0, y1
-                    if stuck[0] >= stuck_limit or stuck[1] >= stuck_limit:
-                        which = "r" if stuck[0] >= stuck_limit else "theta"
-                        fault = ("sensor", f"{which} frozen for {stuck_limit} samples")
-            cmd = math.nan
-            u_now = 0.0
+                fault = self._check(reading, k, lateness, overran)
+            cmd, u_now = math.nan, 0.0
             if fault is None:
-                while self._commands:
-                    c_state = self._apply(self._commands.popleft(), k, t, c_state)
-                    controller = self.controller
-                ref = self._ref_override if self._ref_override is not None else self.refs[k]
-                try:
-                    if estimator is None:
-                        truth = reading.truth
-                        x_hat[0], x_hat[1], x_hat[2], x_hat[3] = y0, truth[1], y1, truth[3]
-                    else:
-                        if first_estimate:
-                            guess = self.initial_estimate
-                            if guess is None:
-                                guess = np.array([y0, 0.0, y1, 0.0])
-                            e_state = estimator.initial_state(guess)
-                            first_estimate = False
-                        if isfinite(reading.force):
-                            u_prev = reading.force
-                        x_hat, e_state = estimator.step(e_state, reading.y, u_prev, t)
-                    cmd, c_state = controller.step(c_state, x_hat, ref, t)
-                    cmd = float(cmd)
-                except Exception as exc:  # noqa: BLE001 - any controller failure is a fault
-                    fault = ("controller", f"{type(exc).__name__}: {exc}")
-                if fault is None and not isfinite(cmd):
-                    fault = ("controller", f"non-finite command {cmd!r}")
-                if fault is None:
-                    u_now = min(max(cmd, -force_limit), force_limit)
-                    if self.delay_steps:
-                        u_now, pending = pending, u_now
-                    u_prev = u_now
-                    try:
-                        rig.write(u_now)
-                    except RigError as exc:
-                        fault = ("rig lost", str(exc))
+                cmd, u_now, fault = self._sample(reading, k, t)
             if fault is not None:
                 self._trip(fault[0], fault[1], k, t)  # first the rig, then the bookkeeping
-            # The record of this sample, also when it tripped the safe state.
-            row[0] = t
-            if reading is None:
-                row[1:5] = math.nan
-                row[i_meas : i_meas + 2] = math.nan
-                row[i_rig] = math.nan
-                row[i_dist : i_dist + 2] = math.nan
-                row[-1] = -1
-            else:
-                if has_truth:
-                    tr = reading.truth
-                    row[1], row[2], row[3], row[4] = tr[0], tr[1], tr[2], tr[3]
-                    if n_act:
-                        row[i_act : i_act + n_act] = tr[4 : 4 + n_act]
-                elif fault is None:
-                    row[1], row[2], row[3], row[4] = y0, x_hat[1], y1, x_hat[3]
-                else:
-                    row[1], row[2], row[3], row[4] = y0, math.nan, y1, math.nan
-                row[i_rig] = reading.force
-                row[i_dist], row[i_dist + 1] = reading.disturbance
-                row[i_meas], row[i_meas + 1] = y0, y1
-                row[-1] = reading.step
-            row[6] = cmd
-            row[i_force] = u_now if fault is None or reading is not None else math.nan
-            ref = self._ref_override if self._ref_override is not None else self.refs[k]
-            row[i_ref : i_ref + N_REF] = ref
-            row[i_est : i_est + 4] = x_hat if fault is None else math.nan
-            if n_log:
-                if fault is None:
-                    row[i_log : i_log + n_log] = controller.log_values(c_state)[:n_log]
-                else:
-                    row[i_log : i_log + n_log] = math.nan
-            row[i_lat] = lateness
-            table[i] = row
-            values = row.tolist()
+            values = self._row(reading, fault, t, cmd, u_now, lateness)
+            table[i] = values
             if recorder is not None:
                 recorder.append(values)
             if k % decim == 0:
@@ -713,19 +426,153 @@ class Runner:
             if skipped:
                 self._missed += skipped
                 self._late_count += skipped
-                consecutive += skipped
+                self._consecutive += skipped
             k = next_k
         return i
 
-    def _apply(self, cmd: dict[str, Any], k: int, t: float, c_state: Any) -> Any:
+    def _wait(self, deadline: float) -> None:
+        """Sleep until ``spin`` seconds before the deadline, then spin on the clock."""
+        clock = self.clock
+        remaining = deadline - clock()
+        if remaining > self.settings.spin:
+            time.sleep(remaining - self.settings.spin)
+        while clock() < deadline:
+            pass
+
+    def _check(
+        self, reading: Any, k: int, lateness: float, overran: float
+    ) -> tuple[str, str] | None:
+        """The fault ladder, in its order: e-stop, watchdog, rig, limits, frozen sensors."""
+        st, lim = self.settings, self.limits
+        y0, y1 = float(reading.y[0]), float(reading.y[1])
+        if self._estop is not None:
+            return ("e-stop", self._estop)
+        if self._stop_requested:
+            return ("stop", self._stop_reason)
+        if lateness > st.max_lateness:
+            return (
+                "watchdog",
+                f"sample {k} was {lateness * 1e3:.3g} ms late (limit {st.max_lateness * 1e3:g} ms)",
+            )
+        if overran > st.max_lateness:
+            return (
+                "watchdog",
+                f"the sample before {k} overran its period by {overran * 1e3:.3g} ms "
+                f"(limit {st.max_lateness * 1e3:g} ms)",
+            )
+        if self._consecutive > st.max_late_periods:
+            return ("watchdog", f"{self._consecutive} late periods in a row at sample {k}")
+        if reading.safe:
+            return ("rig", "the rig entered its safe state by itself (its own watchdog)")
+        if not (math.isfinite(y0) and math.isfinite(y1)):
+            return ("limit", f"non-finite measurement r = {y0!r}, theta = {y1!r}")
+        if abs(y0) > lim.stroke:
+            return ("limit", f"r = {y0 * 1e3:.2f} mm beyond ±{lim.stroke * 1e3:g} mm")
+        if abs(y1) > lim.angle:
+            return (
+                "limit",
+                f"theta = {math.degrees(y1):.3f} deg beyond ±{math.degrees(lim.angle):g} deg",
+            )
+        if self.rig.has_supply_pressure and not (
+            lim.min_supply_pressure <= reading.supply_pressure <= lim.max_supply_pressure
+        ):
+            return (
+                "limit",
+                f"supply pressure {reading.supply_pressure / BAR:.3g} bar outside "
+                f"[{lim.min_supply_pressure / BAR:g}, {lim.max_supply_pressure / BAR:g}] bar",
+            )
+        stuck_limit = st.stuck_samples if self.rig.channels_flicker else 0
+        if stuck_limit:
+            stuck, prev = self._stuck, self._prev_y
+            stuck[0] = stuck[0] + 1 if y0 == prev[0] else 0
+            stuck[1] = stuck[1] + 1 if y1 == prev[1] else 0
+            prev[0], prev[1] = y0, y1
+            if stuck[0] >= stuck_limit or stuck[1] >= stuck_limit:
+                which = "r" if stuck[0] >= stuck_limit else "theta"
+                return ("sensor", f"{which} frozen for {stuck_limit} samples")
+        return None
+
+    def _sample(self, reading: Any, k: int, t: float) -> tuple[float, float, Any]:
+        """Commands, then the sample path: estimate, control, saturate and write the force.
+
+        Returns (command [N], force written [N], fault or None).
+        """
+        path = self.path
+        while self._commands:
+            self._apply(self._commands.popleft(), k, t)
+        ref = self._reference(k)
+        path.y[0], path.y[1] = float(reading.y[0]), float(reading.y[1])
+        try:
+            if self.estimator is None:
+                path.estimate(reading.truth, t)
+            else:
+                if path.e_state is None:
+                    guess = self.initial_estimate
+                    if guess is None:
+                        guess = np.array([path.y[0], 0.0, path.y[1], 0.0])
+                    path.start_estimator(guess)
+                if math.isfinite(reading.force):
+                    path.force_applied = reading.force
+                path.estimate(None, t)
+            cmd = path.control(ref, t)
+        except Exception as exc:  # noqa: BLE001 - any controller failure is a fault
+            return math.nan, 0.0, ("controller", f"{type(exc).__name__}: {exc}")
+        if not math.isfinite(cmd):
+            return cmd, 0.0, ("controller", f"non-finite command {cmd!r}")
+        u_now = float(path.actuate(cmd, path.x_hat)[0])
+        path.note_force(u_now)
+        try:
+            self.rig.write(u_now)
+        except RigError as exc:
+            return cmd, u_now, ("rig lost", str(exc))
+        return cmd, u_now, None
+
+    def _reference(self, k: int) -> np.ndarray:
+        return self._ref_override if self._ref_override is not None else self.refs[k]
+
+    def _row(
+        self, reading: Any, fault: Any, t: float, cmd: float, u_now: float, lateness: float
+    ) -> list[float]:
+        """The record of one sample (columns :attr:`columns`), also when it tripped."""
+        c, row, x_hat = self._col, self._buffer, self.path.x_hat
+        row.fill(math.nan)
+        row[c["t"]] = t
+        ok = fault is None
+        if reading is None:
+            row[c["rig_step"]] = -1
+        else:
+            y0, y1 = float(reading.y[0]), float(reading.y[1])
+            if self.rig.has_truth:
+                row[c["r"] : c["r"] + 4] = reading.truth[:4]
+                n_act = len(self.actuator_state_names)
+                if n_act:
+                    row[self._i_act : self._i_act + n_act] = reading.truth[4 : 4 + n_act]
+            else:
+                row[c["r"]], row[c["theta"]] = y0, y1
+                if ok:
+                    row[c["r_dot"]], row[c["theta_dot"]] = x_hat[1], x_hat[3]
+            row[c["force_rig"]] = reading.force
+            row[c["tau_d"]], row[c["cart_push"]] = reading.disturbance
+            row[c[MEASUREMENT_NAMES[0]]], row[c[MEASUREMENT_NAMES[1]]] = y0, y1
+            row[c["rig_step"]] = reading.step
+            row[c["force"]] = u_now
+        row[c["force_cmd"]] = cmd
+        row[c[REFERENCE_NAMES[0]] : c[REFERENCE_NAMES[-1]] + 1] = self._reference(self._k)
+        if ok:
+            row[c[ESTIMATE_NAMES[0]] : c[ESTIMATE_NAMES[-1]] + 1] = x_hat
+            logs = self.path.logs()
+            for name, value in zip(self.log_names, logs, strict=False):
+                row[c[name]] = value
+        row[c["lateness"]] = lateness
+        return row.tolist()
+
+    def _apply(self, cmd: dict[str, Any], k: int, t: float) -> None:
         kind = cmd["type"]
         if kind == "setpoint":
             self._ref_override = cmd["_row"]
         elif kind in ("gains", "mode"):
             new = cmd["_controller"]
-            if type(new) is not type(self.controller):
-                c_state = new.initial_state()
-            self.controller = new
+            self.path.set_controller(new)
             self.controller_name = cmd["controller"]
             self.controller_settings = dict(cmd["settings"])
         elif kind == "disturbance":
@@ -746,7 +593,6 @@ class Runner:
         record.update(applied_k=k, applied_t=t, applied_wall=time.time())
         self._command_log.append(record)
         self._event({"event": "command", **record})
-        return c_state
 
     def _trip(self, kind: str, detail: str, k: int, t: float) -> None:
         detected = self.clock()
@@ -853,101 +699,3 @@ class Runner:
     def _restore_signal_handlers(self, old: dict[int, Any]) -> None:
         for sig, h in old.items():
             signal.signal(sig, h)
-
-
-def share_priority(priority: int) -> None:
-    """Give a helper thread of the loop ``SCHED_FIFO`` just below the loop's ``priority``.
-
-    A helper thread that holds the GIL must not be preempted by other processes while the loop
-    waits for it (priority inversion), so it runs real-time too, one level lower.
-    """
-    import os
-
-    if priority > 0 and hasattr(os, "sched_setscheduler"):
-        try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(max(1, priority - 1)))
-        except OSError:
-            pass
-
-
-PR_SET_TIMERSLACK = 29
-PR_GET_TIMERSLACK = 30
-
-
-def _tune_thread(settings: RunnerSettings) -> dict[str, Any]:
-    """Best-effort OS tuning of the calling thread; returns what was applied and an undo."""
-    import os
-
-    applied: dict[str, Any] = {"timer_slack_s": None, "realtime_priority": 0}
-    undo: list[Callable[[], None]] = []
-    if sys.platform.startswith("linux"):
-        try:
-            import ctypes
-
-            libc = ctypes.CDLL(None, use_errno=True)
-            old = libc.prctl(PR_GET_TIMERSLACK, 0, 0, 0, 0)
-            ns = max(1, int(settings.timer_slack * 1e9))
-            if old >= 0 and libc.prctl(PR_SET_TIMERSLACK, ns, 0, 0, 0) == 0:
-                applied["timer_slack_s"] = ns * 1e-9
-                undo.append(lambda: libc.prctl(PR_SET_TIMERSLACK, old, 0, 0, 0))
-        except (OSError, AttributeError):
-            pass
-        if settings.realtime_priority > 0:
-            try:
-                old_policy = os.sched_getscheduler(0)
-                old_param = os.sched_getparam(0)
-                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(settings.realtime_priority))
-                applied["realtime_priority"] = settings.realtime_priority
-                undo.append(lambda: os.sched_setscheduler(0, old_policy, old_param))
-            except (OSError, AttributeError) as exc:
-                applied["realtime_priority_refused"] = str(exc)
-
-    def restore() -> None:
-        for fn in reversed(undo):
-            try:
-                fn()
-            except OSError:
-                pass
-
-    return {"applied": applied, "restore": restore}
-
-
-def timing_statistics(
-    lateness: np.ndarray, exec_time: np.ndarray, dt: float, settings: RunnerSettings
-) -> dict[str, Any]:
-    """Lateness percentiles, the histogram and the execution time of a run [s]."""
-    lat = lateness[np.isfinite(lateness)]
-    ex = exec_time[np.isfinite(exec_time)]
-    edges = np.array(LATENESS_BINS_US) * 1e-6
-    counts, _ = np.histogram(lat, bins=edges) if lat.size else (np.zeros(edges.size - 1), None)
-    below = int(np.count_nonzero(lat < 0))
-
-    def pct(a: np.ndarray, q: float) -> float:
-        return float(np.percentile(a, q)) if a.size else math.nan
-
-    return {
-        "period_s": dt,
-        "samples": int(lat.size),
-        "lateness_p50_s": pct(lat, 50),
-        "lateness_p90_s": pct(lat, 90),
-        "lateness_p99_s": pct(lat, 99),
-        "lateness_p999_s": pct(lat, 99.9),
-        "lateness_max_s": float(lat.max()) if lat.size else math.nan,
-        "lateness_mean_s": float(lat.mean()) if lat.size else math.nan,
-        "late_periods": int(np.count_nonzero(lat > settings.late_fraction * dt)),
-        "late_threshold_s": settings.late_fraction * dt,
-        "exec_p50_s": pct(ex, 50),
-        "exec_p99_s": pct(ex, 99),
-        "exec_max_s": float(ex.max()) if ex.size else math.nan,
-        "histogram_us": {
-            "edges": [e if math.isfinite(e) else "inf" for e in LATENESS_BINS_US],
-            "counts": [int(c) for c in counts],
-            "below_zero": below,
-        },
-    }
-
-
-def check_estimator(name: str) -> None:
-    """Reject an unknown estimator name early."""
-    if name not in estimator_names():
-        raise ParameterError(f"estimator: got {name!r}, expected one of {estimator_names()}")

@@ -34,7 +34,8 @@ from ..sim.model import build_model
 from ..timing import Timing
 from . import RIG_KINDS, open_rig
 from .config import RigConfig
-from .runner import Runner, RunnerSettings, RunOutcome, TelemetryBatch
+from .runner import Runner
+from .settings import RunnerSettings, RunOutcome, TelemetryBatch
 from .virtual import Fault
 
 

@@ -15,8 +15,9 @@ from typing import Any
 import numpy as np
 
 from ..controllers.base import AbstractController
+from ..errors import ParameterError
 from ..estimators import AbstractEstimator
-from ..sensors import N_MEAS
+from ..sensors import N_MEAS, SENSORS
 from ..timing import Timing
 from .model import RigModel
 from .sample import ACT, WIRE, actuate, actuation_vector, estimate_ideal, initial_actuation
@@ -27,16 +28,17 @@ class SamplePath:
 
     Parameters
     ----------
-    model : RigModel
-        The rig (its actuator decides the command path).
     controller : AbstractController
         Any object with the controller contract.
     timing : Timing
         The sample period and the computation delay.
+    model : RigModel or None
+        The simulated rig (its actuator decides the command path); None for a rig that takes a
+        force command (the real-time runner's rigs), with the ideal actuator's path.
     estimator : AbstractEstimator or None
         None is the ``ideal`` estimator: measured positions, true velocities.
     force_limit : float or None
-        The actuator's force limit [N]; None takes the rig's.
+        The actuator's force limit [N]; None takes the model's.
 
     Attributes
     ----------
@@ -51,14 +53,15 @@ class SamplePath:
 
     def __init__(
         self,
-        model: RigModel,
         controller: AbstractController,
         timing: Timing,
+        *,
+        model: RigModel | None = None,
         estimator: AbstractEstimator | None = None,
         force_limit: float | None = None,
     ) -> None:
-        self.model = model
         self.pw = actuation_vector(model, timing, force_limit)
+        self.ps = model.ps if model is not None else np.zeros(SENSORS.size)
         self.adapter_vector = np.ascontiguousarray(self.pw[WIRE.adapter :])
         self.pneumatic = bool(self.pw[WIRE.pneumatic])
         self.use_pressure = bool(self.pw[WIRE.use_pressure])
@@ -67,7 +70,7 @@ class SamplePath:
         self.estimator = estimator
         self.y = np.zeros(N_MEAS)
         self.x_hat = np.zeros(4)
-        self.u = np.zeros(model.nu)
+        self.u = np.zeros(model.nu if model is not None else 1)
         self._work = np.zeros(8)
         self._no_pressure_noise = np.zeros(2)
         self.reset()
@@ -121,7 +124,7 @@ class SamplePath:
             self.x_hat[1],
             x_true,
             noise,
-            self.model.ps,
+            self.ps,
             self.pw,
             self.adapter_vector,
             self.act,
@@ -153,8 +156,6 @@ class SamplePath:
 def check_command(cmd: float, name: str, t: float) -> None:
     """Raise if a controller returned a non-finite force command."""
     if not math.isfinite(cmd):
-        from ..errors import ParameterError
-
         raise ParameterError(
             f"controller '{name}' returned a non-finite force command {cmd!r} at t = {t:g} s"
         )

@@ -71,13 +71,20 @@ ADAPTER_LOGS = 3
 FRICTION_LOG = "friction"
 
 
-def actuation_vector(model: RigModel, timing: Timing, force_limit: float | None = None) -> Any:
-    """The ``pw`` vector of a rig (:data:`WIRE`); ``force_limit`` overrides the rig's [N]."""
+def actuation_vector(
+    model: RigModel | None, timing: Timing, force_limit: float | None = None
+) -> Any:
+    """The ``pw`` vector of a rig (:data:`WIRE`); ``force_limit`` overrides the rig's [N].
+
+    ``model`` None is a rig that takes a force command (the ideal actuator's path).
+    """
     pw = np.zeros(WIRE.size)
-    pw[WIRE.force_limit] = model.pa[ACTUATOR.force_limit] if force_limit is None else force_limit
+    if force_limit is None:
+        force_limit = model.pa[ACTUATOR.force_limit] if model is not None else math.inf
+    pw[WIRE.force_limit] = force_limit
     pw[WIRE.delay_steps] = timing.delay_steps
     pw[WIRE.dt] = timing.dt
-    if model.is_pneumatic:
+    if model is not None and model.is_pneumatic:
         adapter = ForceAdapter(model.rig)
         pw[WIRE.pneumatic] = 1.0
         pw[WIRE.tube] = delay_samples(model.rig.pneumatic, timing.dt)

@@ -123,7 +123,7 @@ def simulate(
     n_log = len(log_names)
     trace = new_trace(model, log_names, n + 1)
 
-    path = SamplePath(model, controller, timing, estimator)
+    path = SamplePath(controller, timing, model=model, estimator=estimator)
     x = model.initial_state(x_mech)
     path.reset(x_mech)
     y, x_hat, u = path.y, path.x_hat, path.u
