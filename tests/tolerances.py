@@ -103,11 +103,6 @@ LAB_RESPONSE_THETA_DEG = 0.05
 """A 0.3 N·m load-torque step deflects the seesaw about 1.9° quasi-statically (0.3 / k); 0.05°
 is far above round-off and far below the response, so the test sees a response, not noise."""
 
-ENGINE_EQUIVALENCE_RTOL = 1e-12
-"""Compiled vs interpreted traces: the same doubles through the same physics; 1e-12 is the bar
-set by the issue (in practice they agree bit for bit)."""
-ENGINE_EQUIVALENCE_ATOL = 1e-12
-"""Absolute floor for signals that pass through zero [SI]."""
 STREAMING_METRICS_RTOL = 1e-9
 """In-kernel streaming sums vs NumPy's pairwise sums over 10^3-10^4 samples: round-off ~1e-13."""
 STREAMING_METRICS_ATOL = 1e-12

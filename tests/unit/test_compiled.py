@@ -1,4 +1,9 @@
-"""The compiled engine against the interpreted one: same traces, same metrics, same seeds."""
+"""The compiled engine against the interpreted one: equal traces, bit for bit, and the same metrics.
+
+Both engines run the same controller kernels and the same sample path (sim/sample.py), so every
+comparison of traces here is ``assert_array_equal``; only the streaming metrics against
+``compute_metrics`` (another summation order) use a tolerance.
+"""
 
 import math
 
@@ -8,23 +13,14 @@ from numpy.testing import assert_allclose, assert_array_equal
 
 from cartseesaw.analysis.metrics import compute_metrics
 from cartseesaw.controllers import ConstantForce, StateFeedback, ZeroForce, make_controller
-from cartseesaw.controllers.base import AbstractController
+from cartseesaw.controllers.base import AbstractController, AbstractKernelController
 from cartseesaw.disturbances import Disturbance, Pulse
 from cartseesaw.params import PAPER, preset, with_overrides
 from cartseesaw.sim import Timing, build_model, simulate
-from cartseesaw.sim.compiled import (
-    METRIC_NAMES,
-    compiled_controller_names,
-    compiled_families,
-    simulate_batch,
-)
+from cartseesaw.sim.batch import simulate_batch
+from cartseesaw.sim.compiled import METRIC_NAMES, compiled_controller_names
 from cartseesaw.trajectories import SetPoint, SetPointSequence
-from tests.tolerances import (
-    ENGINE_EQUIVALENCE_ATOL,
-    ENGINE_EQUIVALENCE_RTOL,
-    STREAMING_METRICS_ATOL,
-    STREAMING_METRICS_RTOL,
-)
+from tests.tolerances import STREAMING_METRICS_ATOL, STREAMING_METRICS_RTOL
 
 PAPER_GAINS = [6.73, 2.23, -0.38, -0.16]
 NOISY = with_overrides(PAPER, {"position_noise_std": 2e-4, "angle_noise_std": 1e-4})
@@ -60,23 +56,11 @@ TRACE_FIELDS = ("states", "force", "force_cmd", "measurements", "estimates", "re
 
 def assert_same_run(a, b):
     assert a.status == b.status
-    for name in TRACE_FIELDS:
-        assert_allclose(
-            getattr(b, name),
-            getattr(a, name),
-            rtol=ENGINE_EQUIVALENCE_RTOL,
-            atol=ENGINE_EQUIVALENCE_ATOL,
-            err_msg=name,
-        )
-    assert set(a.controller_log) == set(b.controller_log)
+    for name in (*TRACE_FIELDS, "actuator_states", "inputs"):
+        assert_array_equal(getattr(b, name), getattr(a, name), err_msg=name)
+    assert list(a.controller_log) == list(b.controller_log)
     for name, values in a.controller_log.items():
-        assert_allclose(
-            b.controller_log[name],
-            values,
-            rtol=ENGINE_EQUIVALENCE_RTOL,
-            atol=ENGINE_EQUIVALENCE_ATOL,
-            err_msg=name,
-        )
+        assert_array_equal(b.controller_log[name], values, err_msg=name)
 
 
 def both(rig, controller, **kw):
@@ -86,11 +70,11 @@ def both(rig, controller, **kw):
     )
 
 
-def test_every_registered_ideal_rig_controller_has_a_twin():
+def test_every_registered_controller_runs_on_a_kernel():
     from cartseesaw.controllers import controller_names
 
     assert compiled_controller_names() == controller_names()
-    assert {"ZeroForce", "StateFeedback", "LinearFeedback"} <= set(compiled_families())
+    assert all(isinstance(c, AbstractKernelController) for c in CASES.values())
     assert set(CASES) >= set(controller_names())
 
 
@@ -159,7 +143,7 @@ def test_compiled_engine_refuses_what_it_cannot_run():
 
 def test_nonfinite_command_is_an_error_in_both_engines():
     ctl = ConstantForce(0.0)
-    ctl.force = math.nan  # only reachable by mutating a built controller
+    ctl.params[0, 0] = math.nan  # only reachable by mutating a built controller's kernel row
     for engine in ("interpreted", "compiled"):
         with pytest.raises(ValueError, match="non-finite force command"):
             simulate(PAPER, ctl, duration=0.01, engine=engine)
@@ -183,10 +167,8 @@ def test_batch_equals_stack_of_single_calls():
     for i in range(4):
         single = simulate(rigs[i], ctls[i], x0=x0[i], reference=ref, duration=2.0,
                           seed=seeds[i])  # fmt: skip
-        assert_allclose(res.states[i], single.states, rtol=ENGINE_EQUIVALENCE_RTOL,
-                        atol=ENGINE_EQUIVALENCE_ATOL)  # fmt: skip
-        assert_allclose(res.force[i], single.force, rtol=ENGINE_EQUIVALENCE_RTOL,
-                        atol=ENGINE_EQUIVALENCE_ATOL)  # fmt: skip
+        assert_array_equal(res.states[i], single.states)  # fmt: skip
+        assert_array_equal(res.force[i], single.force)  # fmt: skip
         expected = compute_metrics(single)
         got = res.row(i)
         for name in METRIC_NAMES[2:]:
@@ -255,11 +237,9 @@ def test_smooth_transfer_reference_in_both_engines_and_the_batch():
     assert np.unique(a.reference[:, 0]).size > 100  # a transfer, not steps
     rigs = [NOISY, with_overrides(NOISY, {"cart_mass": 0.4}), NOISY]
     res = simulate_batch(rigs, ctl, reference=ref, duration=1.2, seeds=[2, 3, 4], trace_every=1)
-    assert_allclose(res.states[0], a.states, rtol=ENGINE_EQUIVALENCE_RTOL,
-                    atol=ENGINE_EQUIVALENCE_ATOL)  # fmt: skip
+    assert_array_equal(res.states[0], a.states)  # fmt: skip
     heavy = simulate(rigs[1], ctl, reference=ref, duration=1.2, seed=3)
-    assert_allclose(res.states[1], heavy.states, rtol=ENGINE_EQUIVALENCE_RTOL,
-                    atol=ENGINE_EQUIVALENCE_ATOL)  # fmt: skip
+    assert_array_equal(res.states[1], heavy.states)  # fmt: skip
 
 
 @pytest.mark.parametrize(
@@ -270,10 +250,8 @@ def test_compiled_equals_interpreted_on_the_realistic_rig(name, rig):
     controller = CASES[name] if rig is FRICTION else controller_cases_for(rig)[name]
     a, b = both(rig, controller, x0=X0, reference=SetPoint(0.02), duration=0.6, seed=5)
     assert_same_run(a, b)
-    assert_allclose(b.actuator_states, a.actuator_states, rtol=ENGINE_EQUIVALENCE_RTOL,
-                    atol=ENGINE_EQUIVALENCE_ATOL)  # fmt: skip
-    assert_allclose(b.inputs, a.inputs, rtol=ENGINE_EQUIVALENCE_RTOL,
-                    atol=ENGINE_EQUIVALENCE_ATOL)  # fmt: skip
+    assert_array_equal(b.actuator_states, a.actuator_states)  # fmt: skip
+    assert_array_equal(b.inputs, a.inputs)  # fmt: skip
 
 
 def controller_cases_for(rig):
@@ -291,8 +269,7 @@ def test_pneumatic_batch_equals_single_calls():
     res = simulate_batch(rigs, ctl, x0=X0, duration=0.5, seeds=[8, 9], trace_every=1)
     for i in range(2):
         single = simulate(rigs[i], ctl, x0=X0, duration=0.5, seed=8 + i)
-        assert_allclose(res.states[i], single.states, rtol=ENGINE_EQUIVALENCE_RTOL,
-                        atol=ENGINE_EQUIVALENCE_ATOL)  # fmt: skip
+        assert_array_equal(res.states[i], single.states)  # fmt: skip
         assert_allclose(res.row(i)["iae_r"], compute_metrics(single)["iae_r"],
                         rtol=STREAMING_METRICS_RTOL)  # fmt: skip
 

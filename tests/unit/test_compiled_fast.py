@@ -6,14 +6,16 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 
-from cartseesaw.controllers import make_controller
+from cartseesaw.controllers import controller_names, make_controller
+from cartseesaw.controllers.base import AbstractController
 from cartseesaw.errors import CartSeesawError
 from cartseesaw.params import PAPER, with_overrides
 from cartseesaw.sim import Timing
-from cartseesaw.sim.compiled import LANES, METRIC_NAMES, fast_sincos, simulate_batch
+from cartseesaw.sim.batch import simulate_batch
+from cartseesaw.sim.compiled import LANES, METRIC_NAMES, fast_sincos
 from tests.tolerances import FAST_KERNEL_ATOL, FAST_KERNEL_RTOL, FAST_SINCOS_ATOL
 
-DISCRETE = ("status", "within_stroke", "stable", "switch_count")
+DISCRETE = ("status", "within_stroke", "settled", "switch_count")
 NOISY = with_overrides(PAPER, {"position_noise_std": 2e-4})
 
 
@@ -27,7 +29,7 @@ def test_fast_sincos_matches_libm():
     assert math.isnan(s) and math.isnan(c)
 
 
-@pytest.mark.parametrize("name", ["state-feedback", "paper-lqr", "paper-supervisory"])
+@pytest.mark.parametrize("name", controller_names())
 def test_fast_kernel_agrees_with_exact(name):
     rng = np.random.default_rng(1)
     n = 2 * LANES + 5  # a partial last block
@@ -52,11 +54,21 @@ def test_fast_kernel_agrees_with_exact(name):
             )  # fmt: skip
 
 
+class Scripted(AbstractController):
+    name = "scripted"
+
+    def initial_state(self):
+        return 0
+
+    def step(self, state, measurement, reference, t):
+        return 0.0, state
+
+
 def test_fast_kernel_refuses_what_it_does_not_cover():
     ctl = make_controller("paper-lqr", PAPER)
     with pytest.raises(CartSeesawError, match="ideal sensors"):
         simulate_batch(NOISY, ctl, n=2, duration=0.1, kernel="fast")
-    with pytest.raises(CartSeesawError, match="controllers"):
-        simulate_batch(PAPER, make_controller("pid", PAPER), n=2, duration=0.1, kernel="fast")
+    with pytest.raises(CartSeesawError, match="compiled kernel"):
+        simulate_batch(PAPER, Scripted(), n=2, duration=0.1, kernel="fast")
     with pytest.raises(CartSeesawError, match="kernel"):
         simulate_batch(PAPER, ctl, n=2, duration=0.1, kernel="quick")

@@ -132,7 +132,7 @@ def run_sweep(
     obj = np.column_stack([np.nan_to_num(metrics[o], nan=0.0) for o in OBJECTIVES])
     candidate = (
         (metrics["status"] == STATUS_OK)
-        & (metrics["stable"] == 1)
+        & (metrics["settled"] == 1)
         & (metrics["within_stroke"] == 1)
         & np.all(np.isfinite(obj), axis=1)
     )

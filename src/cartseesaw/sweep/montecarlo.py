@@ -130,7 +130,7 @@ def badness(metrics: dict[str, np.ndarray]) -> np.ndarray:
     iae = np.nan_to_num(metrics["iae_r"], nan=np.inf)
     return (
         (metrics["status"] != STATUS_OK) * 1e12
-        + (metrics["stable"] == 0) * 1e9
+        + (metrics["settled"] == 0) * 1e9
         + (metrics["within_stroke"] == 0) * 1e6
         + np.minimum(iae, 1e5)
     )
@@ -157,7 +157,7 @@ def summarize(
                 "status": "ok"
                 if code == STATUS_OK
                 else f"{STATUS_TEXT[code]} at t = {metrics['t_stop'][i]:.6g} s",
-                "stable": bool(metrics["stable"][i]),
+                "settled": bool(metrics["settled"][i]),
                 "within_stroke": bool(metrics["within_stroke"][i]),
                 "iae_r": float(metrics["iae_r"][i]),
                 "settling_time_r": float(metrics["settling_time_r"][i]),
@@ -172,7 +172,7 @@ def summarize(
         "controller": plan.scenario.controller,
         "variations": [v.text() for v in plan.variations],
         "fraction_completed": float(np.mean(status == STATUS_OK)),
-        "fraction_stable": float(np.mean(metrics["stable"] == 1)),
+        "fraction_stable": float(np.mean(metrics["settled"] == 1)),
         "fraction_within_stroke": float(np.mean(metrics["within_stroke"] == 1)),
         "parameters": {k: distribution(v) for k, v in values.items()},
         "metrics": {m: distribution(metrics[m]) for m in SUMMARY_METRICS},

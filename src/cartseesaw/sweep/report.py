@@ -104,7 +104,7 @@ def montecarlo_report(
     param_rows = [{"parameter": k, **v} for k, v in summary["parameters"].items()]
     metric_rows = [{"metric": k, **v} for k, v in summary["metrics"].items()]
     stat_cols = ["count", "mean", "std", "min", "p05", "median", "p95", "max", "n_inf", "n_nan"]
-    worst_cols = ["index", "seed", "status", "stable", "within_stroke", "iae_r", "max_abs_r"]
+    worst_cols = ["index", "seed", "status", "settled", "within_stroke", "iae_r", "max_abs_r"]
     worst_rows = [{**w, **w["params"]} for w in summary["worst"]]
     pcols = list(values)
     text = f"""<!doctype html><html><head><meta charset="utf-8">
