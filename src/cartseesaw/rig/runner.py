@@ -39,7 +39,6 @@ from typing import Any
 import numpy as np
 
 from ..controllers.base import AbstractController
-from ..controllers.registry import make_controller
 from ..disturbances import CHANNELS
 from ..errors import field_error
 from ..estimators import AbstractEstimator, estimator_names
@@ -52,6 +51,7 @@ from ..timing import Timing, sample_count
 from ..trajectories import SetPoint
 from ..units import BAR
 from .base import AbstractRig, RigError
+from .commands import validate_command
 from .settings import (
     Limits,
     RunnerSettings,
@@ -61,9 +61,6 @@ from .settings import (
     timing_statistics,
     tune_thread,
 )
-
-COMMAND_TYPES = ("setpoint", "gains", "mode", "disturbance", "estop", "stop", "fault")
-"""Operator commands :meth:`Runner.post_command` accepts."""
 
 
 class Runner:
@@ -261,48 +258,15 @@ class Runner:
         }
 
     def _validate(self, cmd: dict[str, Any]) -> dict[str, Any]:
-        kind = cmd.get("type")
-        if kind not in COMMAND_TYPES:
-            raise field_error("command.type", kind, f"one of {', '.join(COMMAND_TYPES)}")
-        if kind == "setpoint":
-            r = cmd.get("r")
-            if isinstance(r, bool) or not isinstance(r, (int, float)) or not math.isfinite(r):
-                raise field_error("command.r", r, "a finite cart position [m]")
-            if abs(r) >= self.limits.stroke:
-                raise field_error("command.r", r, f"|r| < {self.limits.stroke:g} m (soft limit)")
-            row = SetPoint(float(r)).evaluate(np.zeros(1), self.plant)[0]
-            return {"type": kind, "r": float(r), "_row": row}
-        if kind in ("gains", "mode"):
-            name = cmd.get("controller", self.controller_name) if kind == "mode" else None
-            name = name or self.controller_name
-            settings = cmd.get("settings", {})
-            if not isinstance(settings, Mapping):
-                raise field_error("command.settings", settings, "a table of controller settings")
-            merged = {**self.controller_settings, **settings} if kind == "gains" else settings
-            controller = make_controller(name, self.rig_params, merged)
-            out = {"type": kind, "controller": name, "settings": dict(merged)}
-            return {**out, "_controller": controller}
-        if kind == "disturbance":
-            channel, value = cmd.get("channel"), cmd.get("value")
-            if channel not in CHANNELS:
-                raise field_error("command.channel", channel, f"one of {', '.join(CHANNELS)}")
-            if (
-                isinstance(value, bool)
-                or not isinstance(value, (int, float))
-                or not math.isfinite(value)
-            ):
-                raise field_error("command.value", value, "a finite number [N*m or N]")
-            return {"type": kind, "channel": channel, "value": float(value)}
-        if kind == "fault":
-            from .virtual import Fault
-
-            if not hasattr(self.rig, "inject"):
-                raise field_error("command.type", kind, f"a command the {self.rig.name} rig takes")
-            fault = Fault(
-                kind=cmd.get("kind"), channel=cmd.get("channel", "r"), value=cmd.get("value")
-            )
-            return {"type": kind, **fault.to_dict(), "_fault": fault}
-        return {"type": kind, "reason": str(cmd.get("reason", "operator"))}
+        return validate_command(
+            cmd,
+            stroke=self.limits.stroke,
+            plant=self.plant,
+            rig=self.rig,
+            rig_params=self.rig_params,
+            controller_name=self.controller_name,
+            controller_settings=self.controller_settings,
+        )
 
     # -- the loop ------------------------------------------------------------------------------
 
