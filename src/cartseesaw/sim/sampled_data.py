@@ -8,7 +8,11 @@ one-sample computation delay.
 On the pneumatic rig (``model.is_pneumatic``) the force command first goes through the
 force-to-valve adapter (:class:`~cartseesaw.controllers.force_adapter.ForceAdapter`), and the
 valve voltages then pass the tube transport delay, a ring buffer of whole samples
-(:func:`cartseesaw.pneumatics.delay_samples`). The ideal path is unchanged.
+(:func:`cartseesaw.pneumatics.delay_samples`).
+
+This is the interpreted engine: a Python loop over the sample functions of
+:mod:`cartseesaw.sim.sample`, so it runs any controller object and any estimator. The compiled
+engine (:mod:`cartseesaw.sim.compiled`) runs the same functions in one numba loop.
 """
 
 from __future__ import annotations
@@ -77,7 +81,7 @@ def simulate(
         Extra description stored in the result.
     engine : {"interpreted", "compiled"}
         ``interpreted`` runs any controller object in Python. ``compiled`` runs the fused numba
-        loop of :mod:`cartseesaw.sim.compiled` (controllers with a compiled twin, the ideal
+        loop of :mod:`cartseesaw.sim.compiled` (controllers with a kernel, the ideal
         estimator, set-point references); it gives the same trace.
 
     Returns
