@@ -1,21 +1,21 @@
 r"""The controller laws, each written once as a numba kernel.
 
-Every built-in controller family is one kernel over explicit arrays: ``pc`` its parameters and
-``cs`` its state, both with one row per rollout, and ``i`` the row. The Python classes
+Every built-in controller family is one kernel over explicit arrays: ``params`` its parameters and
+``state`` its state, both with one row per rollout, and ``i`` the row. The Python classes
 (:class:`~cartseesaw.controllers.base.AbstractKernelController`) call the kernel through
 :func:`kernel_step`; the compiled engine, the lane-batched fast kernel, the real-time runner and
 the web lab reach the same arithmetic, so their commands agree bit for bit.
 
-A kernel ``step_<family>(pc, cs, i, r, r_dot, theta, theta_dot, ref, t) -> force`` reads the
+A kernel ``step_<family>(params, state, i, r, r_dot, theta, theta_dot, ref, t) -> force`` reads the
 estimate (four scalars), the reference row ``ref = [r*, ṙ*, θ*, θ̇*, τ*]`` and the sample time
-``t`` [s], updates ``cs[i]`` in place and returns the force command [N]. ``logs_<family>(pc,
-cs, i, out)`` writes the family's log values, which are functions of its state. The laws in
+``t`` [s], updates ``state[i]`` in place and returns the force command [N].
+:func:`controller_logs` writes a family's log values, which are functions of its state. The laws in
 words are in each class's docstring (``linear``: :class:`~cartseesaw.controllers.lqr
 .LinearFeedback`; ``paper_supervisory`` and ``smooth_supervisory``:
 :mod:`~cartseesaw.controllers.supervisory`; ``pid``: :mod:`~cartseesaw.controllers.pid`).
 
-Adding a family: declare its parameter and state layouts, write its two kernels, give it a code
-in :data:`FAMILY` and a branch in :func:`controller_step` and :func:`controller_logs`.
+Adding a family: declare its parameter and state layouts, write its ``step_`` kernel, give it a
+code in :data:`FAMILY` and a branch in :func:`controller_step` and :func:`controller_logs`.
 """
 
 from __future__ import annotations
@@ -76,14 +76,14 @@ def _saturate(u, u_max):
 
 
 @njit(cache=True, inline="always")
-def _feedback(pc, i, r, r_dot, theta, theta_dot, ref):
+def _feedback(params, i, r, r_dot, theta, theta_dot, ref):
     # u_δ = −K (x̂ − x*), the four terms in this order.
     g = LINEAR.gains
     return -(
-        pc[i, g] * (r - ref[0])
-        + pc[i, g + 1] * (r_dot - ref[1])
-        + pc[i, g + 2] * (theta - ref[2])
-        + pc[i, g + 3] * (theta_dot - ref[3])
+        params[i, g] * (r - ref[0])
+        + params[i, g + 1] * (r_dot - ref[1])
+        + params[i, g + 2] * (theta - ref[2])
+        + params[i, g + 3] * (theta_dot - ref[3])
     )
 
 
@@ -112,54 +112,54 @@ def integrate_with_anti_windup(v, h, rate, excess, tracking_time, u_max):
 
 
 @njit(cache=True, inline="always")
-def step_constant(pc, cs, i, r, r_dot, theta, theta_dot, ref, t):
+def step_constant(params, state, i, r, r_dot, theta, theta_dot, ref, t):
     """The constant force."""
-    return pc[i, CONSTANT.force]
+    return params[i, CONSTANT.force]
 
 
 @njit(cache=True, inline="always")
-def step_linear(pc, cs, i, r, r_dot, theta, theta_dot, ref, t):
+def step_linear(params, state, i, r, r_dot, theta, theta_dot, ref, t):
     """U = sat(−K (x̂ − x*) [+ τ*])."""
-    u = _feedback(pc, i, r, r_dot, theta, theta_dot, ref)
-    if pc[i, LINEAR.feedforward] != 0.0:
+    u = _feedback(params, i, r, r_dot, theta, theta_dot, ref)
+    if params[i, LINEAR.feedforward] != 0.0:
         u = u + ref[4]
-    return _saturate(u, pc[i, LINEAR.force_max])
+    return _saturate(u, params[i, LINEAR.force_max])
 
 
 @njit(cache=True, inline="always")
-def step_paper_supervisory(pc, cs, i, r, r_dot, theta, theta_dot, ref, t):
+def step_paper_supervisory(params, state, i, r, r_dot, theta, theta_dot, ref, t):
     """Eq. (12): u = sat(u_δ + I*·(−k_I ∫(r − r*) dt)), I* = 1 while |r − r*| ≥ M_x."""
     e = r - ref[0]
-    t_prev = cs[i, PAPER_STATE.t_prev]
+    t_prev = state[i, PAPER_STATE.t_prev]
     h = 0.0 if math.isnan(t_prev) else t - t_prev
-    z = cs[i, PAPER_STATE.integral] + h * e
-    mode = 1.0 if abs(e) >= pc[i, PAPER.band] else 0.0
-    u = _feedback(pc, i, r, r_dot, theta, theta_dot, ref)
-    u = u + mode * (-pc[i, PAPER.k_i] * z)
-    cs[i, PAPER_STATE.integral] = z
-    cs[i, PAPER_STATE.t_prev] = t
-    cs[i, PAPER_STATE.mode] = mode
-    return _saturate(u, pc[i, PAPER.force_max])
+    z = state[i, PAPER_STATE.integral] + h * e
+    mode = 1.0 if abs(e) >= params[i, PAPER.band] else 0.0
+    u = _feedback(params, i, r, r_dot, theta, theta_dot, ref)
+    u = u + mode * (-params[i, PAPER.k_i] * z)
+    state[i, PAPER_STATE.integral] = z
+    state[i, PAPER_STATE.t_prev] = t
+    state[i, PAPER_STATE.mode] = mode
+    return _saturate(u, params[i, PAPER.force_max])
 
 
 @njit(cache=True, inline="always")
-def step_smooth_supervisory(pc, cs, i, r, r_dot, theta, theta_dot, ref, t):
+def step_smooth_supervisory(params, state, i, r, r_dot, theta, theta_dot, ref, t):
     """LQR + τ* + an integral whose rate is blended by σ = σ_band·σ_time, with anti-windup."""
     st = SMOOTH_STATE
-    t_change = cs[i, st.t_change]
-    r_ref_prev = cs[i, st.r_ref_prev]
+    t_change = state[i, st.t_change]
+    r_ref_prev = state[i, st.r_ref_prev]
     if math.isnan(r_ref_prev) or ref[0] != r_ref_prev:
         t_change = t
     a = abs(r - ref[0])
-    band_in = pc[i, SMOOTH.band_in]
-    band_out = pc[i, SMOOTH.band_out]
+    band_in = params[i, SMOOTH.band_in]
+    band_out = params[i, SMOOTH.band_out]
     if a <= band_in:
         s_band = 1.0
     elif a >= band_out:
         s_band = 0.0
     else:
         s_band = _smoothstep((band_out - a) / (band_out - band_in))
-    w = (t - t_change - pc[i, SMOOTH.hold_time]) / pc[i, SMOOTH.blend_time]
+    w = (t - t_change - params[i, SMOOTH.hold_time]) / params[i, SMOOTH.blend_time]
     if w <= 0.0:
         s_time = 0.0
     elif w >= 1.0:
@@ -167,98 +167,103 @@ def step_smooth_supervisory(pc, cs, i, r, r_dot, theta, theta_dot, ref, t):
     else:
         s_time = _smoothstep(w)
     sigma = s_band * s_time
-    e = r - ref[0] if pc[i, SMOOTH.channel] == 0.0 else theta - ref[2]
-    t_prev = cs[i, st.t_prev]
+    e = r - ref[0] if params[i, SMOOTH.channel] == 0.0 else theta - ref[2]
+    t_prev = state[i, st.t_prev]
     h = 0.0 if math.isnan(t_prev) else t - t_prev
-    rate = pc[i, SMOOTH.sign] * pc[i, SMOOTH.k_i] * sigma * e
-    u_max = pc[i, SMOOTH.force_max]
+    rate = params[i, SMOOTH.sign] * params[i, SMOOTH.k_i] * sigma * e
+    u_max = params[i, SMOOTH.force_max]
     v = integrate_with_anti_windup(
-        cs[i, st.integral_force], h, rate, cs[i, st.excess], pc[i, SMOOTH.tracking_time], u_max
-    )
-    u = _feedback(pc, i, r, r_dot, theta, theta_dot, ref)
-    if pc[i, SMOOTH.feedforward] != 0.0:
-        u = u + ref[4]
-    u = u + v
-    u_sat = _saturate(u, u_max)
-    cs[i, st.integral_force] = v
-    cs[i, st.t_prev] = t
-    cs[i, st.sigma] = sigma
-    cs[i, st.excess] = u_sat - u
-    cs[i, st.r_ref_prev] = ref[0]
-    cs[i, st.t_change] = t_change
-    return u_sat
-
-
-@njit(cache=True, inline="always")
-def step_pid(pc, cs, i, r, r_dot, theta, theta_dot, ref, t):
-    """U = sat(−k_p e − k_d (ṙ − ṙ*) [+ τ*] + v), v the anti-windup integral of −k_I e."""
-    e = r - ref[0]
-    t_prev = cs[i, PID_STATE.t_prev]
-    h = 0.0 if math.isnan(t_prev) else t - t_prev
-    rate = -pc[i, PID.ki] * e
-    u_max = pc[i, PID.force_max]
-    v = integrate_with_anti_windup(
-        cs[i, PID_STATE.integral_force],
+        state[i, st.integral_force],
         h,
         rate,
-        cs[i, PID_STATE.excess],
-        pc[i, PID.tracking_time],
+        state[i, st.excess],
+        params[i, SMOOTH.tracking_time],
         u_max,
     )
-    u = -(pc[i, PID.kp] * e + pc[i, PID.kd] * (r_dot - ref[1]))
-    if pc[i, PID.feedforward] != 0.0:
+    u = _feedback(params, i, r, r_dot, theta, theta_dot, ref)
+    if params[i, SMOOTH.feedforward] != 0.0:
         u = u + ref[4]
     u = u + v
     u_sat = _saturate(u, u_max)
-    cs[i, PID_STATE.integral_force] = v
-    cs[i, PID_STATE.t_prev] = t
-    cs[i, PID_STATE.excess] = u_sat - u
+    state[i, st.integral_force] = v
+    state[i, st.t_prev] = t
+    state[i, st.sigma] = sigma
+    state[i, st.excess] = u_sat - u
+    state[i, st.r_ref_prev] = ref[0]
+    state[i, st.t_change] = t_change
     return u_sat
 
 
 @njit(cache=True, inline="always")
-def controller_step(code, pc, cs, i, r, r_dot, theta, theta_dot, ref, t):
+def step_pid(params, state, i, r, r_dot, theta, theta_dot, ref, t):
+    """U = sat(−k_p e − k_d (ṙ − ṙ*) [+ τ*] + v), v the anti-windup integral of −k_I e."""
+    e = r - ref[0]
+    t_prev = state[i, PID_STATE.t_prev]
+    h = 0.0 if math.isnan(t_prev) else t - t_prev
+    rate = -params[i, PID.ki] * e
+    u_max = params[i, PID.force_max]
+    v = integrate_with_anti_windup(
+        state[i, PID_STATE.integral_force],
+        h,
+        rate,
+        state[i, PID_STATE.excess],
+        params[i, PID.tracking_time],
+        u_max,
+    )
+    u = -(params[i, PID.kp] * e + params[i, PID.kd] * (r_dot - ref[1]))
+    if params[i, PID.feedforward] != 0.0:
+        u = u + ref[4]
+    u = u + v
+    u_sat = _saturate(u, u_max)
+    state[i, PID_STATE.integral_force] = v
+    state[i, PID_STATE.t_prev] = t
+    state[i, PID_STATE.excess] = u_sat - u
+    return u_sat
+
+
+@njit(cache=True, inline="always")
+def controller_step(code, params, state, i, r, r_dot, theta, theta_dot, ref, t):
     """One step of family ``code`` for row ``i``; returns the force command [N]."""
     if code == FAMILY.linear:
-        return step_linear(pc, cs, i, r, r_dot, theta, theta_dot, ref, t)
+        return step_linear(params, state, i, r, r_dot, theta, theta_dot, ref, t)
     if code == FAMILY.smooth_supervisory:
-        return step_smooth_supervisory(pc, cs, i, r, r_dot, theta, theta_dot, ref, t)
+        return step_smooth_supervisory(params, state, i, r, r_dot, theta, theta_dot, ref, t)
     if code == FAMILY.paper_supervisory:
-        return step_paper_supervisory(pc, cs, i, r, r_dot, theta, theta_dot, ref, t)
+        return step_paper_supervisory(params, state, i, r, r_dot, theta, theta_dot, ref, t)
     if code == FAMILY.pid:
-        return step_pid(pc, cs, i, r, r_dot, theta, theta_dot, ref, t)
+        return step_pid(params, state, i, r, r_dot, theta, theta_dot, ref, t)
     if code == FAMILY.constant:
-        return step_constant(pc, cs, i, r, r_dot, theta, theta_dot, ref, t)
+        return step_constant(params, state, i, r, r_dot, theta, theta_dot, ref, t)
     return 0.0
 
 
 @njit(cache=True, inline="always")
-def controller_logs(code, pc, cs, i, out):
+def controller_logs(code, params, state, i, out):
     """Write the log values of family ``code`` for row ``i`` (a function of its state)."""
     if code == FAMILY.paper_supervisory:
-        out[0] = cs[i, PAPER_STATE.mode]
-        out[1] = -pc[i, PAPER.k_i] * cs[i, PAPER_STATE.integral]
+        out[0] = state[i, PAPER_STATE.mode]
+        out[1] = -params[i, PAPER.k_i] * state[i, PAPER_STATE.integral]
     elif code == FAMILY.smooth_supervisory:
-        out[0] = cs[i, SMOOTH_STATE.sigma]
-        out[1] = cs[i, SMOOTH_STATE.integral_force]
+        out[0] = state[i, SMOOTH_STATE.sigma]
+        out[1] = state[i, SMOOTH_STATE.integral_force]
     elif code == FAMILY.pid:
-        out[0] = cs[i, PID_STATE.integral_force]
+        out[0] = state[i, PID_STATE.integral_force]
 
 
 @njit(cache=True)
-def kernel_step(code, pc, state, x_hat, ref, t):
+def kernel_step(code, params, state, x_hat, ref, t):
     """The Python classes' step: (command [N], next state) for one state row, ``state`` kept."""
-    cs = np.empty((1, state.size))
+    state = np.empty((1, state.size))
     for j in range(state.size):
-        cs[0, j] = state[j]
-    u = controller_step(code, pc, cs, 0, x_hat[0], x_hat[1], x_hat[2], x_hat[3], ref, t)
-    return u, cs[0]
+        state[0, j] = state[j]
+    u = controller_step(code, params, state, 0, x_hat[0], x_hat[1], x_hat[2], x_hat[3], ref, t)
+    return u, state[0]
 
 
 @njit(cache=True)
-def kernel_logs(code, pc, state, n_log):
+def kernel_logs(code, params, state, n_log):
     """The Python classes' log values for one state row."""
-    cs = state.reshape(1, state.size)
+    state = state.reshape(1, state.size)
     out = np.zeros(max(n_log, 1))
-    controller_logs(code, pc, cs, 0, out)
+    controller_logs(code, params, state, 0, out)
     return out[:n_log]

@@ -19,6 +19,8 @@ from ..units import BAR, DEG
 
 MIN_PERIOD = 1e-4
 """Shortest period the runner accepts [s] (0.1 ms)."""
+PERIOD_ROUNDING = 1e-15
+"""Slack [s] when comparing a period with :data:`MIN_PERIOD`, for periods given in ms."""
 LATENESS_BINS_US = (0, 10, 20, 50, 100, 200, 500, 1000, 2000, 5000, 10000, math.inf)
 """Edges of the lateness histogram [µs]."""
 
@@ -104,7 +106,7 @@ class RunnerSettings:
         dt = self.dt
         if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not math.isfinite(dt):
             raise field_error("period", dt, f"a period >= {MIN_PERIOD * 1e3:g} ms")
-        if dt < MIN_PERIOD - 1e-15:
+        if dt < MIN_PERIOD - PERIOD_ROUNDING:
             raise field_error(
                 "period",
                 f"{dt * 1e3:g} ms",

@@ -90,14 +90,16 @@ def _acc_lane(r, rd, th, thd, force, tau_d, p):
 
 
 @njit(cache=True, parallel=True, fastmath={"contract"}, error_model="numpy")
-def batch_fast(code, pc, cs0, x0, pp, pa, ref_times, ref_rows, grid, delay, period, logs, out):
+def batch_fast(
+    code, params, state0, x0, pp, pa, ref_times, ref_rows, grid, delay, period, logs, out
+):
     """Run ``x0.shape[0]`` rollouts (a multiple of :data:`LANES`); write their metrics rows."""
     dt, n_sub, n = grid
     n_log, mode_col = logs
     n_blocks = x0.shape[0] // LANES
     ref = ref_rows[0].copy()
     h = dt / n_sub
-    cs = cs0.copy()
+    state = state0.copy()
     for b in prange(n_blocks):
         a0 = b * LANES
         r = np.empty(LANES)
@@ -119,7 +121,7 @@ def batch_fast(code, pc, cs0, x0, pp, pa, ref_times, ref_rows, grid, delay, peri
         cmd = np.empty(LANES)
         force = np.empty(LANES)
         pending = np.zeros(LANES)
-        lg = np.zeros(max(n_log, 1))
+        log_row = np.zeros(max(n_log, 1))
         alive = np.ones(LANES, dtype=np.bool_)
         status = np.zeros(LANES)
         t_stop = np.full(LANES, math.nan)
@@ -159,10 +161,12 @@ def batch_fast(code, pc, cs0, x0, pp, pa, ref_times, ref_rows, grid, delay, peri
             # the controller kernel, over lanes (ideal sensors: the estimate is the state)
             for ln in range(LANES):
                 i = a0 + ln
-                cmd[ln] = controller_step(code, pc, cs, i, r[ln], rd[ln], th[ln], thd[ln], ref, t)
+                cmd[ln] = controller_step(
+                    code, params, state, i, r[ln], rd[ln], th[ln], thd[ln], ref, t
+                )
                 if mode_col >= 0:
-                    controller_logs(code, pc, cs, i, lg)
-                    mode[ln] = lg[mode_col]
+                    controller_logs(code, params, state, i, log_row)
+                    mode[ln] = log_row[mode_col]
             # held force, metrics of sample k (scalar, per lane)
             for ln in range(LANES):
                 if not alive[ln]:

@@ -36,13 +36,13 @@ from .streaming import (
 
 @njit(cache=True)
 def rollout(
-    code, pc, cs0, x0, rig, schedule, noise, p_noise, grid, period, logs, every, trace, out
+    code, params, state0, x0, rig, schedule, noise, p_noise, grid, period, logs, every, trace, out
 ):
     """Run one rollout; write its metrics into ``out`` and, if ``every`` > 0, its trace.
 
     Parameters (numba tuples group what belongs together)
     ----------
-    code, pc, cs0
+    code, params, state0
         The controller family, its parameter row (1, p) and initial state row (1, s).
     x0 : ndarray (nx,)
         The full initial state.
@@ -67,17 +67,17 @@ def rollout(
     n_log, mode_col = logs
     nx = x0.size
     x = x0.copy()
-    cs = cs0.copy()
+    state = state0.copy()
     k1 = np.empty(nx)
     k2 = np.empty(nx)
     k3 = np.empty(nx)
     k4 = np.empty(nx)
     xs = np.empty(nx)
     y = np.zeros(N_MEAS)
-    nz = np.zeros(N_NOISE)
-    pz = np.zeros(2)
+    noise_row = np.zeros(N_NOISE)
+    p_noise_row = np.zeros(2)
     x_hat = np.zeros(4)
-    lg = np.zeros(max(n_log, 1))
+    log_row = np.zeros(max(n_log, 1))
     pneumatic = pw[WIRE.pneumatic] != 0.0
     u = np.zeros(3 if pneumatic else 1)
     work = np.zeros(8)
@@ -111,22 +111,24 @@ def rollout(
                 ref[j] = ref_rows[ri, j]
         # Copies, not views: a view per sample costs reference counting in the hot loop.
         if use_noise:
-            nz[0] = noise[k, 0]
-            nz[1] = noise[k, 1]
+            noise_row[0] = noise[k, 0]
+            noise_row[1] = noise[k, 1]
         if use_p:
-            pz[0] = p_noise[k, 0]
-            pz[1] = p_noise[k, 1]
-        measure(x, nz, ps, y, t)
+            p_noise_row[0] = p_noise[k, 0]
+            p_noise_row[1] = p_noise[k, 1]
+        measure(x, noise_row, ps, y, t)
         estimate_ideal(y, x, x_hat)
-        cmd = controller_step(code, pc, cs, 0, x_hat[0], x_hat[1], x_hat[2], x_hat[3], ref, t)
+        cmd = controller_step(
+            code, params, state, 0, x_hat[0], x_hat[1], x_hat[2], x_hat[3], ref, t
+        )
         if not math.isfinite(cmd):
             status = STATUS_NONFINITE
             t_stop = t
             break
-        actuate(cmd, x_hat[0], x_hat[1], x, pz, ps, pw, q, act, u, work)
+        actuate(cmd, x_hat[0], x_hat[1], x, p_noise_row, ps, pw, q, act, u, work)
         force = cart_force(x, u, pa)
         if n_log:
-            controller_logs(code, pc, cs, 0, lg)
+            controller_logs(code, params, state, 0, log_row)
         observe(acc, 0, k, x[0], ref[0], dt)
         observe(acc, 1, k, x[2], ref[2], dt)
         if abs(force) > peak:
@@ -137,7 +139,7 @@ def rollout(
         if abs(x[2]) > max_th:
             max_th = abs(x[2])
         if mode_col >= 0:
-            active = lg[mode_col] > 0.5
+            active = log_row[mode_col] > 0.5
             if k > 0 and active != prev_active:
                 switches += 1.0
             if active and k < n:
@@ -145,7 +147,9 @@ def rollout(
             prev_active = active
         if every > 0 and k % every == 0:
             seal = friction_forces(x, pa)[0] if friction_on else math.nan
-            record(trace, k // every, x, force, cmd, y, x_hat, u, lg, n_log, act, pneumatic, seal)
+            record(
+                trace, k // every, x, force, cmd, y, x_hat, u, log_row, n_log, act, pneumatic, seal
+            )
         if k == n:
             break
         advance_sample(
@@ -193,26 +197,28 @@ def rollout(
 
 
 @njit(cache=True, parallel=True)
-def _batch_parallel(code, pc, cs0, x0, rigs, schedule, noise, p_noise, grid, period, logs, every,
-                    traces, out):  # fmt: skip
+def _batch_parallel(
+    code, params, state0, x0, rigs, schedule, noise, p_noise, grid, period, logs, every, traces, out
+):
     pp, pa, ps, pw = rigs
     ref_times, ref_rows, ref_idx, dist_times, dist_values = schedule
     for i in prange(x0.shape[0]):
         rollout(
-            code, pc[i : i + 1], cs0[i : i + 1], x0[i], (pp[i], pa[i], ps[i], pw[i]),
+            code, params[i : i + 1], state0[i : i + 1], x0[i], (pp[i], pa[i], ps[i], pw[i]),
             (ref_times, ref_rows[ref_idx[i]], dist_times, dist_values), noise[i], p_noise[i],
             grid, period[i], logs, every, traces[i], out[i],
         )  # fmt: skip
 
 
 @njit(cache=True)
-def _batch_serial(code, pc, cs0, x0, rigs, schedule, noise, p_noise, grid, period, logs, every,
-                  traces, out):  # fmt: skip
+def _batch_serial(
+    code, params, state0, x0, rigs, schedule, noise, p_noise, grid, period, logs, every, traces, out
+):
     pp, pa, ps, pw = rigs
     ref_times, ref_rows, ref_idx, dist_times, dist_values = schedule
     for i in range(x0.shape[0]):
         rollout(
-            code, pc[i : i + 1], cs0[i : i + 1], x0[i], (pp[i], pa[i], ps[i], pw[i]),
+            code, params[i : i + 1], state0[i : i + 1], x0[i], (pp[i], pa[i], ps[i], pw[i]),
             (ref_times, ref_rows[ref_idx[i]], dist_times, dist_values), noise[i], p_noise[i],
             grid, period[i], logs, every, traces[i], out[i],
         )  # fmt: skip
