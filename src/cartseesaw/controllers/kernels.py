@@ -253,17 +253,17 @@ def controller_logs(code, params, state, i, out):
 @njit(cache=True)
 def kernel_step(code, params, state, x_hat, ref, t):
     """The Python classes' step: (command [N], next state) for one state row, ``state`` kept."""
-    state = np.empty((1, state.size))
+    rows = np.empty((1, state.size))
     for j in range(state.size):
-        state[0, j] = state[j]
-    u = controller_step(code, params, state, 0, x_hat[0], x_hat[1], x_hat[2], x_hat[3], ref, t)
-    return u, state[0]
+        rows[0, j] = state[j]
+    u = controller_step(code, params, rows, 0, x_hat[0], x_hat[1], x_hat[2], x_hat[3], ref, t)
+    return u, rows[0]
 
 
 @njit(cache=True)
 def kernel_logs(code, params, state, n_log):
     """The Python classes' log values for one state row."""
-    state = state.reshape(1, state.size)
+    rows = state.reshape(1, state.size)
     out = np.zeros(max(n_log, 1))
-    controller_logs(code, params, state, 0, out)
+    controller_logs(code, params, rows, 0, out)
     return out[:n_log]
