@@ -247,7 +247,9 @@ def test_pid_back_calculation():
 def test_controller_state_contract(name):
     ctrl = make_controller(name, PAPER)
     s = ctrl.initial_state()
-    assert s is None or (isinstance(s, tuple) and all(isinstance(v, float) for v in s))
+    # The kernel's state row: a float64 vector (empty for a stateless law), never shared.
+    assert isinstance(s, np.ndarray) and s.dtype == np.float64 and s.ndim == 1
+    assert ctrl.initial_state() is not s
     u, s2 = ctrl.step(s, np.array([0.01, 0.0, -0.001, 0.0]), np.array([0.0, 0, 0, 0, 0]), 0.0)
     assert isinstance(u, float) and math.isfinite(u)
     assert len(ctrl.log_values(s2)) == len(ctrl.log_names)

@@ -241,10 +241,10 @@ class LabSession:
         self.plant = self.model.plant
         self.half_stroke = self.rig.seesaw.half_stroke
         self.force_limit = float(self.model.pa[ACTUATOR.force_limit])
-        self.controller = make_controller(self.controller_name, self.rig, self.controller_settings)
-        self._log_names = tuple(self.controller.log_names)
+        controller = make_controller(self.controller_name, self.rig, self.controller_settings)
+        self._log_names = tuple(controller.log_names)
         # The sample path of simulate(): force -> adapter -> valve voltages -> tube delay line.
-        self.path = SamplePath(self.controller, self.timing, model=self.model)
+        self.path = SamplePath(controller, self.timing, model=self.model)
         self.pneumatic = self.model.is_pneumatic
         self.use_pressure = bool(self.rig.sensors.pressure_sensors)
         self.friction_on = bool(self.rig.friction.enabled)
@@ -282,6 +282,16 @@ class LabSession:
             self.stop_recording()
 
     @property
+    def controller(self) -> Any:
+        """The controller running now."""
+        return self.path.controller
+
+    @controller.setter
+    def controller(self, controller: Any) -> None:
+        self.path.controller = controller
+        self.path.c_state = controller.initial_state()
+
+    @property
     def c_state(self) -> Any:
         """The controller's state."""
         return self.path.c_state
@@ -314,13 +324,8 @@ class LabSession:
             )
         settings = dict(settings or {})
         controller = make_controller(name, self.rig, settings)
-        self.controller, self.controller_name, self.controller_settings = (
-            controller,
-            name,
-            settings,
-        )
-        self.path.controller = controller
-        self.path.c_state = controller.initial_state()
+        self.controller_name, self.controller_settings = name, settings
+        self.controller = controller
         self._log_names = tuple(controller.log_names)
 
     def set_rig(self, name: str | None, noise: bool | None) -> None:
