@@ -132,7 +132,7 @@ def _si_items(
             raise field_error(
                 f"{section}.{key}" if section else key,
                 value,
-                f"one of the keys {', '.join(allowed)}",
+                f"one of the keys {', '.join(allowed)}" if allowed else "no keys (it takes none)",
             )
         if name in out:
             raise field_error(f"{section}.{key}", value, f"'{name}' given once")
@@ -325,8 +325,8 @@ def validate(s: Scenario) -> Scenario:
     return s
 
 
-def run_scenario(s: Scenario) -> SimResult:
-    """Simulate a scenario."""
+def run_scenario(s: Scenario, engine: str = "interpreted") -> SimResult:
+    """Simulate a scenario on ``engine`` (``interpreted`` or ``compiled``; see :func:`simulate`)."""
     rig = s.rig()
     model = build_model(rig, s.plant, s.linearize_at)
     controller = make_controller(s.controller, rig, s.controller_settings)
@@ -342,4 +342,5 @@ def run_scenario(s: Scenario) -> SimResult:
         estimator=estimator,
         seed=s.seed,
         info={"description": s.description},
+        engine=engine,
     )

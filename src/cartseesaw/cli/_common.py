@@ -67,7 +67,11 @@ def add_scenario_args(
         metavar="SCENARIO.toml",
         help="scenario file; without it the 'paper' preset is used",
     )
-    p.add_argument("--controller", metavar="NAME", help="controller name (see 'cartseesaw info')")
+    p.add_argument(
+        "--controller",
+        metavar="NAME",
+        help="controller name (see 'cartseesaw info'), or PATH.py:ClassName for your own class",
+    )
     p.add_argument(
         "--set",
         dest="settings",

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import sys
@@ -22,6 +23,8 @@ EXPERIMENT_EXAMPLES = """  cartseesaw experiment list
   cartseesaw experiment run fig9
   cartseesaw experiment run fig10 --controller paper-supervisory --controller supervisory-smooth
   cartseesaw experiment run fig11 --out runs/fig11 --json
+  cartseesaw experiment run fig9 --controller lqr-ff \
+      --controller examples/custom_controller.py:SaturatedStateFeedback
   cartseesaw experiment run fig9 --rig pneumatic --out runs/fig9-pneumatic
 """
 TRACE_STEP = 5
@@ -84,7 +87,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         action="append",
         default=[],
         metavar="LABEL",
-        help="run only this controller of the experiment (repeatable)",
+        help="run only this controller of the experiment (repeatable); PATH.py:ClassName adds "
+        "your own",
     )
     rp.add_argument("--out", metavar="DIR", help="write run folders and the figure here")
     rp.add_argument("--overwrite", action="store_true", help="replace a previous run folder")
@@ -293,7 +297,14 @@ def run_one(args: argparse.Namespace) -> int:
 
         preset(rig_name)  # validates the name
         spec = on_rig(spec, preset=rig_name)
-    labels = [spec.entry(c).label for c in args.controller] or None
+    # A PATH.py:ClassName controller joins the experiment's own, labelled by its class name.
+    from ..controllers.user import is_user_reference
+    from ..experiments import ControllerEntry
+
+    own = {c: c.rpartition(":")[2] for c in args.controller if is_user_reference(c)}
+    added = tuple(ControllerEntry(c, label) for c, label in own.items())
+    spec = dataclasses.replace(spec, controllers=spec.controllers + added) if added else spec
+    labels = [spec.entry(own.get(c, c)).label for c in args.controller] or None
     if args.out:
         prepare_out_dir(args.out, args.overwrite)
     start = time.perf_counter()

@@ -11,6 +11,8 @@ EXAMPLES = """  cartseesaw simulate
   cartseesaw simulate --controller state-feedback --x0 0.08,0,0,0 --setpoint 0 --duration 10
   cartseesaw simulate scenario.toml --setpoint-mm 50 --out runs/demo
   cartseesaw simulate --controller constant --set force=0.2 --duration 2 --json
+  cartseesaw simulate --controller examples/custom_controller.py:SaturatedStateFeedback
+  cartseesaw simulate --controller lqr-ff --setpoint-mm 40 --engine compiled
   cartseesaw simulate --rig pneumatic --controller pid --setpoint-mm 50 --estimator kalman
 """
 
@@ -19,6 +21,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     """Add the subcommand."""
     p = add_command(sub, "simulate", "simulate one scenario on the simulated rig", EXAMPLES)
     add_scenario_args(p)
+    p.add_argument(
+        "--engine",
+        choices=["interpreted", "compiled"],
+        help="simulation engine (default interpreted; a PATH.py:ClassName controller needs it)",
+    )
     p.add_argument("--out", metavar="DIR", help="write a run folder here")
     p.add_argument("--overwrite", action="store_true", help="replace an existing run folder")
     p.add_argument("--json", action="store_true", help="print the metrics as JSON (SI)")
@@ -30,15 +37,22 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from ..analysis.metrics import compute_metrics
+    from ..controllers.user import is_user_reference
+    from ..errors import field_error
     from ..io.config import dump_scenario
     from ..io.runfolder import prepare_out_dir, run_meta, write_run, write_run_folder
     from ..scenario import run_scenario
 
     scenario = scenario_from_args(args)
+    engine = args.engine or "interpreted"
+    if engine == "compiled" and is_user_reference(scenario.controller):
+        raise field_error(
+            "--engine", engine, "interpreted for a controller from a file (PATH.py:ClassName)"
+        )
     if args.out:
         prepare_out_dir(args.out, args.overwrite)
     start = time.perf_counter()
-    result = run_scenario(scenario)
+    result = run_scenario(scenario, engine=engine)
     wall = time.perf_counter() - start
     metrics = compute_metrics(result)
     if args.out:

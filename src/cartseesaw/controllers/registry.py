@@ -15,6 +15,7 @@ from ..errors import field_error
 from ..params import RigParams
 from .base import AbstractController
 from .basic import ConstantForce, StateFeedback, ZeroForce
+from .user import is_user_reference, make_user_controller, user_summary
 
 Factory = Callable[..., AbstractController]
 
@@ -30,6 +31,8 @@ class ControllerSpec:
 
 
 _REGISTRY: dict[str, ControllerSpec] = {}
+_USER: dict[str, ControllerSpec] = {}
+"""Specs of user controllers (``PATH.py:ClassName``) met so far; never listed as registered."""
 
 
 def register_controller(
@@ -46,8 +49,18 @@ def controller_names() -> list[str]:
 
 
 def controller_spec(name: str) -> ControllerSpec:
-    """The registered spec for ``name``; an unknown name lists the valid ones."""
+    """The registered spec for ``name``; an unknown name lists the valid ones.
+
+    A name of the form ``PATH.py:ClassName`` is a controller written by a user
+    (:mod:`cartseesaw.controllers.user`): its file is imported once, and it takes no settings.
+    """
     _load_builtin()
+    if name not in _REGISTRY and is_user_reference(name):
+        if name not in _USER:
+            _USER[name] = ControllerSpec(
+                name, lambda rig: make_user_controller(name, rig), {}, user_summary(name)
+            )
+        return _USER[name]
     if name not in _REGISTRY:
         close = difflib.get_close_matches(name, _REGISTRY, n=1)
         hint = f"did you mean '{close[0]}'?" if close else ""
