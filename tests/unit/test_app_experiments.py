@@ -1,4 +1,4 @@
-from cartseesaw.app.experiments import REPORT_NAME, ExperimentJob
+from cartseesaw.app.experiments import REPORT_NAME, ExperimentJob, reproduce_argv
 
 
 def test_report_files_are_confined_to_the_jobs_folder(tmp_path):
@@ -21,3 +21,13 @@ def test_report_files_are_confined_to_the_jobs_folder(tmp_path):
     finally:
         job.close()  # no process was started
     assert not job.folder.exists()
+
+
+def test_reproduce_argv_is_what_the_command_line_parses(tmp_path):
+    from cartseesaw.cli import build_parser
+    from cartseesaw.cli.experiments import run_reproduce
+
+    args = build_parser().parse_args(reproduce_argv(tmp_path / "out", ("fig9", "fig11")))
+    assert args.func is run_reproduce
+    assert args.out == str(tmp_path / "out")
+    assert args.only == ["fig9", "fig11"]

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import functools
 import os
 import shutil
 import subprocess
@@ -24,17 +23,19 @@ NICENESS = 10
 """Scheduling priority of the experiments (nice value): below the live sessions."""
 
 
-@functools.cache
-def available() -> bool:
-    """Whether this install's command line has ``cartseesaw reproduce``."""
-    import argparse
+def reproduce_argv(out: Path, only: tuple[str, ...] = ()) -> list[str]:
+    """The ``cartseesaw`` arguments that run the paper's experiments into ``out``.
 
-    from ..cli import build_parser
+    These are the documented flags of ``cartseesaw reproduce`` (``docs/experiments.md``), so the
+    lab needs nothing from the command line's internals; ``tests/unit/test_app_experiments.py``
+    parses them with the real command line.
 
-    for action in build_parser()._actions:
-        if isinstance(action, argparse._SubParsersAction):
-            return "reproduce" in action.choices
-    return False
+    Examples
+    --------
+    >>> reproduce_argv(Path("out"), ("fig9",))
+    ['reproduce', '--out', 'out', '--only', 'fig9']
+    """
+    return ["reproduce", "--out", str(out), *(arg for name in only for arg in ("--only", name))]
 
 
 class ExperimentJob:
@@ -70,11 +71,10 @@ class ExperimentJob:
         env = dict(os.environ)
         src = str(Path(__file__).resolve().parents[2])
         env["PYTHONPATH"] = src + os.pathsep + env.get("PYTHONPATH", "")
-        only = [arg for name in self.only for arg in ("--only", name)]
         # A plain Popen (reaped by its own wait), not asyncio's subprocess: a session that ends
         # while the event loop is shutting down must still leave no child behind.
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "cartseesaw", "reproduce", "--out", str(self.out), *only],
+            [sys.executable, "-m", "cartseesaw", *reproduce_argv(self.out, self.only)],
             stdout=subprocess.DEVNULL,
             stderr=subprocess.PIPE,
             env=env,

@@ -184,7 +184,7 @@ def create_app(config: LabConfig | None = None) -> FastAPI:
                     "sessions": len(manager.sessions),
                     "max_sessions": config.max_sessions,
                     "telemetry_hz": config.telemetry_hz,
-                    "experiments": config.experiments and experiments.available(),
+                    "experiments": config.experiments,
                     "schema": {
                         kind: {
                             name: {"kind": f.kind, "required": f.required, "accepts": f.describe()}
@@ -468,10 +468,8 @@ async def handle(session: LabSession, msg: dict[str, Any]) -> list[dict[str, Any
             {"type": "recordings", "items": [r.summary() for r in session.recordings]},
         ]
     if kind == "experiments":
-        if not (session.config.experiments and experiments.available()):
-            raise ProtocolError(
-                "experiments.action: 'cartseesaw reproduce' is not in this build", "action"
-            )
+        if not session.config.experiments:
+            raise ProtocolError("experiments.action: this lab runs no experiments", "action")
         if session.experiments is None:
             session.experiments = experiments.ExperimentJob(session.config.experiments_only)
         if msg["action"] == "run":

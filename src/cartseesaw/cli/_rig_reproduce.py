@@ -14,6 +14,14 @@ import time
 from pathlib import Path
 from typing import Any
 
+from ._experiment_runs import (
+    check_jobs,
+    print_table,
+    run_in_processes,
+    run_spec,
+    write_experiment,
+)
+
 
 def run_reproduce_on_rig(args: argparse.Namespace, step: int, names: list[str]) -> int:
     """Run ``names`` on the ideal rig and on ``args.rig``; print, write, report."""
@@ -27,24 +35,19 @@ def run_reproduce_on_rig(args: argparse.Namespace, step: int, names: list[str]) 
     from ..experiments.pneumatic import replay_estimators
     from ..io.runfolder import prepare_out_dir, run_meta, write_run_folder
     from ..params import preset
-    from .experiments import _print_table, _write_experiment
 
     rig = preset(args.rig)
     if args.out:
         prepare_out_dir(args.out, args.overwrite)
-    jobs = getattr(args, "jobs", 1)
-    if jobs < 0:
-        from ..errors import field_error
-
-        raise field_error("--jobs", jobs, "an integer >= 0")
+    jobs = check_jobs(getattr(args, "jobs", 1))
     start = time.perf_counter()
     ideal, pn, walls_i, walls_p = {}, {}, {}, {}
     for name, ((ideal[name], walls_i[name]), (pn[name], walls_p[name])) in _run_pairs(
         names, args.rig, jobs
     ).items():
         if not args.json:
-            _print_table(ideal[name])
-            _print_table(pn[name])
+            print_table(ideal[name])
+            print_table(pn[name])
     estimators = None
     anchor = next((n for n in ("fig9", *names) if n in pn), None)
     if anchor is not None:
@@ -73,10 +76,10 @@ def run_reproduce_on_rig(args: argparse.Namespace, step: int, names: list[str]) 
             for name in names:
                 figs = figures.setdefault(name, {})
                 dpi = getattr(args, "dpi", 100)
-                figs["ideal"] = _write_experiment(
+                figs["ideal"] = write_experiment(
                     tmp / "ideal" / name, ideal[name], walls_i[name], step, dpi
                 )
-                figs["pneumatic"] = _write_experiment(
+                figs["pneumatic"] = write_experiment(
                     tmp / args.rig / name, pn[name], walls_p[name], step, dpi
                 )
                 png = figure_png(plot_pneumatics(pn[name]), dpi=dpi)
@@ -109,24 +112,11 @@ def _run_pair(name: str, rig: str) -> tuple[Any, Any]:
     """One experiment on the ideal rig and on ``rig`` (the unit of work of a worker process)."""
     from ..experiments import load_experiment
     from ..experiments.pneumatic import on_rig
-    from .experiments import _run_spec
 
     spec = load_experiment(name)
-    return _run_spec(spec), _run_spec(on_rig(spec, preset=rig))
+    return run_spec(spec), run_spec(on_rig(spec, preset=rig))
 
 
 def _run_pairs(names: list[str], rig: str, jobs: int) -> dict[str, tuple[Any, Any]]:
     """Every experiment's pair of runs, in ``jobs`` spawned processes when > 1 (as ``--jobs``)."""
-    import os
-
-    if jobs == 0:
-        jobs = min(os.cpu_count() or 1, 4, len(names))
-    if jobs <= 1 or len(names) <= 1:
-        return {n: _run_pair(n, rig) for n in names}
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
-
-    ctx = multiprocessing.get_context("spawn")  # not fork: numba and BLAS threads
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
-        futures = {n: pool.submit(_run_pair, n, rig) for n in names}
-        return {n: futures[n].result() for n in names}
+    return run_in_processes(_run_pair, names, jobs, rig)

@@ -5,13 +5,12 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import math
 import sys
 import time
 from pathlib import Path
-from typing import Any
 
 from ._common import add_command
+from ._experiment_runs import check_jobs, print_table, run_all, run_spec, write_experiment
 
 REPRODUCE_EXAMPLES = """  cartseesaw reproduce --out runs/paper
   cartseesaw reproduce --out runs/paper --jobs 0          # one process per CPU (up to 4)
@@ -159,129 +158,6 @@ def run_list(args: argparse.Namespace) -> int:
     return 0
 
 
-def _decimate(result: Any, step: int) -> Any:
-    """A copy of a SimResult with every ``step``-th row (for a lighter trace.csv)."""
-    import dataclasses
-
-    if step == 1:
-        return result
-    sl = slice(None, None, step)
-    return dataclasses.replace(
-        result,
-        time=result.time[sl],
-        states=result.states[sl],
-        actuator_states=result.actuator_states[sl],
-        force=result.force[sl],
-        force_cmd=result.force_cmd[sl],
-        inputs=result.inputs[sl],
-        reference=result.reference[sl],
-        disturbance=result.disturbance[sl],
-        measurements=result.measurements[sl],
-        estimates=result.estimates[sl],
-        controller_log={k: v[sl] for k, v in result.controller_log.items()},
-    )
-
-
-def _run_named(name: str) -> tuple[Any, dict[str, float]]:
-    """Run a shipped experiment by name (the unit of work of a worker process)."""
-    from ..experiments import load_experiment
-
-    return _run_spec(load_experiment(name))
-
-
-def _run_all(names: list[str], jobs: int) -> dict[str, tuple[Any, dict[str, float]]]:
-    """Run experiments, in ``jobs`` spawned processes when > 1; results in ``names`` order."""
-    import os
-
-    if jobs == 0:
-        jobs = min(os.cpu_count() or 1, 4, len(names))
-    if jobs <= 1 or len(names) <= 1:
-        return {n: _run_named(n) for n in names}
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
-
-    # spawn, not fork: forking a process that may hold threads (numba, BLAS) can deadlock
-    ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
-        futures = {n: pool.submit(_run_named, n) for n in names}
-        return {n: futures[n].result() for n in names}
-
-
-def _run_spec(spec: Any, labels: list[str] | None = None) -> tuple[Any, dict[str, float]]:
-    """Run an experiment one controller at a time, timing each (the core has no clock)."""
-    from ..experiments import ExperimentResult, run_experiment
-
-    runs, walls = [], {}
-    for label in labels or spec.labels():
-        start = time.perf_counter()
-        res = run_experiment(spec, [label])
-        walls[label] = time.perf_counter() - start
-        runs.extend(res.runs)
-    return ExperimentResult(spec, tuple(runs)), walls
-
-
-def _write_experiment(
-    folder: Path, res: Any, walls: dict[str, float], step: int, dpi: int = 100
-) -> bytes:
-    """Write one experiment's run folders and figure under ``folder``; return the PNG."""
-    from ..analysis.plots import figure_png, plot_experiment
-    from ..io.config import dump_scenario
-    from ..io.runfolder import run_meta, write_run
-
-    folder.mkdir(parents=True, exist_ok=True)
-    for run in res.runs:
-        d = folder / run.entry.label
-        d.mkdir()
-        meta = run_meta(
-            run.scenario.seed,
-            walls.get(run.entry.label, math.nan),
-            {"experiment": res.spec.name, "controller_label": run.entry.label, "trace_step": step},
-        )
-        write_run(d, _decimate(run.result, step), run.metrics, dump_scenario(run.scenario), meta)
-    png = figure_png(plot_experiment(res), dpi=dpi)
-    (folder / "figure.png").write_bytes(png)
-    (folder / "experiment.toml").write_text(res.spec.source)
-    return png
-
-
-def _print_table(res: Any) -> None:
-    from ..units import DEG, MM
-
-    print(
-        f"\n{res.spec.name}: {res.spec.title}"
-        + (f" ({res.spec.paper_figure})" if res.spec.paper_figure else "")
-    )
-    head = (
-        f"  {'controller':<26}{'overshoot':>10}{'settling':>10}{'sse r':>11}{'sse θ':>11}"
-        f"{'IAE r':>10}{'peak τ':>8}{'switch':>8}{'t_int':>7}"
-    )
-    print(head)
-    units = ("[%]", "[s]", "[mm]", "[deg]", "[mm·s]", "[N]", "", "[s]")
-    widths = (10, 10, 11, 11, 10, 8, 8, 7)
-    print(f"  {'':<26}" + "".join(f"{u:>{w}}" for u, w in zip(units, widths, strict=True)))
-    for run in res.runs:
-        m = run.metrics
-
-        def num(key: str, factor: float = 1.0, fmt: str = "{:.2f}", m: dict = m) -> str:
-            v = m.get(key)
-            if v is None or (isinstance(v, float) and math.isnan(v)):
-                return "-"
-            if isinstance(v, float) and math.isinf(v):
-                return "inf"
-            return fmt.format(v * factor)
-
-        flag = "" if m.get("status") == "ok" else f"  ({m.get('status')})"
-        print(
-            f"  {run.entry.label:<26}{num('overshoot_r_worst'):>10}"
-            f"{num('settling_time_r_worst'):>10}"
-            f"{num('steady_state_error_r_worst', 1 / MM, '{:+.3f}'):>11}"
-            f"{num('steady_state_error_theta_worst', 1 / DEG, '{:+.4f}'):>11}"
-            f"{num('iae_r', 1 / MM, '{:.1f}'):>10}{num('peak_force', 1, '{:.3f}'):>8}"
-            f"{num('switch_count', 1, '{:.0f}'):>8}{num('time_in_integral_mode', 1, '{:.1f}'):>7}"
-            f"{flag}"
-        )
-
-
 def run_one(args: argparse.Namespace) -> int:
     """``experiment run NAME``."""
     from ..analysis.metrics import json_safe
@@ -308,11 +184,11 @@ def run_one(args: argparse.Namespace) -> int:
     if args.out:
         prepare_out_dir(args.out, args.overwrite)
     start = time.perf_counter()
-    res, walls = _run_spec(spec, labels)
+    res, walls = run_spec(spec, labels)
     if args.out:
 
         def writer(tmp: Path) -> None:
-            _write_experiment(tmp, res, walls, step, args.dpi)
+            write_experiment(tmp, res, walls, step, args.dpi)
             if "p_a" in res.runs[0].result.actuator_state_names:
                 from ..analysis.plots import figure_png
                 from ..analysis.pneumatic_report import plot_pneumatics
@@ -328,7 +204,7 @@ def run_one(args: argparse.Namespace) -> int:
 
         print_json({"experiment": spec.name, "metrics": res.metrics_table()})
         return 0
-    _print_table(res)
+    print_table(res)
     print(f"\n  wall time {time.perf_counter() - start:.1f} s")
     print(f"  written to {args.out}/" if args.out else "  (no --out given: nothing written)")
     return 0
@@ -356,16 +232,13 @@ def run_reproduce(args: argparse.Namespace) -> int:
         return run_reproduce_on_rig(args, step, names)
     if args.out:
         prepare_out_dir(args.out, args.overwrite)
-    if args.jobs < 0:
-        from ..errors import field_error
-
-        raise field_error("--jobs", args.jobs, "an integer >= 0")
+    check_jobs(args.jobs)
     start = time.perf_counter()
     results, walls = {}, {}
-    for name, (res, wall) in _run_all(names, args.jobs).items():
+    for name, (res, wall) in run_all(names, args.jobs).items():
         results[name], walls[name] = res, wall
         if not args.json:
-            _print_table(res)
+            print_table(res)
     rig = next(iter(results.values())).spec.scenario.rig()
     findings = compute_findings(results, rig)
     if not args.json:
@@ -388,7 +261,7 @@ def run_reproduce(args: argparse.Namespace) -> int:
     if args.out:
 
         def writer(tmp: Path) -> None:
-            figures = {n: _write_experiment(tmp / n, r, walls[n], step) for n, r in results.items()}
+            figures = {n: write_experiment(tmp / n, r, walls[n], step) for n, r in results.items()}
             import matplotlib
 
             meta = run_meta(

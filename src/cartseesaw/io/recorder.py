@@ -28,7 +28,7 @@ import math
 import os
 import threading
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -72,8 +72,9 @@ class LiveRecorder:
         Provenance for ``meta.json``.
     overwrite : bool
         Replace a previous cartseesaw run folder.
-    realtime_priority : int
-        The loop's ``SCHED_FIFO`` priority, if any: the sync thread runs just below it.
+    thread_setup : callable or None
+        Called first in the sync thread, with no argument: the caller's way to tune it (the
+        real-time runner gives it a ``SCHED_FIFO`` priority just below the loop's).
     """
 
     def __init__(
@@ -85,7 +86,7 @@ class LiveRecorder:
         meta: Mapping[str, Any],
         *,
         overwrite: bool = False,
-        realtime_priority: int = 0,
+        thread_setup: Callable[[], None] | None = None,
     ) -> None:
         from .runfolder import prepare_out_dir
 
@@ -120,7 +121,7 @@ class LiveRecorder:
         self._events = (out / "events.jsonl").open("w", buffering=1)
         self._next_flush_t = FLUSH_EVERY
         self._last_sync = time.monotonic()
-        self._priority = int(realtime_priority)
+        self._thread_setup = thread_setup
         self._sync_wanted = threading.Event()
         self._stop = threading.Event()
         self._syncer = threading.Thread(target=self._sync_loop, name="recorder-fsync", daemon=True)
@@ -183,9 +184,8 @@ class LiveRecorder:
         self._events.close()
 
     def _sync_loop(self) -> None:
-        from ..rig.runner import share_priority
-
-        share_priority(self._priority)
+        if self._thread_setup is not None:
+            self._thread_setup()
         while not self._stop.is_set():
             self._sync_wanted.wait()
             self._sync_wanted.clear()

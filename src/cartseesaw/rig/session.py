@@ -21,6 +21,7 @@ telemetry; operators :meth:`post_command`.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import threading
 import time
 from collections.abc import Callable, Iterable, Mapping
@@ -34,7 +35,7 @@ from ..sim.model import build_model
 from ..sim.sampled_data import Timing
 from . import RIG_KINDS, open_rig
 from .config import RigConfig
-from .runner import Runner, RunnerSettings, RunOutcome, TelemetryBatch
+from .runner import Runner, RunnerSettings, RunOutcome, TelemetryBatch, share_priority
 from .virtual import Fault
 
 
@@ -218,7 +219,7 @@ class LiveSession:
                     dump_scenario(sc),
                     meta,
                     overwrite=self.overwrite,
-                    realtime_priority=self.settings.realtime_priority,
+                    thread_setup=functools.partial(share_priority, self.settings.realtime_priority),
                 )
                 runner.recorder = recorder
             for callback in self._subscribers:

@@ -447,7 +447,7 @@ async function loadInfo(cfg) {
     catalogue = info.controllers;
     if (!info.experiments) {
       $("exp-run").disabled = true;
-      $("exp-status").textContent = "needs 'cartseesaw reproduce' (not in this build)";
+      $("exp-status").textContent = "this lab runs no experiments (started with experiments off)";
     }
   } catch (e) { catalogue = []; }
   const sel = $("ctl-select");
