@@ -45,6 +45,13 @@ from numba import njit
 from .errors import field_error
 from .params import SeesawParams
 
+EQUILIBRIUM_ANGLE_MARGIN = 1e-12
+"""How far inside ±90° [rad] the equilibrium search brackets θ: cos θ stays > 0 at the ends."""
+EQUILIBRIUM_ANGLE_XTOL = 1e-15
+"""Absolute tolerance of the equilibrium angle [rad]: below an ulp of θ near 1 rad."""
+RANK_RTOL = 1e-9
+"""Singular values below this fraction of the largest count as zero in the rank tests."""
+
 # Layout of the mechanical block of the parameter vector. Other blocks (actuator, friction,
 # sensors) follow at their own offsets.
 P_M = 0
@@ -228,10 +235,12 @@ class CartSeesawPlant:
         def residual(th: float) -> float:
             return m * g * r_star * math.cos(th) + k * th + wl * math.sin(th) - tau_d
 
-        lo, hi = -math.pi / 2 + 1e-12, math.pi / 2 - 1e-12
+        lo, hi = -math.pi / 2 + EQUILIBRIUM_ANGLE_MARGIN, math.pi / 2 - EQUILIBRIUM_ANGLE_MARGIN
         if residual(lo) * residual(hi) > 0:
             raise field_error("r", r_star, "a position with an equilibrium angle |θ| < 90°")
-        theta = brentq(residual, lo, hi, xtol=1e-15, rtol=4 * np.finfo(float).eps, maxiter=200)
+        theta = brentq(
+            residual, lo, hi, xtol=EQUILIBRIUM_ANGLE_XTOL, rtol=4 * np.finfo(float).eps, maxiter=200
+        )
         return Equilibrium(r=r_star, theta=float(theta), tau=float(m * g * math.sin(theta)))
 
     def jacobian(
@@ -300,12 +309,12 @@ def observability_matrix(a: np.ndarray, c: np.ndarray) -> np.ndarray:
     return np.vstack(blocks)
 
 
-def is_controllable(a: np.ndarray, b: np.ndarray, rtol: float = 1e-9) -> bool:
+def is_controllable(a: np.ndarray, b: np.ndarray, rtol: float = RANK_RTOL) -> bool:
     """Whether (A, B) is controllable, by the rank of the scaled controllability matrix."""
     return _full_rank(controllability_matrix(a, b), a.shape[0], rtol)
 
 
-def is_observable(a: np.ndarray, c: np.ndarray, rtol: float = 1e-9) -> bool:
+def is_observable(a: np.ndarray, c: np.ndarray, rtol: float = RANK_RTOL) -> bool:
     """Whether (A, C) is observable, by the rank of the scaled observability matrix."""
     return _full_rank(observability_matrix(a, c), a.shape[0], rtol)
 

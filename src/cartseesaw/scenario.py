@@ -24,6 +24,7 @@ from .disturbances import Disturbance, Pulse
 from .errors import ScenarioError, field_error
 from .estimators import estimator_names, make_estimator
 from .params import RigParams, preset, with_overrides
+from .plain import plain
 from .signals import STATE_NAMES
 from .sim.model import PLANT_KINDS, build_model
 from .sim.result import SimResult
@@ -77,13 +78,13 @@ class Scenario:
     def to_dict(self) -> dict[str, Any]:
         """The resolved scenario as nested SI data (the ``scenario.toml`` of a run folder)."""
         settings = {**controller_spec(self.controller).settings, **self.controller_settings}
-        controller = {"name": self.controller, **_plain(settings)}
+        controller = {"name": self.controller, **plain(settings, finite_only=False)}
         out: dict[str, Any] = {
             "description": self.description,
             "preset": self.preset,
             "plant": self.plant,
             "linearize_at": self.linearize_at,
-            "params": _plain(dict(self.params)),
+            "params": plain(dict(self.params), finite_only=False),
             "initial": dict(zip(STATE_NAMES, map(float, self.x0), strict=True)),
             "controller": controller,
             "estimator": {"name": self.estimator},
@@ -101,16 +102,6 @@ class Scenario:
             },
         }
         return out
-
-
-def _plain(value: Any) -> Any:
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, dict):
-        return {k: _plain(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
-    return value
 
 
 def _table(data: Any, name: str) -> dict[str, Any]:
@@ -195,19 +186,19 @@ def _from_dict(data: Mapping[str, Any]) -> Scenario:
         init = _si_items(_table(data["initial"], "initial"), "initial", STATE_NAMES)
         kw["x0"] = tuple(_number(f"initial.{n}", init.get(n, 0.0)) for n in STATE_NAMES)
     if "controller" in data:
-        ctl = _table(data["controller"], "controller")
-        name = ctl.pop("name", None)
+        controller_table = _table(data["controller"], "controller")
+        name = controller_table.pop("name", None)
         if not isinstance(name, str):
             raise field_error("controller.name", name, "a controller name")
         spec = controller_spec(name)
         kw["controller"] = name
-        kw["controller_settings"] = _si_items(ctl, "controller", tuple(spec.settings))
+        kw["controller_settings"] = _si_items(controller_table, "controller", tuple(spec.settings))
     if "estimator" in data:
-        est = _table(data["estimator"], "estimator")
-        name = est.get("name", "ideal")
-        if set(est) - {"name"}:
-            extra = sorted(set(est) - {"name"})[0]
-            raise field_error(f"estimator.{extra}", est[extra], "only the key 'name'")
+        estimator_table = _table(data["estimator"], "estimator")
+        name = estimator_table.get("name", "ideal")
+        if set(estimator_table) - {"name"}:
+            extra = sorted(set(estimator_table) - {"name"})[0]
+            raise field_error(f"estimator.{extra}", estimator_table[extra], "only the key 'name'")
         if name not in estimator_names():
             raise field_error("estimator.name", name, f"one of {', '.join(estimator_names())}")
         kw["estimator"] = name

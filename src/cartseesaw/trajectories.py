@@ -91,6 +91,8 @@ class SetPointSequence:
         return {"sequence": [list(p) for p in self.points]}
 
 
+TRANSFER_SHOOTING_XTOL = 1e-12
+"""Relative tolerance of the shooting solve for the transfer's two free coefficients."""
 TRANSFER_RTOL = 1e-10
 """Relative tolerance of the Eq. (6) integration."""
 TRANSFER_ATOL = 1e-13
@@ -166,7 +168,7 @@ def _nominal_segment(
         y = solve(c).y[:, -1]
         return np.array([y[0] - theta1, y[1] * span])
 
-    found = root(miss, np.zeros(2), method="hybr", options={"xtol": 1e-12})
+    found = root(miss, np.zeros(2), method="hybr", options={"xtol": TRANSFER_SHOOTING_XTOL})
     c = found.x if found.success else np.zeros(2)
     sol = solve(c, dense=True)
     poly = shape(c)

@@ -4,7 +4,7 @@ The layers, lowest first (README.md, "Layers"). A module may import a module of 
 of its own layer in the core (1-5). Every import counts: module-level and function-level alike,
 read with ``ast`` from the source files. A new top-level module must be given a layer here.
 
-1. ``errors``, ``units``, ``params``, ``signals``: validated data, no physics.
+1. ``errors``, ``units``, ``params``, ``signals``, ``plain``: validated data, no physics.
 2. Physics: ``plant``, ``pneumatics``, ``sensors``, ``friction``, ``disturbances``.
 3. Control: ``controllers``, ``estimators``, ``trajectories``.
 4. ``sim``: the sampled-data engine.
@@ -31,6 +31,7 @@ LAYERS: dict[str, float] = {
     "units": 1,
     "params": 1,
     "signals": 1,
+    "plain": 1,
     "plant": 2,
     "pneumatics": 2,
     "sensors": 2,

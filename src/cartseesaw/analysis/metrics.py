@@ -235,16 +235,3 @@ def compute_metrics(result: SimResult) -> dict[str, Any]:
         m["integral_force_max"] = float(np.nanmax(np.abs(integral)))
         m["integral_force_final"] = float(integral[np.isfinite(integral)][-1])
     return m
-
-
-def json_safe(value: Any) -> Any:
-    """Replace non-finite floats by None (JSON has no inf or NaN) throughout a structure."""
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {k: json_safe(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [json_safe(v) for v in value]
-    if isinstance(value, np.generic):
-        return json_safe(value.item())
-    return value

@@ -8,7 +8,6 @@ imported inside the plotting function only.
 
 from __future__ import annotations
 
-import base64
 import html
 import math
 from collections.abc import Mapping, Sequence
@@ -17,11 +16,24 @@ from typing import Any
 import numpy as np
 
 from ..params import RigParams
-from ..units import DEG, MM
+from ..units import BAR, DEG, MM
 from .findings import MAIN_EXPERIMENTS, Finding, best_improved
 from .plots import _styles
-from .report import CSS, _params_html, metrics_table_html
+from .report import (
+    findings_html,
+    html_table,
+    img_html,
+    metrics_table_html,
+    page_start,
+    params_html,
+    table_options,
+    versions_html,
+)
 
+PAIR_CSS = ".pair { display: grid; grid-template-columns: 1fr 1fr; gap: 0.6em; }"
+"""Two figures side by side: the ideal rig and the pneumatic rig."""
+VALVE_JUMP_VOLTS = 0.3
+"""A valve command step larger than this between samples [V] counts as a jump (chatter)."""
 PRESSURE_PLOT_LABELS = ("paper-lqr", "paper-supervisory", "supervisory-smooth-retuned")
 """Controllers drawn in the pressure figure (all eight overlaid are unreadable); the table below
 it lists every controller's pressure and valve ranges."""
@@ -80,13 +92,13 @@ def _sse(results: Mapping[str, Any], exp: str, label: str) -> float:
     return float(results[exp].run(label).metrics["steady_state_error_r_worst"])
 
 
-def integral_action(pn: Mapping[str, Any]) -> Finding:
+def integral_action(pneumatic_runs: Mapping[str, Any]) -> Finding:
     """The paper's supervisory integral reduces the steady-state error plain LQR leaves."""
-    exps = [e for e in MAIN_EXPERIMENTS if e in pn]
+    exps = [e for e in MAIN_EXPERIMENTS if e in pneumatic_runs]
     numbers = {
         e: {
-            "paper-lqr": _sse(pn, e, "paper-lqr"),
-            "paper-supervisory": _sse(pn, e, "paper-supervisory"),
+            "paper-lqr": _sse(pneumatic_runs, e, "paper-lqr"),
+            "paper-supervisory": _sse(pneumatic_runs, e, "paper-supervisory"),
         }
         for e in exps
     }
@@ -117,11 +129,11 @@ def integral_action(pn: Mapping[str, Any]) -> Finding:
     )
 
 
-def friction_not_gravity(ideal: Mapping[str, Any], pn: Mapping[str, Any]) -> Finding:
+def friction_not_gravity(ideal: Mapping[str, Any], pneumatic_runs: Mapping[str, Any]) -> Finding:
     """Feedforward of τ* removes the error on the ideal rig but not on the pneumatic rig."""
-    if "fig9" not in ideal or "fig9" not in pn:
+    if "fig9" not in ideal or "fig9" not in pneumatic_runs:
         return Finding("pneumatic_friction", "Friction, not gravity", False, "fig9 not run", {})
-    a, b = _sse(ideal, "fig9", "lqr-ff"), _sse(pn, "fig9", "lqr-ff")
+    a, b = _sse(ideal, "fig9", "lqr-ff"), _sse(pneumatic_runs, "fig9", "lqr-ff")
     passed = abs(b) > 10 * max(abs(a), 1e-6)
     text = (
         f"fig9 under lqr-ff (LQR with the holding force τ* fed forward, no integral): "
@@ -138,9 +150,9 @@ def friction_not_gravity(ideal: Mapping[str, Any], pn: Mapping[str, Any]) -> Fin
     )
 
 
-def improved_beat_paper(pn: Mapping[str, Any]) -> Finding:
+def improved_beat_paper(pneumatic_runs: Mapping[str, Any]) -> Finding:
     """Which improved (and retuned) controllers beat both paper controllers on the pneumatic rig."""
-    base = best_improved(pn)
+    base = best_improved(pneumatic_runs)
     best, passing = base.numbers.get("best"), base.numbers.get("passing", [])
     if best is None:
         text = (
@@ -200,15 +212,17 @@ def estimator_finding(errors: Mapping[str, Mapping[str, float]], where: str) -> 
 
 
 def pneumatic_findings(
-    ideal: Mapping[str, Any], pn: Mapping[str, Any], estimators: Mapping[str, Any] | None = None
+    ideal: Mapping[str, Any],
+    pneumatic_runs: Mapping[str, Any],
+    estimators: Mapping[str, Any] | None = None,
 ) -> list[Finding]:
     """Every claim of the realistic-rig report, from the runs (by experiment name)."""
     out = []
-    if any(e in pn for e in STABILISATION):
-        out.append(integral_action(pn))
-    out.append(friction_not_gravity(ideal, pn))
-    if all(e in pn for e in MAIN_EXPERIMENTS):
-        out.append(improved_beat_paper(pn))
+    if any(e in pneumatic_runs for e in STABILISATION):
+        out.append(integral_action(pneumatic_runs))
+    out.append(friction_not_gravity(ideal, pneumatic_runs))
+    if all(e in pneumatic_runs for e in MAIN_EXPERIMENTS):
+        out.append(improved_beat_paper(pneumatic_runs))
     if estimators:
         out.append(estimator_finding(estimators["errors"], estimators["where"]))
     return out
@@ -218,14 +232,9 @@ def _seconds(x: float) -> str:
     return "never (∞)" if math.isinf(x) else f"{x:.2f} s"
 
 
-def _img(png: bytes, alt: str) -> str:
-    b64 = base64.b64encode(png).decode("ascii")
-    return f"<img alt='{html.escape(alt)}' src='data:image/png;base64,{b64}'>"
-
-
 def build_pneumatic_report(
     ideal: Mapping[str, Any],
-    pn: Mapping[str, Any],
+    pneumatic_runs: Mapping[str, Any],
     figures: Mapping[str, Mapping[str, bytes]],
     findings: Sequence[Finding],
     rig: RigParams,
@@ -237,11 +246,8 @@ def build_pneumatic_report(
     ``figures[name]`` holds PNG bytes under ``ideal``, ``pneumatic`` and ``pressures``.
     """
     n_pass = sum(1 for f in findings if f.passed)
-    parts = [
-        "<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>",
-        f"<title>{html.escape(title)}</title><style>{CSS}"
-        ".pair { display: grid; grid-template-columns: 1fr 1fr; gap: 0.6em; }</style></head><body>",
-        f"<h1>{html.escape(title)}</h1>",
+    parts = page_start(title, PAIR_CSS)
+    parts += [
         "<p class='note'>Each experiment runs twice: on the ideal rig (the paper's assumption: "
         "rigid model, ideal force actuator, ideal sensors) and on the <code>pneumatic</code> "
         "preset (E/P transducer and two proportional 3/2 valves with ISO 6358 flow, spool lag, "
@@ -252,13 +258,8 @@ def build_pneumatic_report(
         "model and every assumed parameter.</p>",
         f"<h2>Findings ({n_pass} of {len(findings)} hold)</h2>",
     ]
-    for f in findings:
-        badge = "<span class='pass'>holds</span>" if f.passed else "<span class='fail'>FAILS</span>"
-        parts.append(
-            f"<div class='finding'><b>{html.escape(f.title)}</b> {badge}"
-            f"<br>{html.escape(f.text)}</div>"
-        )
-    for name, res in pn.items():
+    parts.append(findings_html(findings))
+    for name, res in pneumatic_runs.items():
         spec = res.spec
         parts.append(
             f"<h2 id='{html.escape(name)}'>{html.escape(name)}: "
@@ -271,40 +272,25 @@ def build_pneumatic_report(
         parts.append("<div class='pair'>")
         for key, caption in (("ideal", "ideal rig"), ("pneumatic", "pneumatic rig")):
             if key in figs:
-                parts.append(f"<div><b>{caption}</b><br>{_img(figs[key], f'{name} {key}')}</div>")
+                image = img_html(figs[key], f"{name} {key}")
+                parts.append(f"<div><b>{caption}</b><br>{image}</div>")
         parts.append("</div>")
         if "pressures" in figs:
-            parts.append(_img(figs["pressures"], f"{name} pressures and valve commands"))
-        paper_labels = [r.entry.label for r in res.runs if r.entry.is_paper]
-        has_dist = any("disturbance_onset" in r.metrics for r in res.runs)
-        tracking = hasattr(spec.scenario.reference, "duration")
+            parts.append(img_html(figs["pressures"], f"{name} pressures and valve commands"))
+        options = table_options(res)
         if name in ideal:
             parts.append("<h3>ideal rig</h3>")
-            parts.append(
-                metrics_table_html(
-                    ideal[name].metrics_table(),
-                    paper_labels,
-                    disturbance=has_dist,
-                    tracking=tracking,
-                )
-            )
+            parts.append(metrics_table_html(ideal[name].metrics_table(), **options))
         parts.append("<h3>pneumatic rig</h3>")
-        parts.append(
-            metrics_table_html(
-                res.metrics_table(), paper_labels, disturbance=has_dist, tracking=tracking
-            )
-        )
+        parts.append(metrics_table_html(res.metrics_table(), **options))
         extra = _pressure_rows(res)
         if extra:
             parts.append(extra)
     parts.append("<h2>Pneumatic rig parameters</h2>")
-    parts.append(_params_html(rig))
-    parts.append("<h2>Versions and provenance</h2><table>")
-    for key, value in meta.items():
-        if key == "argv":
-            value = " ".join(map(str, value))
-        parts.append(f"<tr><td>{html.escape(str(key))}</td><td>{html.escape(str(value))}</td></tr>")
-    parts.append("</table></body></html>")
+    parts.append(params_html(rig))
+    parts.append("<h2>Versions and provenance</h2>")
+    parts.append(versions_html(meta))
+    parts.append("</body></html>")
     return "\n".join(parts)
 
 
@@ -315,23 +301,23 @@ def _pressure_rows(res: Any) -> str:
         cols = run.result.columns()
         if "p_a" not in cols:
             continue
-        pa, pb = cols["p_a"] / 1e5, cols["p_b"] / 1e5
+        pa, pb = cols["p_a"] / BAR, cols["p_b"] / BAR
         va, vb = cols["valve_a_volts"], cols["valve_b_volts"]
         jumps = int(
-            np.count_nonzero(np.abs(np.diff(va)) > 0.3)
-            + np.count_nonzero(np.abs(np.diff(vb)) > 0.3)
+            np.count_nonzero(np.abs(np.diff(va)) > VALVE_JUMP_VOLTS)
+            + np.count_nonzero(np.abs(np.diff(vb)) > VALVE_JUMP_VOLTS)
         )
         rows.append(
-            f"<tr><td>{html.escape(run.entry.label)}</td>"
-            f"<td>{np.nanmin(pa):.3f} – {np.nanmax(pa):.3f}</td>"
-            f"<td>{np.nanmin(pb):.3f} – {np.nanmax(pb):.3f}</td>"
-            f"<td>{np.nanmin(va):.2f} – {np.nanmax(va):.2f}</td>"
-            f"<td>{np.nanmin(vb):.2f} – {np.nanmax(vb):.2f}</td><td>{jumps}</td></tr>"
+            [
+                html.escape(run.entry.label),
+                f"{np.nanmin(pa):.3f} – {np.nanmax(pa):.3f}",
+                f"{np.nanmin(pb):.3f} – {np.nanmax(pb):.3f}",
+                f"{np.nanmin(va):.2f} – {np.nanmax(va):.2f}",
+                f"{np.nanmin(vb):.2f} – {np.nanmax(vb):.2f}",
+                str(jumps),
+            ]
         )
     if not rows:
         return ""
-    head = (
-        "<tr><th>controller</th><th>p_A [bar abs]</th><th>p_B [bar abs]</th>"
-        "<th>valve A [V]</th><th>valve B [V]</th><th>valve jumps &gt; 0.3 V</th></tr>"
-    )
-    return f"<table>{head}{''.join(rows)}</table>"
+    header = ["controller", "p_A [bar abs]", "p_B [bar abs]", "valve A [V]", "valve B [V]"]
+    return html_table([*header, f"valve jumps > {VALVE_JUMP_VOLTS:g} V"], rows)

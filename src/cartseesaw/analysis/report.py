@@ -11,12 +11,14 @@ from __future__ import annotations
 import base64
 import html
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
 from ..params import RigParams, parameter_table
 from ..units import DEG, MM
 
+REAL_POLE_IMAG = 1e-12
+"""A pole whose imaginary part is below this [1/s] is printed as real."""
 METRIC_COLUMNS: tuple[tuple[str, str, float, str], ...] = (
     ("overshoot_r_worst", "overshoot r [%]", 1.0, "{:.2f}"),
     ("settling_time_r_worst", "settling r (2 %) [s]", 1.0, "{:.2f}"),
@@ -80,6 +82,70 @@ def _fmt(value: Any, factor: float, pattern: str) -> str:
     return html.escape(str(value))
 
 
+def html_table(
+    header: Sequence[str], rows: Iterable[Sequence[str]], row_class: Sequence[str] = ()
+) -> str:
+    """The one HTML table of the reports: header cells are text (escaped here), row cells HTML.
+
+    A header cell that starts with ``<th`` (a row cell with ``<td``) is passed through whole, to
+    carry attributes. ``row_class`` gives each row a CSS class (``paper``, ``best``), in order.
+    """
+    head = "".join(h if h.startswith("<th") else f"<th>{html.escape(h)}</th>" for h in header)
+    classes = list(row_class)
+    body = []
+    for i, row in enumerate(rows):
+        cls = f' class="{classes[i]}"' if i < len(classes) else ""
+        cells = "".join(c if c.startswith("<td") else f"<td>{c}</td>" for c in row)
+        body.append(f"<tr{cls}>{cells}</tr>")
+    return f"<table><tr>{head}</tr>{''.join(body)}</table>"
+
+
+def page_start(title: str, extra_css: str = "") -> list[str]:
+    """The opening of a report page: doctype, title, style and heading."""
+    return [
+        "<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>",
+        f"<title>{html.escape(title)}</title><style>{CSS}{extra_css}</style></head><body>",
+        f"<h1>{html.escape(title)}</h1>",
+    ]
+
+
+def findings_html(findings: Sequence[Any]) -> str:
+    """Each finding with its verdict badge and its text."""
+    parts = []
+    for f in findings:
+        badge = "<span class='pass'>holds</span>" if f.passed else "<span class='fail'>FAILS</span>"
+        parts.append(
+            f"<div class='finding'><b>{html.escape(f.title)}</b> {badge}"
+            f"<br>{html.escape(f.text)}</div>"
+        )
+    return "\n".join(parts)
+
+
+def versions_html(meta: Mapping[str, Any]) -> str:
+    """Versions and provenance (:func:`cartseesaw.io.runfolder.run_meta`) as a two-column table."""
+    rows = []
+    for key, value in meta.items():
+        if key == "argv":
+            value = " ".join(map(str, value))
+        rows.append(f"<tr><td>{html.escape(str(key))}</td><td>{html.escape(str(value))}</td></tr>")
+    return "<table>" + "\n".join(rows) + "</table>"
+
+
+def img_html(png: bytes, alt: str) -> str:
+    """A PNG embedded in the page (base64), so the report is one self-contained file."""
+    b64 = base64.b64encode(png).decode("ascii")
+    return f"<img alt='{html.escape(alt)}' src='data:image/png;base64,{b64}'>"
+
+
+def table_options(res: Any) -> dict[str, Any]:
+    """The :func:`metrics_table_html` options an experiment's runs call for."""
+    return {
+        "paper_labels": [r.entry.label for r in res.runs if r.entry.is_paper],
+        "disturbance": any("disturbance_onset" in r.metrics for r in res.runs),
+        "tracking": hasattr(res.spec.scenario.reference, "duration"),  # a smooth transfer
+    }
+
+
 def metrics_table_html(
     metrics: Mapping[str, Mapping[str, Any]],
     paper_labels: Sequence[str] = (),
@@ -90,14 +156,12 @@ def metrics_table_html(
     """An HTML table: one row per controller, the :data:`METRIC_COLUMNS` in display units."""
     cols = list(METRIC_COLUMNS) + (list(DISTURBANCE_COLUMNS) if disturbance else [])
     cols += list(TRACKING_COLUMNS) if tracking else []
-    head = "".join(f"<th>{html.escape(h)}</th>" for _, h, _, _ in cols)
-    rows = []
+    rows, classes = [], []
     for label, m in metrics.items():
-        cls = "paper" if label in paper_labels else "best" if label == best else ""
-        cells = "".join(f"<td>{_fmt(m.get(k), f, p)}</td>" for k, _, f, p in cols)
+        classes.append("paper" if label in paper_labels else "best" if label == best else "")
         status = "" if m.get("status", "ok") == "ok" else f" ({html.escape(str(m['status']))})"
-        rows.append(f'<tr class="{cls}"><td>{html.escape(label)}{status}</td>{cells}</tr>')
-    table = f"<table><tr><th>controller</th>{head}</tr>{''.join(rows)}</table>"
+        rows.append([html.escape(label) + status] + [_fmt(m.get(k), f, p) for k, _, f, p in cols])
+    table = html_table(["controller"] + [h for _, h, _, _ in cols], rows, classes)
     return f"<div style='overflow-x:auto'>{table}</div>"
 
 
@@ -110,7 +174,7 @@ def _design_rows(runs: Sequence[Any]) -> str:
             continue
         gains = ", ".join(f"{v:.4g}" for v in design["K"])
         poles = ", ".join(
-            f"{re:.3g}{im:+.3g}j" if abs(im) > 1e-12 else f"{re:.3g}"
+            f"{re:.3g}{im:+.3g}j" if abs(im) > REAL_POLE_IMAG else f"{re:.3g}"
             for re, im in design["closed_loop_poles"]
         )
         zeta = min(design["damping"])
@@ -126,34 +190,32 @@ def _design_rows(runs: Sequence[Any]) -> str:
         if "integrate" in info:
             extra += f", integrates {info['integrate']}"
         rows.append(
-            f"<tr><td>{html.escape(run.entry.label)}</td><td>{gains}</td><td>{poles}</td>"
-            f"<td>{zeta:.4f}</td><td>{resid_text}</td>"
-            f"<td>{'yes' if info.get('feedforward') else 'no'}</td>"
-            f"<td>{html.escape(extra.strip(', '))}</td></tr>"
+            [
+                html.escape(run.entry.label),
+                gains,
+                poles,
+                f"{zeta:.4f}",
+                resid_text,
+                "yes" if info.get("feedforward") else "no",
+                html.escape(extra.strip(", ")),
+            ]
         )
-    return (
-        "<table><tr><th>controller</th><th>K [N/m, N·s/m, N/rad, N·s/rad]</th>"
-        "<th>closed-loop poles [1/s]</th><th>min ζ</th><th>Riccati residual</th>"
-        "<th>τ* fed forward</th>"
-        f"<th>integral</th></tr>{''.join(rows)}</table>"
-    )
+    header = ["controller", "K [N/m, N·s/m, N/rad, N·s/rad]", "closed-loop poles [1/s]"]
+    header += ["min ζ", "Riccati residual", "τ* fed forward", "integral"]
+    return html_table(header, rows)
 
 
-def _params_html(rig: RigParams) -> str:
+def params_html(rig: RigParams) -> str:
+    """Every rig parameter with its value, unit and source."""
     rows = []
     for row in parameter_table(rig):
         v = row["value"]
         text = f"{v:.6g}" if isinstance(v, float) else html.escape(str(v))
         mark = " (assumed)" if row["assumed"] and "assumed" not in row["source"] else ""
-        rows.append(
-            f"<tr><td>{row['group']}.{row['name']}</td><td>{text}</td><td>{row['unit']}</td>"
-            f"<td style='text-align:left'>{html.escape(row['source'])}{mark}</td></tr>"
-        )
-    return (
-        "<table><tr><th>parameter</th><th>value</th><th>unit</th>"
-        "<th style='text-align:left'>source</th></tr>"
-        f"{''.join(rows)}</table>"
-    )
+        source = f"<td style='text-align:left'>{html.escape(row['source'])}{mark}</td>"
+        rows.append([f"{row['group']}.{row['name']}", text, row["unit"], source])
+    header = ["parameter", "value", "unit", "<th style='text-align:left'>source</th>"]
+    return html_table(header, rows)
 
 
 def build_report(
@@ -181,10 +243,8 @@ def build_report(
     """
     best = next((f.numbers.get("best") for f in findings if f.key == "best_improved"), None)
     n_pass = sum(1 for f in findings if f.passed)
-    parts = [
-        "<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>",
-        f"<title>{html.escape(title)}</title><style>{CSS}</style></head><body>",
-        f"<h1>{html.escape(title)}</h1>",
+    parts = page_start(title)
+    parts += [
         "<p class='note'>Chen et al.'s pneumatic cart-seesaw, simulated on the corrected rigid "
         "model of Eq. (3) (MODEL.md) with an ideal force actuator and ideal sensors, sampled "
         "at 1 ms with a zero-order hold. Every number on this page was computed from the runs "
@@ -194,12 +254,7 @@ def build_report(
         + " · <a href='#parameters'>parameters</a> · <a href='#versions'>versions</a></p>",
         f"<h2 id='findings'>Findings ({n_pass} of {len(findings)} hold)</h2>",
     ]
-    for f in findings:
-        badge = "<span class='pass'>holds</span>" if f.passed else "<span class='fail'>FAILS</span>"
-        parts.append(
-            f"<div class='finding'><b>{html.escape(f.title)}</b> {badge}"
-            f"<br>{html.escape(f.text)}</div>"
-        )
+    parts.append(findings_html(findings))
     parts.append(
         "<h2 id='controllers'>Controllers</h2>"
         "<p>paper-lqr and paper-supervisory are the paper's controllers as printed (the latter "
@@ -215,9 +270,6 @@ def build_report(
     parts.append(_design_rows(all_runs))
     for name, res in results.items():
         spec = res.spec
-        paper_labels = [r.entry.label for r in res.runs if r.entry.is_paper]
-        has_dist = any("disturbance_onset" in r.metrics for r in res.runs)
-        tracking = hasattr(spec.scenario.reference, "duration")  # a smooth transfer
         parts.append(
             f"<h2 id='{html.escape(name)}'>{html.escape(name)}: {html.escape(spec.title)}"
             + (f" ({html.escape(spec.paper_figure)})" if spec.paper_figure else "")
@@ -225,15 +277,8 @@ def build_report(
         )
         parts.append(f"<p>{html.escape(spec.summary)}</p>")
         if name in figures:
-            b64 = base64.b64encode(figures[name]).decode("ascii")
-            parts.append(
-                f"<img alt='{html.escape(name)} figure' src='data:image/png;base64,{b64}'>"
-            )
-        parts.append(
-            metrics_table_html(
-                res.metrics_table(), paper_labels, best, disturbance=has_dist, tracking=tracking
-            )
-        )
+            parts.append(img_html(figures[name], f"{name} figure"))
+        parts.append(metrics_table_html(res.metrics_table(), best=best, **table_options(res)))
         parts.append(
             "<p class='note'>Step metrics are scored per segment between set-point changes and "
             "the worst segment is shown; steady-state errors are averaged over whole seesaw "
@@ -246,11 +291,8 @@ def build_report(
             f"<pre>{html.escape(spec.source)}</pre></details>"
         )
     parts.append("<h2 id='parameters'>Rig parameters</h2>")
-    parts.append(_params_html(rig))
-    parts.append("<h2 id='versions'>Versions and provenance</h2><table>")
-    for key, value in meta.items():
-        if key == "argv":
-            value = " ".join(map(str, value))
-        parts.append(f"<tr><td>{html.escape(str(key))}</td><td>{html.escape(str(value))}</td></tr>")
-    parts.append("</table></body></html>")
+    parts.append(params_html(rig))
+    parts.append("<h2 id='versions'>Versions and provenance</h2>")
+    parts.append(versions_html(meta))
+    parts.append("</body></html>")
     return "\n".join(parts)

@@ -31,13 +31,13 @@ from fastapi.staticfiles import StaticFiles
 
 from ..controllers.registry import controller_names, controller_spec
 from ..errors import CartSeesawError
+from ..plain import plain
 from ..units import MM
 from . import design, experiments
 from .protocol import SCHEMA, ProtocolError, parse_message
 from .session import (
     LabConfig,
     LabSession,
-    _plain,
     available_rigs,
     recording_csv,
     recording_result,
@@ -117,23 +117,12 @@ def _dumps(obj: Any) -> str:
     return json.dumps(obj, allow_nan=False, separators=(",", ":"))
 
 
-def _finite(obj: Any) -> Any:
-    """Replace non-finite floats (NaN logs, infinite limits) by None for strict JSON."""
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, list):
-        return [_finite(v) for v in obj]
-    return obj
-
-
 def controller_catalogue() -> list[dict[str, Any]]:
     """Every registered controller with its default settings and summary."""
     out = []
     for name in controller_names():
         spec = controller_spec(name)
-        out.append({"name": name, "summary": spec.summary, "settings": _plain(dict(spec.settings))})
+        out.append({"name": name, "summary": spec.summary, "settings": plain(dict(spec.settings))})
     return out
 
 
@@ -176,7 +165,7 @@ def create_app(config: LabConfig | None = None) -> FastAPI:
         from .. import __version__
 
         return JSONResponse(
-            _finite(
+            plain(
                 {
                     "version": __version__,
                     "rigs": available_rigs(),
@@ -231,7 +220,7 @@ def create_app(config: LabConfig | None = None) -> FastAPI:
             "force": result.force[::step].tolist(),
             "r_ref": result.reference[::step, 0].tolist(),
         }
-        return JSONResponse(_finite(body), headers={"Cache-Control": "no-store"})
+        return JSONResponse(plain(body), headers={"Cache-Control": "no-store"})
 
     @app.get("/api/sessions/{sid}/report/{path:path}")
     async def report_file(sid: str, path: str) -> FileResponse:
@@ -288,7 +277,7 @@ async def _serve(ws: WebSocket, session: LabSession, config: LabConfig) -> None:
         try:
             text = _dumps(obj)
         except ValueError:  # a NaN log value or an infinite limit: send null instead
-            text = _dumps(_finite(obj))
+            text = _dumps(plain(obj))
         async with lock:
             await ws.send_text(text)
         session.messages_sent += 1

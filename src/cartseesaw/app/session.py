@@ -27,6 +27,7 @@ from ..controllers.force_adapter import ForceAdapter
 from ..controllers.registry import controller_names, controller_spec, make_controller
 from ..errors import CartSeesawError
 from ..params import RigParams, preset, preset_names, with_overrides
+from ..plain import plain
 from ..pneumatics import delay_samples
 from ..sensors import N_MEAS, measure, measure_pressures
 from ..sim.model import A_FORCE_LIMIT, build_model
@@ -643,7 +644,7 @@ class LabSession:
             "rigs": available_rigs(),
             "noise": self.noise,
             "controller": self.controller_name,
-            "settings": _plain({**spec.settings, **self.controller_settings}),
+            "settings": plain({**spec.settings, **self.controller_settings}),
             "half_stroke": self.half_stroke,
             "force_limit": self.force_limit if math.isfinite(self.force_limit) else None,
             "actuator_states": list(self._streamed_names),
@@ -709,15 +710,3 @@ def recording_csv(rec: Recording, session: LabSession) -> str:
     buf = io.StringIO()
     np.savetxt(buf, table, delimiter=",", header=",".join(names), comments="", fmt=TRACE_FORMAT)
     return buf.getvalue()
-
-
-def _plain(value: Any) -> Any:
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, dict):
-        return {k: _plain(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value

@@ -130,28 +130,29 @@ def scenario_from_args(args: argparse.Namespace) -> Any:
     q = getattr(args, "q", None)
     r = getattr(args, "r", None)
     if args.controller or args.settings or q is not None or r is not None:
-        ctl = dict(data.get("controller", {}))
-        if args.controller and args.controller != ctl.get("name"):
-            ctl = {"name": args.controller}
-        ctl.setdefault("name", "none")
+        controller = dict(data.get("controller", {}))
+        if args.controller and args.controller != controller.get("name"):
+            controller = {"name": args.controller}
+        controller.setdefault("name", "none")
         for text in args.settings:
             key, value = parse_assignment(text, "--set")
-            ctl[key] = value
+            controller[key] = value
         if q is not None or r is not None:
             from ..controllers.registry import controller_names, controller_spec
 
-            if "q" not in controller_spec(ctl["name"]).settings:
+            if "q" not in controller_spec(controller["name"]).settings:
                 lqr_based = [n for n in controller_names() if "q" in controller_spec(n).settings]
                 raise field_error(
                     "--q" if q is not None else "--r",
                     q if q is not None else r,
-                    f"a controller with LQR weights ({', '.join(lqr_based)}), not '{ctl['name']}'",
+                    f"a controller with LQR weights ({', '.join(lqr_based)}), "
+                    f"not '{controller['name']}'",
                 )
         if q is not None:
-            ctl["q"] = parse_floats(q, "--q", 4)
+            controller["q"] = parse_floats(q, "--q", 4)
         if r is not None:
-            ctl["r"] = parse_floats(r, "--r", 1)[0]
-        data["controller"] = ctl
+            controller["r"] = parse_floats(r, "--r", 1)[0]
+        data["controller"] = controller
     if args.x0:
         x0 = parse_floats(args.x0, "--x0", 4)
         data["initial"] = dict(zip(("r", "r_dot", "theta", "theta_dot"), x0, strict=True))
@@ -184,9 +185,9 @@ def scenario_from_args(args: argparse.Namespace) -> Any:
 
 def print_json(obj: Any) -> None:
     """Print JSON (non-finite floats as null) on stdout."""
-    from ..analysis.metrics import json_safe
+    from ..plain import plain
 
-    json.dump(json_safe(obj), sys.stdout, indent=2)
+    json.dump(plain(obj), sys.stdout, indent=2)
     sys.stdout.write("\n")
 
 

@@ -25,7 +25,6 @@ from ._experiment_runs import (
 
 def run_reproduce_on_rig(args: argparse.Namespace, step: int, names: list[str]) -> int:
     """Run ``names`` on the ideal rig and on ``args.rig``; print, write, report."""
-    from ..analysis.metrics import json_safe
     from ..analysis.plots import figure_png
     from ..analysis.pneumatic_report import (
         build_pneumatic_report,
@@ -35,26 +34,27 @@ def run_reproduce_on_rig(args: argparse.Namespace, step: int, names: list[str]) 
     from ..experiments.pneumatic import replay_estimators
     from ..io.runfolder import prepare_out_dir, run_meta, write_run_folder
     from ..params import preset
+    from ..plain import plain
 
     rig = preset(args.rig)
     if args.out:
         prepare_out_dir(args.out, args.overwrite)
     jobs = check_jobs(getattr(args, "jobs", 1))
     start = time.perf_counter()
-    ideal, pn, walls_i, walls_p = {}, {}, {}, {}
-    for name, ((ideal[name], walls_i[name]), (pn[name], walls_p[name])) in _run_pairs(
+    ideal, pneumatic_runs, walls_i, walls_p = {}, {}, {}, {}
+    for name, ((ideal[name], walls_i[name]), (pneumatic_runs[name], walls_p[name])) in _run_pairs(
         names, args.rig, jobs
     ).items():
         if not args.json:
             print_table(ideal[name])
-            print_table(pn[name])
+            print_table(pneumatic_runs[name])
     estimators = None
-    anchor = next((n for n in ("fig9", *names) if n in pn), None)
+    anchor = next((n for n in ("fig9", *names) if n in pneumatic_runs), None)
     if anchor is not None:
         where = f"{anchor}, paper-lqr on the {args.rig} rig"
-        errors = replay_estimators(pn[anchor].run("paper-lqr").result)
+        errors = replay_estimators(pneumatic_runs[anchor].run("paper-lqr").result)
         estimators = {"errors": errors, "where": where}
-    findings = pneumatic_findings(ideal, pn, estimators)
+    findings = pneumatic_findings(ideal, pneumatic_runs, estimators)
     if not args.json:
         print("\nfindings (realistic rig):")
         for f in findings:
@@ -63,7 +63,7 @@ def run_reproduce_on_rig(args: argparse.Namespace, step: int, names: list[str]) 
     summary = {
         "rig": args.rig,
         "ideal": {n: r.metrics_table() for n, r in ideal.items()},
-        args.rig: {n: r.metrics_table() for n, r in pn.items()},
+        args.rig: {n: r.metrics_table() for n, r in pneumatic_runs.items()},
         "estimators": estimators,
         "findings": [
             {"key": f.key, "title": f.title, "passed": f.passed, "text": f.text} for f in findings
@@ -80,18 +80,18 @@ def run_reproduce_on_rig(args: argparse.Namespace, step: int, names: list[str]) 
                     tmp / "ideal" / name, ideal[name], walls_i[name], step, dpi
                 )
                 figs["pneumatic"] = write_experiment(
-                    tmp / args.rig / name, pn[name], walls_p[name], step, dpi
+                    tmp / args.rig / name, pneumatic_runs[name], walls_p[name], step, dpi
                 )
-                png = figure_png(plot_pneumatics(pn[name]), dpi=dpi)
+                png = figure_png(plot_pneumatics(pneumatic_runs[name]), dpi=dpi)
                 (tmp / args.rig / name / "pressures.png").write_bytes(png)
                 figs["pressures"] = png
             meta = run_meta(
                 None, time.perf_counter() - start, {"experiments": names, "rig": args.rig}
             )
-            (tmp / "meta.json").write_text(json.dumps(json_safe(meta), indent=2) + "\n")
-            (tmp / "summary.json").write_text(json.dumps(json_safe(summary), indent=2) + "\n")
+            (tmp / "meta.json").write_text(json.dumps(plain(meta), indent=2) + "\n")
+            (tmp / "summary.json").write_text(json.dumps(plain(summary), indent=2) + "\n")
             (tmp / "report.html").write_text(
-                build_pneumatic_report(ideal, pn, figures, findings, rig, meta)
+                build_pneumatic_report(ideal, pneumatic_runs, figures, findings, rig, meta)
             )
 
         write_run_folder(args.out, writer, overwrite=args.overwrite)

@@ -160,9 +160,9 @@ def run_list(args: argparse.Namespace) -> int:
 
 def run_one(args: argparse.Namespace) -> int:
     """``experiment run NAME``."""
-    from ..analysis.metrics import json_safe
     from ..experiments import load_experiment
     from ..io.runfolder import prepare_out_dir, run_meta, write_run_folder
+    from ..plain import plain
 
     step = _check_step(args.trace_step)
     spec = load_experiment(args.name)
@@ -196,7 +196,7 @@ def run_one(args: argparse.Namespace) -> int:
                 png = figure_png(plot_pneumatics(res), dpi=args.dpi)
                 (tmp / "pressures.png").write_bytes(png)
             meta = run_meta(None, time.perf_counter() - start, {"experiment": spec.name})
-            (tmp / "meta.json").write_text(json.dumps(json_safe(meta), indent=2) + "\n")
+            (tmp / "meta.json").write_text(json.dumps(plain(meta), indent=2) + "\n")
 
         write_run_folder(args.out, writer, overwrite=args.overwrite)
     if args.json:
@@ -213,10 +213,10 @@ def run_one(args: argparse.Namespace) -> int:
 def run_reproduce(args: argparse.Namespace) -> int:
     """``reproduce``: every experiment, run folders, figures, report."""
     from ..analysis.findings import compute_findings
-    from ..analysis.metrics import json_safe
     from ..analysis.report import build_report
     from ..experiments import experiment_names, load_experiment
     from ..io.runfolder import prepare_out_dir, run_meta, write_run_folder
+    from ..plain import plain
 
     step = _check_step(args.trace_step)
     names = experiment_names()
@@ -269,8 +269,8 @@ def run_reproduce(args: argparse.Namespace) -> int:
                 time.perf_counter() - start,
                 {"experiments": names, "matplotlib": matplotlib.__version__},
             )
-            (tmp / "meta.json").write_text(json.dumps(json_safe(meta), indent=2) + "\n")
-            (tmp / "summary.json").write_text(json.dumps(json_safe(summary), indent=2) + "\n")
+            (tmp / "meta.json").write_text(json.dumps(plain(meta), indent=2) + "\n")
+            (tmp / "summary.json").write_text(json.dumps(plain(summary), indent=2) + "\n")
             (tmp / "report.html").write_text(build_report(results, figures, findings, rig, meta))
 
         write_run_folder(args.out, writer, overwrite=args.overwrite)

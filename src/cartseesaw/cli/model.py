@@ -7,6 +7,11 @@ import math
 
 from ._common import add_command, fmt_deg, fmt_mm, print_json
 
+UNDAMPED_REAL_PART = 1e-9
+"""An eigenvalue with a real part below this [1/s] is not unstable (round-off of a zero)."""
+ZERO_REAL_PART = 1e-12
+"""A real part below this [1/s] is printed as 0."""
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add the subcommands."""
@@ -113,9 +118,10 @@ def run_linearize(args: argparse.Namespace) -> int:
     print("B =", b)
     print("open-loop eigenvalues [1/s]:")
     for e in ev:
-        kind = "unstable" if e.real > 1e-9 else "oscillatory" if abs(e.imag) > 0 else "stable"
+        unstable = e.real > UNDAMPED_REAL_PART
+        kind = "unstable" if unstable else "oscillatory" if abs(e.imag) > 0 else "stable"
         freq = f", {abs(e.imag) / (2 * math.pi):.3f} Hz" if abs(e.imag) > 0 else ""
-        re_part = 0.0 if abs(e.real) < 1e-12 else e.real  # no "-0.0000" for undamped modes
+        re_part = 0.0 if abs(e.real) < ZERO_REAL_PART else e.real  # no "-0.0000" if undamped
         print(f"  {re_part:+.4f} {e.imag:+.4f}j   ({kind}{freq})")
     c_r, c_th = np.array([[1.0, 0, 0, 0]]), np.array([[0, 0, 1.0, 0]])
     print(

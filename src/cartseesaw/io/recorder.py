@@ -33,8 +33,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..analysis.metrics import json_safe
 from ..errors import field_error
+from ..plain import plain
 
 FLUSH_EVERY = 0.1
 """Seconds of samples between flushes of ``trace.csv`` to the kernel."""
@@ -49,7 +49,7 @@ GRID_TOL = 1e-6
 def _write_json_atomic(path: Path, data: Mapping[str, Any]) -> None:
     tmp = path.with_name(path.name + ".tmp")
     with tmp.open("w") as fh:
-        fh.write(json.dumps(json_safe(dict(data)), indent=2) + "\n")
+        fh.write(json.dumps(plain(dict(data)), indent=2) + "\n")
         fh.flush()
         os.fsync(fh.fileno())
     os.replace(tmp, path)
@@ -142,7 +142,7 @@ class LiveRecorder:
 
     def event(self, record: Mapping[str, Any]) -> None:
         """Append one event (a JSON object) to ``events.jsonl`` and flush it."""
-        self._events.write(json.dumps(json_safe(dict(record))) + "\n")
+        self._events.write(json.dumps(plain(dict(record))) + "\n")
         self._events.flush()
 
     def close(self, final_meta: Mapping[str, Any], files: Mapping[str, Mapping[str, Any]]) -> None:

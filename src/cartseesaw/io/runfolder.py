@@ -21,8 +21,8 @@ from typing import Any
 
 import numpy as np
 
-from ..analysis.metrics import json_safe
 from ..errors import field_error
+from ..plain import plain
 from ..sim.result import TRACE_HEAD, SimResult
 
 TRACE_FORMAT = "%.17g"
@@ -152,6 +152,6 @@ def write_run(
 ) -> None:
     """Write the four files of a run into an existing folder ``out``."""
     write_trace(result, out / "trace.csv")
-    (out / "metrics.json").write_text(json.dumps(json_safe(dict(metrics)), indent=2) + "\n")
+    (out / "metrics.json").write_text(json.dumps(plain(dict(metrics)), indent=2) + "\n")
     (out / "scenario.toml").write_text(scenario_toml)
-    (out / "meta.json").write_text(json.dumps(json_safe(dict(meta)), indent=2) + "\n")
+    (out / "meta.json").write_text(json.dumps(plain(dict(meta)), indent=2) + "\n")

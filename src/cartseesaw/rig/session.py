@@ -185,11 +185,11 @@ class LiveSession:
         from ..io.recorder import LiveRecorder
         from ..io.runfolder import run_meta
 
-        sc = self.scenario
+        scenario = self.scenario
         start = time.perf_counter()
         with open_rig(
             self.rig_kind,
-            sc,
+            scenario,
             config=self.config,
             faults=self.faults,
             lockstep=self.lockstep,
@@ -199,24 +199,24 @@ class LiveSession:
                 rig,
                 self.controller,
                 rig_params=self.rig_params,
-                controller_name=sc.controller,
-                controller_settings=sc.controller_settings,
-                reference=sc.reference,
-                duration=sc.duration,
+                controller_name=scenario.controller,
+                controller_settings=scenario.controller_settings,
+                reference=scenario.reference,
+                duration=scenario.duration,
                 settings=self.settings,
                 limits=self.config.limits,
                 estimator=self.estimator,
-                delay_steps=sc.timing.delay_steps,
-                initial_estimate=sc.x0 if rig.has_truth else None,
+                delay_steps=scenario.timing.delay_steps,
+                initial_estimate=scenario.x0 if rig.has_truth else None,
             )
             recorder = None
             if self.out is not None:
-                meta = run_meta(sc.seed, 0.0, {"rig": rig.describe()})
+                meta = run_meta(scenario.seed, 0.0, {"rig": rig.describe()})
                 recorder = LiveRecorder(
                     self.out,
                     runner.columns,
                     runner.dt,
-                    dump_scenario(sc),
+                    dump_scenario(scenario),
                     meta,
                     overwrite=self.overwrite,
                     thread_setup=functools.partial(share_priority, self.settings.realtime_priority),

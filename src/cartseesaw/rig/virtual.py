@@ -27,7 +27,7 @@ import numpy as np
 from ..disturbances import Disturbance
 from ..errors import field_error
 from ..scenario import Scenario
-from ..sensors import N_MEAS, N_NOISE, measure
+from ..sensors import N_MEAS, N_NOISE, S_R_NOISE, S_TH_NOISE, measure
 from ..sim.model import A_FORCE_LIMIT, RigModel, advance, build_model
 from ..sim.sampled_data import check_initial_state
 from ..units import BAR
@@ -162,8 +162,8 @@ class VirtualRig(AbstractRig):
         self.lockstep = bool(lockstep)
         self.clock = clock
         self.force_limit = float(model.pa[A_FORCE_LIMIT])
-        ps = model.ps
-        self.channels_flicker = bool(ps[0] > 0 and ps[1] > 0)
+        sensor_params = model.ps
+        self.channels_flicker = bool(sensor_params[S_R_NOISE] > 0 and sensor_params[S_TH_NOISE] > 0)
         self._x = model.initial_state(check_initial_state(x0, model.rig.seesaw.half_stroke))
         self._k = 0
         self._u = np.zeros(model.nu)

@@ -176,9 +176,9 @@ def run_sweep(
         summary["best"] = describe(int(front[int(np.argmin(score))]))
     if out is not None:
         write_table(out / "points.csv", {"index": np.arange(n), **points, **metrics})
-        from ..analysis.metrics import json_safe
+        from ..plain import plain
 
-        (out / "summary.json").write_text(json.dumps(json_safe(summary), indent=2) + "\n")
+        (out / "summary.json").write_text(json.dumps(plain(summary), indent=2) + "\n")
         from .report import sweep_report
 
         sweep_report(out / "report.html", summary, points, metrics, front)

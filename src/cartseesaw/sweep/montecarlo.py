@@ -115,9 +115,9 @@ def run_montecarlo(
         columns |= values
         columns |= metrics
         write_table(out / "samples.csv", columns)
-        from ..analysis.metrics import json_safe
+        from ..plain import plain
 
-        (out / "summary.json").write_text(json.dumps(json_safe(summary), indent=2) + "\n")
+        (out / "summary.json").write_text(json.dumps(plain(summary), indent=2) + "\n")
         from .report import montecarlo_report
 
         montecarlo_report(out / "report.html", summary, values, metrics)

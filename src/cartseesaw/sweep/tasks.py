@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import field_error
+from ..plain import plain
 
 MAX_CHUNK = 2000
 """Largest number of rollouts in one chunk."""
@@ -136,7 +137,7 @@ def chunk_size_for(n: int, workers: int, requested: int | None = None) -> int:
 def prepare_folder(out: Path, manifest: dict[str, Any], resume: bool, overwrite: bool) -> None:
     """Create ``out`` for a sweep, or check that ``--resume`` continues the same sweep."""
     path = out / "manifest.json"
-    text = json.dumps(manifest, indent=2, sort_keys=True, default=_json_default)
+    text = json.dumps(plain(manifest), indent=2, sort_keys=True)
     if out.exists() and any(out.iterdir()):
         if resume:
             if not path.exists():
@@ -165,16 +166,6 @@ def prepare_folder(out: Path, manifest: dict[str, Any], resume: bool, overwrite:
         shutil.rmtree(out)
     out.mkdir(parents=True, exist_ok=True)
     path.write_text(text + "\n")
-
-
-def _json_default(value: Any) -> Any:
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, float) and not math.isfinite(value):
-        return str(value)
-    raise TypeError(type(value).__name__)
 
 
 def write_table(path: Path, columns: dict[str, np.ndarray]) -> None:
