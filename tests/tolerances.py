@@ -121,3 +121,8 @@ through a stable closed loop for 2e3-1e4 samples, stay near 1e-12 relative; 1e-9
 for sums of many terms and still catches any wrong equation (those differ by > 1e-4)."""
 FAST_KERNEL_ATOL = 1e-12
 """Absolute floor for fast-kernel metrics near zero (steady-state errors) [SI]."""
+
+LAB_DISTURBANCE_ONSET_RTOL = 1e-3
+"""Lab disturbance against simulate(), as a fraction of the response's peak: offline, RK4's last
+stage of the interval before t_k already sees a pulse that starts at t_k, the lab's starts at the
+sample; the traces then differ by 2e-4 (a torque step) to 6e-4 (a push) of the peak, measured."""

@@ -10,7 +10,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from numpy.testing import assert_array_equal
 
 from cartseesaw.cli import main
 from cartseesaw.sweep.executor import open_pool, run_chunks
@@ -40,10 +39,16 @@ def test_montecarlo_writes_folder_and_rerun_reproduces_a_row(tmp_path, capsys):
     assert err == ""  # quiet when not on a terminal
     summary = json.loads(text)
     assert summary["n"] == 12 and summary["chunks"] == 3
-    assert 0 <= summary["fraction_stable"] <= 1
     assert set(summary["metrics"]) >= {"iae_r", "settling_time_r", "peak_force"}
     rows = read_rows(out / "samples.csv")
     assert len(rows) == 12
+    # The summary's fractions are those of the rows written: every run completes inside the
+    # stroke, and none is 'stable' yet, as 1 s is too short for the paper gains' ζ = 0.003
+    # seesaw mode to stop moving the cart by more than a tenth of its 80 mm step.
+    column = {k: [float(r[k]) for r in rows] for k in ("status", "within_stroke", "stable")}
+    assert column["status"] == [0.0] * 12 and summary["fraction_completed"] == 1.0
+    assert column["within_stroke"] == [1.0] * 12 and summary["fraction_within_stroke"] == 1.0
+    assert summary["fraction_stable"] == sum(column["stable"]) / 12 == 0.0
     assert (out / "report.html").read_text().count("data:image/png;base64") == 1
     worst = summary["worst"][0]
     assert worst["rerun"].endswith(f"--rerun {worst['index']}")
@@ -198,8 +203,11 @@ def test_cli_subprocess_montecarlo_is_quiet_when_piped(tmp_path):
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     assert proc.stderr == ""
-    assert "stable" in proc.stdout and "rerun: cartseesaw montecarlo" in proc.stdout
-    assert_array_equal(0, 0)
+    lines = proc.stdout.splitlines()
+    assert lines[0].startswith("Monte-Carlo: controller state-feedback, N = 12, ")
+    assert lines[1] == "  stable 0.0 %, within stroke 100.0 %, completed 100.0 %"
+    assert "rerun: cartseesaw montecarlo" in proc.stdout
+    assert "\r" not in proc.stdout and "chunks" not in proc.stdout  # no progress bar in a pipe
 
 
 @pytest.mark.slow

@@ -120,11 +120,12 @@ def test_every_registered_controller_family_runs_live_as_offline(controller):
     offline = run_scenario(sc)
     with VirtualRig.from_scenario(sc, lockstep=True) as rig:
         outcome = make_runner(rig, sc).run()
-    _, expected = trace_table(offline)
+    assert offline.ok, offline.status
+    assert outcome.ok, outcome.status  # every family completes this scenario, live as offline
+    names, expected = trace_table(offline)
     live_names, live = trace_table(outcome.result)
-    assert live.shape[0] >= 2
-    np.testing.assert_array_equal(live, expected[: live.shape[0]])
-    assert outcome.ok == offline.ok or outcome.status.startswith("safe state: limit")
+    assert live_names == names
+    np.testing.assert_array_equal(live, expected)  # every row, every column
 
 
 @pytest.mark.slow

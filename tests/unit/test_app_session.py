@@ -13,10 +13,12 @@ from cartseesaw.app.session import (
     rig_params,
 )
 from cartseesaw.controllers.registry import make_controller
+from cartseesaw.disturbances import Disturbance, Pulse
 from cartseesaw.io.runfolder import trace_table
 from cartseesaw.params import preset
 from cartseesaw.sim.sampled_data import Timing, simulate
 from cartseesaw.trajectories import SetPoint
+from tests.tolerances import LAB_DISTURBANCE_ONSET_RTOL
 
 
 @pytest.fixture
@@ -76,19 +78,58 @@ def test_telemetry_is_decimated_and_in_si(session):
     assert batch["state"]["t"] == pytest.approx(0.02)
 
 
-def test_torque_step_moves_the_seesaw(session):
-    session.advance(100)
-    session.disturb("torque_step", 0.3, None)
-    batch = session.advance(300)
-    assert max(abs(v) for v in batch["theta"]) > 1e-3
+def _offline_with(pulse, n):
+    """The lab's first ``n`` samples of the ideal rig as simulate() gives them with ``pulse``."""
+    rig = rig_params("ideal", noise=False)
+    return simulate(
+        rig,
+        make_controller("state-feedback", rig, {"feedforward": True}),
+        duration=(n - 1) * 1e-3,
+        timing=Timing(n_sub=LabConfig().n_sub),
+        disturbance=Disturbance((pulse,)),
+    )
 
 
-def test_push_is_a_pulse_on_the_cart(session):
-    session.disturb("push", 2.0, 0.05)
-    batch = session.advance(100)
+def _quiet_session():
+    s = LabSession("test", LabConfig(), seed=1)
+    s.set_rig("ideal", noise=False)
+    s.set_controller("state-feedback", {"feedforward": True})
+    s.start_recording()
+    return s
+
+
+def test_torque_step_moves_the_seesaw_as_a_load_torque_does_offline():
+    s = _quiet_session()
+    s.advance(100)
+    s.disturb("torque_step", 0.3, None)
+    s.advance(300)
+    s.stop_recording()
+    rec = recording_result(s.recordings[0], s)
+    ref = _offline_with(Pulse(channel="load_torque", start=0.1, value=0.3), 400)
+    assert_array_equal(rec.disturbance[:, 0], ref.disturbance[:, 0])  # 0 until 0.1 s, then 0.3
+    assert_array_equal(rec.states[:100], ref.states[:100])  # nothing before the step
+    peak = np.abs(ref.states[:, 2]).max()
+    assert peak > 0.05  # the seesaw swings by about 3.8 deg
+    np.testing.assert_allclose(
+        rec.states[:, 2], ref.states[:, 2], rtol=0, atol=LAB_DISTURBANCE_ONSET_RTOL * peak
+    )
+
+
+def test_push_is_a_pulse_on_the_cart_as_a_cart_force_is_offline():
+    s = _quiet_session()
+    s.disturb("push", 2.0, 0.05)
+    batch = s.advance(100)
+    s.stop_recording()
     assert batch["cart_push"][0] == 2.0
     assert batch["cart_push"][-1] == 0.0
-    assert max(batch["r"]) > 0.0
+    rec = recording_result(s.recordings[0], s)
+    ref = _offline_with(Pulse(channel="cart_force", start=0.0, value=2.0, duration=0.05), 100)
+    assert_array_equal(rec.disturbance[:, 1], ref.disturbance[:, 1])  # 2 N for 50 samples
+    peak = np.abs(ref.states[:, 0]).max()
+    assert peak > 0.01  # 2 N for 50 ms pushes the cart about 16 mm
+    np.testing.assert_allclose(
+        rec.states[:, 0], ref.states[:, 0], rtol=0, atol=LAB_DISTURBANCE_ONSET_RTOL * peak
+    )
 
 
 def test_estop_zeroes_the_force_and_latches(session):
