@@ -4,6 +4,8 @@ The core (parameters, physics, controllers, the sampled-data engine) does no I/O
 optional dependency. See ``README.md`` and ``docs/``.
 """
 
+# First, before any jitted module: numba's cache folder is keyed on these sources.
+from ._numba_cache import NUMBA_CACHE_FOLDER as NUMBA_CACHE_FOLDER
 from .controllers import AbstractController as AbstractController
 from .controllers import StateFeedback as StateFeedback
 from .controllers import make_controller as make_controller

@@ -4,7 +4,8 @@ The layers, lowest first (README.md, "Layers"). A module may import a module of 
 of its own layer in the core (1-5). Every import counts: module-level and function-level alike,
 read with ``ast`` from the source files. A new top-level module must be given a layer here.
 
-1. ``errors``, ``units``, ``params``, ``signals``, ``plain``: validated data, no physics.
+1. ``errors``, ``units``, ``params``, ``signals``, ``plain``: validated data, no physics;
+   ``_numba_cache`` (where numba caches: imported first by the root, it imports no module of ours).
 2. Physics: ``plant``, ``pneumatics``, ``sensors``, ``friction``, ``disturbances``.
 3. Control: ``controllers``, ``estimators``, ``trajectories``.
 4. ``sim``: the sampled-data engine.
@@ -27,6 +28,7 @@ from pathlib import Path
 PACKAGE = Path(__file__).parents[2] / "src" / "cartseesaw"
 
 LAYERS: dict[str, float] = {
+    "_numba_cache": 1,
     "errors": 1,
     "units": 1,
     "params": 1,
