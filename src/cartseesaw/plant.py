@@ -214,7 +214,8 @@ class CartSeesawPlant:
 
     def energy(self, x: np.ndarray) -> float:
         """Total mechanical energy [J] at state ``x``."""
-        return float(mechanical_energy(*(float(v) for v in x), self.p))
+        r, r_dot, theta, theta_dot = (float(v) for v in x)
+        return float(mechanical_energy(r, r_dot, theta, theta_dot, self.p))
 
     # -- equilibria and linearisation -------------------------------------------------------
     def equilibrium(self, r_star: float, tau_d: float = 0.0) -> Equilibrium:

@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import field_error
 from ..estimators import make_estimator
 from ..sim.model import build_model
 from . import ControllerEntry, ExperimentSpec, load_experiment
@@ -90,6 +91,8 @@ def replay_estimators(
     out = {}
     for name in names:
         est = make_estimator(name, model, result.dt)
+        if est is None:  # 'ideal' has nothing to replay: it is the true state
+            raise field_error("estimator", name, "an estimator to replay, not 'ideal'")
         state = est.initial_state(result.states[0])
         xs = np.empty((n, 4))
         u_prev = 0.0
