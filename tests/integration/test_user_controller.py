@@ -215,3 +215,19 @@ def test_settings_are_refused_for_a_file_controller(capsys):
     code, _, err = run_cli(capsys, "simulate", "--controller", REF, "--set", "gain=1")
     assert code == 2
     assert err == "cartseesaw: error: controller.gain: got 1, expected no keys (it takes none)\n"
+
+
+def test_example_runs_live_on_the_virtual_rig(capsys):
+    code, out, err = run_cli(
+        capsys, "run", "--rig", "virtual", "--lockstep", "--controller", REF,
+        "--x0", "0.05,0,0,0", "--duration", "0.5", "--no-record", "--json",
+    )  # fmt: skip
+    assert code == 0, err
+    report = json.loads(out)
+    assert report["status"] == "ok" and report["rows"] == 501
+
+
+def test_info_names_the_file_form(capsys):
+    code, out, _ = run_cli(capsys, "info")
+    assert code == 0
+    assert "  PATH.py:ClassName" in out

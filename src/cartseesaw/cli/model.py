@@ -134,6 +134,7 @@ def run_linearize(args: argparse.Namespace) -> int:
 def run_info(args: argparse.Namespace) -> int:
     """Print the parameter table."""
     from ..controllers.registry import controller_names, controller_spec
+    from ..controllers.user import FORM
     from ..estimators import estimator_names
     from ..params import parameter_table, preset, preset_names
 
@@ -163,5 +164,6 @@ def run_info(args: argparse.Namespace) -> int:
     print("\ncontrollers:")
     for name in controller_names():
         print(f"  {name:<22} {controller_spec(name).summary}")
+    print(f"  {FORM:<22} your own class in a Python file (docs/controllers.md)")
     print(f"\nestimators: {', '.join(estimator_names())}")
     return 0
