@@ -36,7 +36,8 @@ def declare(kind: str, *fields: str | tuple[str, int]) -> Any:
         widths.append(width)
         starts.append(offset)
         offset += width
-    cls = namedtuple(kind, (*names, "size"))  # type: ignore[misc]
+    make: Any = namedtuple  # the field names are data, so the class is built at run time
+    cls: Any = make(kind, (*names, "size"))
     cls.names = tuple(names)
     cls.widths = tuple(widths)
     return cls(*starts, offset)

@@ -329,7 +329,9 @@ class ForceAdapter:
         """
         out = self._out
         use = self.use_pressure and p_meas is not None
-        pm_a, pm_b = (float(p_meas[0]), float(p_meas[1])) if use else (0.0, 0.0)
+        pm_a, pm_b = 0.0, 0.0
+        if use and p_meas is not None:
+            pm_a, pm_b = float(p_meas[0]), float(p_meas[1])
         adapter_step(
             float(force_cmd),
             float(x_hat[0]),

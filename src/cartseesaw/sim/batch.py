@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -236,7 +236,9 @@ def simulate_batch(
         ref_times = time
 
     # Controllers: one family.
-    ctl_items = ctl_list if ctl_list is not None else [controller]
+    ctl_items: list[AbstractController] = (
+        ctl_list if ctl_list is not None else [cast(AbstractController, controller)]
+    )
     family = kernel_of(ctl_items[0]).family
     packed = []
     for c in ctl_items:
