@@ -3,7 +3,6 @@
 import io
 import json
 import os
-import shutil
 import subprocess
 import sys
 import time
@@ -12,12 +11,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests.browser.chromium import chromium_path, skip_module_without_chromium
 from tests.labtools import ROOT, lab_server
 from tests.tolerances import LAB_MIN_REDRAW_RATE, LAB_MIN_UPDATE_RATE, LAB_RESPONSE_THETA_DEG
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
+skip_module_without_chromium()
 
-CHROMIUM = "/usr/bin/chromium"
+CHROMIUM = chromium_path()
 CHROMIUM_ARGS = [
     "--headless",
     "--no-sandbox",
@@ -39,8 +40,6 @@ def server():
 
 @pytest.fixture(scope="module")
 def browser():
-    if not Path(CHROMIUM).exists() or shutil.which(CHROMIUM) is None:
-        pytest.fail(f"{CHROMIUM} is missing: apt-get install -y chromium (.ci/run does this)")
     from playwright.sync_api import sync_playwright
 
     with sync_playwright() as p:
