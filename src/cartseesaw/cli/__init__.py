@@ -51,9 +51,69 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+EXIT_INTERRUPTED = 130
+"""Exit code after Ctrl-C (128 + SIGINT), the shell's convention."""
+EXIT_TERMINATED = 143
+"""Exit code after SIGTERM (128 + SIGTERM)."""
+EXIT_BROKEN_PIPE = 141
+"""Exit code when the reader of stdout went away, e.g. ``| head`` (128 + SIGPIPE)."""
+
+
+class Terminated(BaseException):
+    """Raised by the SIGTERM handler :func:`main` installs, so the command unwinds cleanly."""
+
+
+def _raise_terminated(signum: int, frame: object) -> None:
+    raise Terminated
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the command line; return the exit code."""
+    """Run the command line; return the exit code.
+
+    Errors raised on purpose print one line and exit 2. Ctrl-C, SIGTERM and a closed stdout
+    pipe also end in one line (or, for the pipe, silently), never a traceback. (The real-time
+    runner installs its own SIGINT/SIGTERM handlers while it drives a rig, to reach the safe
+    state first; these cover the rest of the command.)
+    """
+    import signal
+
+    previous = signal.getsignal(signal.SIGTERM)
+    own_handler = previous in (signal.SIG_DFL, None)
+    try:
+        if own_handler:
+            signal.signal(signal.SIGTERM, _raise_terminated)
+    except ValueError:  # not the main thread: leave signals alone
+        own_handler = False
+    try:
+        return _main(argv)
+    except KeyboardInterrupt:
+        print("cartseesaw: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except Terminated:
+        print("cartseesaw: terminated (SIGTERM)", file=sys.stderr)
+        return EXIT_TERMINATED
+    except BrokenPipeError:
+        _silence_stdout()
+        return EXIT_BROKEN_PIPE
+    finally:
+        if own_handler:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _silence_stdout() -> None:
+    """Point stdout at /dev/null, so the interpreter's last flush does not fail again."""
+    import os
+
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError, AttributeError):  # stdout replaced (tests) or already closed
+        pass
+
+
+def _main(argv: Sequence[str] | None) -> int:
     from ..errors import CartSeesawError
+    from ._validate import check_args
 
     parser = build_parser()
     try:
@@ -64,10 +124,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return 2
     try:
+        check_args(args)
         return int(args.func(args) or 0)
     except CartSeesawError as exc:
         print(f"cartseesaw: error: {exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("cartseesaw: interrupted", file=sys.stderr)
-        return 130

@@ -60,6 +60,7 @@ def run(args: argparse.Namespace) -> int:
             "--rig", args.rig, f"one of the rigs this build has: {', '.join(available_rigs())}"
         )
     config = LabConfig(max_sessions=args.max_sessions, default_rig=rig)
+    check_listen(args.host, args.port)
     if args.host not in LOCAL_HOSTS:
         print(
             f"cartseesaw: warning: the lab listens on {args.host}, not only on this machine: "
@@ -81,3 +82,40 @@ def run(args: argparse.Namespace) -> int:
         ws="websockets-sansio",
     )
     return 0
+
+
+def check_listen(host: str, port: int) -> None:
+    """Bind ``host:port`` once and let it go, so a taken port or a bad host is a one-line error.
+
+    Done before the lab prints "serving", with ``SO_REUSEADDR`` as uvicorn binds, so it fails
+    exactly when uvicorn would.
+    """
+    import socket
+
+    from ..errors import field_error
+
+    try:
+        family, kind, proto, _, address = socket.getaddrinfo(
+            host, port, type=socket.SOCK_STREAM, flags=socket.AI_PASSIVE
+        )[0]
+    except (socket.gaierror, UnicodeError) as exc:
+        raise field_error(
+            "--host", host, "an address of this machine, e.g. 127.0.0.1", hint=str(exc)
+        ) from None
+    with socket.socket(family, kind, proto) as probe:
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            probe.bind(address)
+        except OSError as exc:
+            import errno
+
+            if exc.errno == errno.EADDRINUSE:
+                raise field_error(
+                    "--port",
+                    port,
+                    "a free TCP port",
+                    hint=f"{host}:{port} is in use; choose another --port",
+                ) from None
+            raise field_error(
+                "--host", host, "an address of this machine to listen on", hint=exc.strerror or ""
+            ) from None

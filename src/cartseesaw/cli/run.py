@@ -99,6 +99,10 @@ def make_session(args: argparse.Namespace) -> Any:
     out = None
     if not args.no_record:
         out = args.out or f"runs/live-{time.strftime('%Y%m%d-%H%M%S')}"
+        if args.out is None:  # (a given --out was checked before the command started)
+            from ._validate import check_out_path
+
+            check_out_path(out)
     return LiveSession(
         scenario,
         rig=args.rig_kind,

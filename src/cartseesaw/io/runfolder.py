@@ -117,6 +117,17 @@ def prepare_out_dir(out: str | Path, overwrite: bool = False) -> Path:
     return out
 
 
+FOLDER_MODE = 0o777
+"""Mode of a new run folder before the umask, as ``mkdir`` would give it."""
+
+
+def _umask() -> int:
+    """The process umask (read by setting it and setting it back)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
 def write_run_folder(
     out: str | Path, writer: Callable[[Path], None], overwrite: bool = False
 ) -> Path:
@@ -128,6 +139,7 @@ def write_run_folder(
     out = prepare_out_dir(out, overwrite)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.parent))
+    tmp.chmod(FOLDER_MODE & ~_umask())  # mkdtemp makes 0700; a run folder follows the umask
     try:
         writer(tmp)
         if out.exists():

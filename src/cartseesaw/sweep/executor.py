@@ -22,6 +22,7 @@ import re
 import sys
 import tempfile
 import time
+import zipfile
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
@@ -172,7 +173,8 @@ def load_chunk(folder: Path, index: int) -> dict[str, np.ndarray] | None:
     try:
         with np.load(path) as data:
             return {k: data[k] for k in data.files}
-    except (OSError, ValueError, EOFError):
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+        print(f"cartseesaw: {path} is damaged ({exc}); recomputing it", file=sys.stderr)
         return None
 
 
