@@ -44,6 +44,10 @@ TOP_KEYS = (
     "disturbance",
     "sim",
 )
+MAX_N_SUB = 1000
+"""Most RK4 sub-steps per sample: 1 µs steps at dt = 1 ms, 100x the default 10, which already
+converges to 0.02 Pa on the pneumatic rig. A 10 s run at the cap costs about 100x a default run
+(minutes); 1e8 would run for days with no output."""
 SIM_KEYS = ("duration", "dt", "n_sub", "delay_steps", "seed")
 
 
@@ -313,6 +317,13 @@ def validate(s: Scenario) -> Scenario:
     rig = s.rig()
     check_initial_state(s.x0, rig.seesaw.half_stroke)
     sample_count(s.duration, s.timing.dt)
+    if s.timing.n_sub > MAX_N_SUB:
+        raise field_error(
+            "sim.n_sub",
+            s.timing.n_sub,
+            f"at most {MAX_N_SUB} RK4 sub-steps per sample",
+            hint="n_sub = 10 already converges on the pneumatic rig, see docs/pneumatic.md",
+        )
     from .plant import CartSeesawPlant
 
     s.reference.evaluate(np.zeros(1), CartSeesawPlant(rig.seesaw))

@@ -130,6 +130,7 @@ def _check_out(args: argparse.Namespace) -> Path | None:
 
 def run_montecarlo_cmd(args: argparse.Namespace) -> int:
     """Run the Monte-Carlo study and report it."""
+    from ..errors import field_error
     from ..sweep.montecarlo import MonteCarloPlan, check_count, run_montecarlo
     from ..sweep.spec import parse_variation
     from ..sweep.tasks import check_compiled
@@ -139,6 +140,10 @@ def run_montecarlo_cmd(args: argparse.Namespace) -> int:
     check_compiled(scenario)
     rig = scenario.rig()
     variations = tuple(parse_variation(t, rig) for t in args.vary)
+    varied = [v.name for v in variations]
+    if len(set(varied)) != len(varied):
+        twice = next(name for name in varied if varied.count(name) > 1)
+        raise field_error("--vary", twice, "each parameter varied once (it was given twice)")
     plan = MonteCarloPlan(scenario, variations, n, scenario.seed)
     flags = _scenario_flags(args, scenario) + ["--n", str(n)]
     for v in variations:

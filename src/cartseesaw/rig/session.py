@@ -97,6 +97,15 @@ class LiveSession:
         if rig == "virtual" and any(f.kind == "rig_died" for f in faults):
             raise field_error("fault", "rig_died", "the virtual-process rig (a process to kill)")
         rig_params = scenario.rig()
+        end_stop = rig_params.seesaw.half_stroke
+        if config.limits.stroke > end_stop:
+            where = f"{config.source}: " if config.source else ""
+            raise field_error(
+                f"{where}limits.stroke_mm",
+                round(config.limits.stroke * 1e3, 6),
+                f"at most the rig's half stroke, {end_stop * 1e3:g} mm (its end stops)",
+                hint="a soft limit must trip before the cart hits the stops",
+            )
         model = build_model(rig_params, scenario.plant, scenario.linearize_at)
         self.controller = make_controller(
             scenario.controller, rig_params, scenario.controller_settings
