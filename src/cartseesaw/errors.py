@@ -52,10 +52,26 @@ def field_error(field: str, got: object, expected: str, hint: str = "") -> Param
     >>> str(field_error("cart_mass", -1.0, "a finite number > 0 [kg]"))
     'cart_mass: got -1.0, expected a finite number > 0 [kg]'
     """
-    message = f"{field}: got {got!r}, expected {expected}"
+    message = f"{field}: got {_show(got)}, expected {expected}"
     if hint:
         message += f" ({hint})"
     return ParameterError(message)
+
+
+def _show(value: object) -> str:
+    """A received value as the user would write it: NumPy scalars and arrays as plain numbers.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> _show(np.float64(0.5)), _show(np.array([1.0, 2.5])), _show("0.5kg")
+    ('0.5', '[1.0, 2.5]', "'0.5kg'")
+    """
+    if hasattr(value, "dtype") and hasattr(value, "tolist"):  # a NumPy scalar or array
+        value = value.tolist()
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join(_show(v) for v in value) + "]"
+    return repr(value)
 
 
 def require_extra(module: str, extra: str) -> None:

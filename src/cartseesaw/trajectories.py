@@ -25,16 +25,24 @@ N_REF = 5
 """Columns of an evaluated reference: r*, r_dot*, theta*, theta_dot*, tau*."""
 
 
+MM_MISTAKE = 1.0
+"""A cart position of 1 m or more (8x the stroke) was almost surely meant in mm."""
+
+
 def _check_position(name: str, r: float, half_stroke: float) -> float:
     if isinstance(r, bool) or not isinstance(r, (int, float)) or not math.isfinite(r):
         raise field_error(name, r, "a finite cart position [m]")
     if abs(r) >= half_stroke:
-        raise field_error(
-            name,
-            r,
-            f"a position inside the stroke, |r| < {half_stroke:g} m",
-            hint="values in mm go in keys ending _mm",
+        from .errors import ParameterError
+
+        # Both units: the value may have been given in mm (setpoint_mm, --setpoint-mm).
+        message = (
+            f"{name}: got {r:g} m = {r * 1e3:g} mm, expected a position inside the stroke, "
+            f"|r| < {half_stroke:g} m = {half_stroke * 1e3:g} mm"
         )
+        if abs(r) >= MM_MISTAKE:
+            message += " (a value in mm goes in a key ending _mm, or --setpoint-mm)"
+        raise ParameterError(message)
     return float(r)
 
 
@@ -46,7 +54,7 @@ class SetPoint:
 
     def evaluate(self, time: np.ndarray, plant: CartSeesawPlant) -> np.ndarray:
         """Reference rows (n, 5) on ``time``."""
-        r = _check_position("setpoint", self.r, plant.params.half_stroke)
+        r = _check_position("reference.setpoint", self.r, plant.params.half_stroke)
         eq = plant.equilibrium(r)
         out = np.zeros((np.size(time), N_REF))
         out[:, 0], out[:, 2], out[:, 4] = eq.r, eq.theta, eq.tau

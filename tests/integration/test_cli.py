@@ -209,4 +209,4 @@ def test_subprocess_entry_points(tmp_path):
         check=False,
     )
     assert bad.returncode == 2
-    assert bad.stderr.startswith("cartseesaw: error: setpoint: got 1.0")
+    assert bad.stderr.startswith("cartseesaw: error: reference.setpoint: got 1 m = 1000 mm")

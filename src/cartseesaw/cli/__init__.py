@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import re
 import sys
 from collections.abc import Sequence
 
@@ -100,6 +101,40 @@ def main(argv: Sequence[str] | None = None) -> int:
             signal.signal(signal.SIGTERM, previous)
 
 
+NEGATIVE_VALUE = re.compile(r"-(\d|\.\d)")
+"""A token that starts like a negative number: ``-0.1,0,0,0``, ``-3+3j,-3-3j``, ``-1e-3``."""
+
+
+def join_negative_values(argv: list[str]) -> list[str]:
+    """Attach a value that starts with a minus to the long option before it (``--x0=-0.1,0``).
+
+    argparse takes ``-0.1,0,0,0`` for an option (only plain numbers like ``-0.1`` pass as
+    values), so ``--x0 -0.1,0,0,0`` would fail with "expected one argument". No option of this
+    command line starts with a digit, so such a token after ``--flag`` is always its value.
+
+    Examples
+    --------
+    >>> join_negative_values(["simulate", "--x0", "-0.1,0,0,0", "--setpoint", "-0.02"])
+    ['simulate', '--x0=-0.1,0,0,0', '--setpoint=-0.02']
+    >>> join_negative_values(["design", "place", "--poles=-3,-4,-5,-6", "--", "-1"])
+    ['design', 'place', '--poles=-3,-4,-5,-6', '--', '-1']
+    """
+    out: list[str] = []
+    for token in argv:
+        prev = out[-1] if out else ""
+        if (
+            NEGATIVE_VALUE.match(token)
+            and prev.startswith("--")
+            and prev != "--"
+            and "=" not in prev
+            and "--" not in out
+        ):
+            out[-1] = f"{prev}={token}"
+        else:
+            out.append(token)
+    return out
+
+
 def _silence_stdout() -> None:
     """Point stdout at /dev/null, so the interpreter's last flush does not fail again."""
     import os
@@ -116,6 +151,7 @@ def _main(argv: Sequence[str] | None) -> int:
     from ._validate import check_args
 
     parser = build_parser()
+    argv = join_negative_values(sys.argv[1:] if argv is None else list(argv))
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # argparse: --help (0) or a usage error (2)

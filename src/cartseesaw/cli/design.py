@@ -9,7 +9,7 @@ from ._common import add_command, parse_floats
 
 EXAMPLES = """  cartseesaw design lqr --q 100,1,10,100 --r 1
   cartseesaw design lqr --q 100,1,10,100 --r 1 --at 0.06 --discrete --json
-  cartseesaw design place --poles=-3+3j,-3-3j,-4+10j,-4-10j
+  cartseesaw design place --poles -3+3j,-3-3j,-4+10j,-4-10j
   cartseesaw design place --gamma 2088,840,182,14
   cartseesaw design check --gains 6.73,2.23,-0.38,-0.16
 """
@@ -32,7 +32,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     pp.add_argument(
         "--poles",
         metavar="P1,P2,P3,P4",
-        help="desired poles [1/s], complex as -3+3j (write --poles=-3,... for a leading minus)",
+        help="desired poles [1/s], complex as -3+3j",
     )
     pp.add_argument(
         "--gamma",
@@ -47,7 +47,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--gains",
         required=True,
         metavar="K1,K2,K3,K4",
-        help="K in SI units (write --gains=-6.7,... for a leading minus)",
+        help="K in SI units",
     )
     _common(cp)
     cp.add_argument("--discrete", action="store_true", help="on the ZOH model at --dt")
@@ -109,11 +109,58 @@ def _report(design, args: argparse.Namespace, what: str) -> int:
 def run_lqr(args: argparse.Namespace) -> int:
     """Design an LQR."""
     from ..controllers.lqr import design_lqr
+    from ..errors import ParameterError, field_error
 
     q = parse_floats(args.q, "--q", 4)
     r = parse_floats(args.r, "--r", 1)[0]
-    design = design_lqr(_rig(args), q, r, r_star=args.at, discrete=args.discrete, dt=args.dt)
+    scale = max((abs(v) for v in q), default=0.0) or 1.0
+    if r > 0 and not 1 / WEIGHT_RATIO_LIMIT <= r / scale <= WEIGHT_RATIO_LIMIT:
+        raise field_error(
+            "--r",
+            args.r,
+            f"an input weight within {WEIGHT_RATIO_LIMIT:.0e} of the largest state weight "
+            f"({scale:g})",
+            hint="beyond that the Riccati equation is too ill-conditioned to solve",
+        )
+    try:
+        design = design_lqr(_rig(args), q, r, r_star=args.at, discrete=args.discrete, dt=args.dt)
+    except ParameterError as exc:
+        raise _weights_error(exc, args) from None
     return _report(design, args, "LQR" + (" (discrete)" if args.discrete else ""))
+
+
+WEIGHT_RATIO_LIMIT = 1e12
+"""Largest ratio between R and max(Q) (either way) handed to the Riccati solver: at 1e-14 the
+CARE residual of the paper's rig is already O(1)."""
+
+
+def _weights_error(exc: Exception, args: argparse.Namespace) -> Exception:
+    """Say which flag a failed LQR design comes from, in the flags' own terms.
+
+    The design reports the unstable gain it found as the value received; here it becomes the
+    reason, and the value received is what the user typed.
+    """
+    import re
+
+    from ..errors import ParameterError
+
+    text = str(exc)
+    unstable = re.search(
+        r"got (\[[^\]]*\]), expected gains .*\(closed-loop pole (\S+) is (.*)\)$", text
+    )
+    if unstable:
+        gains, pole, where = unstable.groups()
+        return ParameterError(
+            f"--q: got {args.q!r} (with --r {args.r}), expected weights that give a stabilising "
+            f"gain; they give K = {gains}, whose closed-loop pole {pole} is {where} (weight every "
+            "mode, e.g. --q 100,1,10,100)"
+        )
+    if text.startswith("q: got ["):
+        reason = text.split(", expected ", 1)[1] if ", expected " in text else text
+        return ParameterError(f"--q: got {args.q!r} (with --r {args.r}), expected {reason}")
+    if text.startswith("r: got "):
+        return ParameterError("--r: " + text[len("r: ") :])
+    return exc
 
 
 def run_place(args: argparse.Namespace) -> int:

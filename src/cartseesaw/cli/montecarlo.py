@@ -235,13 +235,37 @@ def _print_mc(s: dict[str, Any]) -> None:
     out.write(f"  report: {s['report']}\n" if "report" in s else "  (no --out: nothing written)\n")
 
 
+def _parse_axis(text: str, scenario: Any, settings: dict[str, Any]) -> Any:
+    """One ``--grid`` axis; an axis that is another controller's setting says which controller."""
+    from ..controllers.registry import controller_names, controller_spec
+    from ..errors import ParameterError, field_error
+    from ..sweep.spec import grid_settings, parse_grid
+
+    try:
+        return parse_grid(text, scenario.rig(), settings)
+    except ParameterError:
+        name = text.split("=", 1)[0].strip()
+        owners = [
+            c for c in controller_names() if name in grid_settings(controller_spec(c).settings)
+        ]
+        if not owners or name in grid_settings(settings):
+            raise
+        first = "lqr" if "lqr" in owners else owners[0]
+        raise field_error(
+            "--grid",
+            name,
+            f"a rig parameter or a setting of controller '{scenario.controller}'",
+            hint=f"{name} is a setting of {', '.join(owners)}: add --controller {first}",
+        ) from None
+
+
 def run_sweep_cmd(args: argparse.Namespace) -> int:
     """Run the grid sweep and report the front and the best design."""
     from ..controllers.registry import controller_spec
     from ..errors import field_error
     from ..sweep.executor import open_pool
     from ..sweep.grid import SweepPlan, run_sweep
-    from ..sweep.spec import check_axes, parse_grid
+    from ..sweep.spec import check_axes
     from ..sweep.tasks import check_compiled
 
     scenario = scenario_from_args(args)
@@ -251,7 +275,7 @@ def run_sweep_cmd(args: argparse.Namespace) -> int:
             "--grid", None, "at least one grid axis, e.g. --grid cart_mass=0.3:0.4:lin:5"
         )
     settings = {**controller_spec(scenario.controller).settings, **scenario.controller_settings}
-    axes = tuple(parse_grid(t, scenario.rig(), settings) for t in args.grid)
+    axes = tuple(_parse_axis(t, scenario, settings) for t in args.grid)
     names = [a.name for a in axes]
     if len(set(names)) != len(names):
         raise field_error("--grid", names, "each axis named once")

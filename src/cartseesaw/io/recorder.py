@@ -247,6 +247,10 @@ def verify_recording(path: str | Path) -> VerifyReport:
         folder, trace = path.parent, path
     else:
         raise field_error("PATH", str(path), "a run folder or a trace.csv file")
+    if path.is_dir() and not trace.is_file() and not (path / "meta.json").is_file():
+        raise field_error(
+            "PATH", str(path), "a run folder or a trace.csv file", hint="it holds neither"
+        )
     report = VerifyReport(path=str(path))
     if not trace.is_file():
         report.problems.append(f"no trace file {trace}")
