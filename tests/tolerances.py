@@ -69,7 +69,7 @@ POLE_ATOL = 1e-6
 """Placed poles against the targets [1/s]: Ackermann on a 4-state plant with a condition number
 ~1e4 loses about 8 digits of 15."""
 PAPER_GAIN_RTOL = 0.01
-"""The paper prints its gains to three significant digits and its Q not at all; MODEL.md's
+"""The paper prints its gains to three significant digits and its Q not at all; docs/model.md's
 Q ≈ diag(27.1, 0.108, 0, 0) (itself rounded) reproduces them to about 0.4 %."""
 MASS_BALANCE_RTOL = 1e-4
 """Chamber mass change against the trapezoid integral of the valve's mass flow, sampled at 0.1 ms:

@@ -112,13 +112,13 @@ class SteadyStateKalman(AbstractEstimator):
 
     Model: ``x_{k+1} = A_d x_k + B_d (u_k + d_k) + w_k``, ``d_{k+1} = d_k + w_d``,
     ``y_k = C x_k + v_k`` with C picking r and θ. (A_d, B_d) is the exact ZOH discretisation at
-    ``dt`` of the linearisation at r* = 0 (A varies by less than 4 % over the stroke, MODEL.md
-    §4). ``d`` is a slowly varying force on the cart that the input does not explain (friction,
-    the adapter's force error, gravity offsets), a random walk of rate ``bias_rate`` [N/s]; without
-    it the filter trusts the input force and lags whenever the cart sticks. The process noise is
-    an unmodelled force ``force_noise`` [N] and torque ``torque_noise`` [N·m]; the measurement
-    noise is the sensor noise plus the ADC quantum (variance q²/12). The gain is the stationary
-    solution of the discrete Riccati equation.
+    ``dt`` of the linearisation at r* = 0 (A varies by less than 4 % over the stroke,
+    docs/model.md §4). ``d`` is a slowly varying force on the cart that the input does not
+    explain (friction, the adapter's force error, gravity offsets), a random walk of rate
+    ``bias_rate`` [N/s]; without it the filter trusts the input force and lags whenever the cart
+    sticks. The process noise is an unmodelled force ``force_noise`` [N] and torque
+    ``torque_noise`` [N·m]; the measurement noise is the sensor noise plus the ADC quantum
+    (variance q²/12). The gain is the stationary solution of the discrete Riccati equation.
 
     Each step predicts with the force applied over the last sample, then corrects with the new
     measurement; the estimate is the filtered (a posteriori) state. :attr:`force_bias` reads the

@@ -97,7 +97,7 @@ def validate_fields(obj: Any) -> None:
 
 @dataclass(frozen=True, slots=True, kw_only=True)
 class SeesawParams:
-    """The rigid cart-seesaw of Eq. (3), with the optional terms of MODEL.md §2.
+    """The rigid cart-seesaw of Eq. (3), with the optional terms of docs/model.md §2.
 
     Symbols: M = ``cart_mass``, J = ``seesaw_inertia``, k = ``spring_stiffness``,
     g = ``gravity``, l = ``pivot_offset``, W = ``seesaw_mass`` · g.
@@ -106,11 +106,11 @@ class SeesawParams:
     cart_mass: float = _p(0.368, "kg", "Table I, moving parts included", lo=0.0, lo_open=True)
     """M [kg]: cart mass."""
     seesaw_inertia: float = _p(
-        0.0904, "kg*m^2", "Table I (unit corrected, MODEL.md §3)", lo=0.0, lo_open=True
+        0.0904, "kg*m^2", "Table I (unit corrected, docs/model.md §3)", lo=0.0, lo_open=True
     )
     """J [kg·m²]: seesaw inertia about the pivot."""
     spring_stiffness: float = _p(
-        0.1568 / DEG, "N*m/rad", "Table I: 0.1568 N·m/deg (MODEL.md §3)", lo=0.0
+        0.1568 / DEG, "N*m/rad", "Table I: 0.1568 N·m/deg (docs/model.md §3)", lo=0.0
     )
     """k [N·m/rad]: torsion-spring stiffness."""
     gravity: float = _p(9.81, "m/s^2", "standard; not given in the paper", lo=0.0)
@@ -118,10 +118,12 @@ class SeesawParams:
     half_stroke: float = _p(0.12, "m", "240 mm rodless cylinder (Sec. 2.1)", lo=0.0, lo_open=True)
     """Stroke limit [m]: the cart lives in [-half_stroke, half_stroke]."""
     pivot_offset: float = _p(
-        0.0, "m", "MODEL.md §2; counterweight balances it to 0", lo=-0.2, hi=0.2
+        0.0, "m", "docs/model.md §2; counterweight balances it to 0", lo=-0.2, hi=0.2
     )
     """l [m]: distance of the seesaw's centre of gravity below the pivot (above if negative)."""
-    seesaw_mass: float = _p(3.38, "kg", "566 x 126 x 18 mm aluminium plate (MODEL.md §2)", lo=0.0)
+    seesaw_mass: float = _p(
+        3.38, "kg", "566 x 126 x 18 mm aluminium plate (docs/model.md §2)", lo=0.0
+    )
     """Seesaw mass [kg]; with ``pivot_offset`` it gives the pendulum torque W·l·sinθ."""
     pivot_damping: float = _p(0.0, "N*m*s/rad", "off in the paper's model", lo=0.0)
     """Viscous pivot damping [N·m·s/rad]."""
@@ -172,8 +174,8 @@ class SensorParams:
     """The sensors: a linear and a rotary potentiometer read by a 12-bit ADC, optional pressures.
 
     The defaults are ideal (the ``paper`` preset): no noise, no quantisation (``adc_bits = 0``),
-    no offset. The ``pneumatic`` preset sets the NI PCI-MIO-16E-4 values (MODEL.md §6). The chain
-    is ``volts = offset + gain · (x + offset_error + drift·t) + noise``, then ``counts`` by
+    no offset. The ``pneumatic`` preset sets the NI PCI-MIO-16E-4 values (docs/model.md §6). The
+    chain is ``volts = offset + gain · (x + offset_error + drift·t) + noise``, then ``counts`` by
     rounding on the ADC range, then SI by the nominal calibration (gain and offset only, so an
     offset error survives calibration, as the paper's "sensor system must adapt" suggests).
     """
@@ -260,7 +262,7 @@ class SensorParams:
 
 @dataclass(frozen=True, slots=True, kw_only=True)
 class PneumaticParams:
-    """The pneumatic actuator of MODEL.md §6: supply, E/P transducer, two 3/2 valves, cylinder.
+    """The pneumatic actuator of docs/model.md §6: supply, E/P transducer, two 3/2 valves, cylinder.
 
     Used only when the actuator ``kind`` is ``pneumatic``. Symbols: A = π·bore²/4, C =
     ``valve_sonic_conductance``, b = ``valve_critical_ratio``, V_0 = dead volumes (port + tube),
@@ -272,7 +274,11 @@ class PneumaticParams:
     atmospheric_pressure: float = _p(ATMOSPHERE, "Pa", "standard atmosphere", lo=0.0, lo_open=True)
     """Ambient (exhaust) pressure [Pa, absolute]."""
     supply_pressure_abs: float = _p(
-        ATMOSPHERE + 6e5, "Pa", "6 bar gauge supply (Sec. 2.1, MODEL.md §3)", lo=0.0, lo_open=True
+        ATMOSPHERE + 6e5,
+        "Pa",
+        "6 bar gauge supply (Sec. 2.1, docs/model.md §3)",
+        lo=0.0,
+        lo_open=True,
     )
     """Supply pressure before the E/P transducer [Pa, absolute]; must exceed atmospheric."""
     regulator_gain: float = _p(
@@ -300,7 +306,7 @@ class PneumaticParams:
     cylinder_bore: float = _p(
         0.016,
         "m",
-        "assumed: 16 mm bore, about 120 N at 6 bar (MODEL.md §6)",
+        "assumed: 16 mm bore, about 120 N at 6 bar (docs/model.md §6)",
         lo=0.0,
         lo_open=True,
         assumed=True,
@@ -356,7 +362,7 @@ class PneumaticParams:
     valve_critical_ratio: float = _p(
         0.3,
         "1",
-        "assumed: typical spool valve, b in 0.2-0.5 (MODEL.md §6)",
+        "assumed: typical spool valve, b in 0.2-0.5 (docs/model.md §6)",
         lo=0.0,
         lo_open=True,
         assumed=True,
@@ -374,7 +380,7 @@ class PneumaticParams:
     valve_time_constant: float = _p(
         0.003,
         "s",
-        "assumed: spool lag of a few ms (MODEL.md §6)",
+        "assumed: spool lag of a few ms (docs/model.md §6)",
         lo=0.0,
         lo_open=True,
         assumed=True,
@@ -718,6 +724,6 @@ PNEUMATIC = register_preset(
         ),
     )
 )
-"""The realistic rig (MODEL.md §6): pneumatic actuator, seal and pivot friction, end stops,
+"""The realistic rig (docs/model.md §6): pneumatic actuator, seal and pivot friction, end stops,
 12-bit sensors with noise and offsets. Every value not in the paper is assumed and documented in
 ``docs/pneumatic.md``."""

@@ -1,6 +1,6 @@
 r"""The rigid cart-seesaw plant of Eq. (3), written once as numba-compilable scalar math.
 
-Equations of motion (MODEL.md §2, from K = ½M(ṙ² + r²θ̇²) + ½Jθ̇² and
+Equations of motion (docs/model.md §2, from K = ½M(ṙ² + r²θ̇²) + ½Jθ̇² and
 V = M g r sinθ + ½kθ² + W l (1 − cosθ))::
 
     M r̈ + M g sinθ − M r θ̇²                                  = τ + F_stop(r, ṙ) + F_ext
@@ -214,7 +214,7 @@ class CartSeesawPlant:
         """The equilibrium with the cart held at ``r_star`` [m].
 
         Solves ``M g r* cosθ + kθ + W l sinθ = τ_d`` for the unique root with |θ| < π/2
-        (MODEL.md §4) and returns the holding force ``τ* = M g sinθ*``.
+        (docs/model.md §4) and returns the holding force ``τ* = M g sinθ*``.
         """
         from scipy.optimize import brentq
 
@@ -269,7 +269,7 @@ class CartSeesawPlant:
     def linearize(self, r_star: float = 0.0, tau_d: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
         """A (4×4) and B (4,) of the linearisation at the equilibrium (x*, τ*) for ``r_star``.
 
-        MODEL.md §4: the paper's Eq. (7) linearises at x = 0; this linearises at the operating
+        docs/model.md §4: the paper's Eq. (7) linearises at x = 0; this linearises at the operating
         point.
         """
         eq = self.equilibrium(r_star, tau_d)

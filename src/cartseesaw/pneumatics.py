@@ -1,4 +1,4 @@
-r"""The pneumatic actuator of MODEL.md §6, written once as numba-compilable scalar math.
+r"""The pneumatic actuator of docs/model.md §6, written once as numba-compilable scalar math.
 
 Circuit: a supply (6 bar gauge) feeds an electro-pneumatic pressure transducer (E/P, output
 pressure proportional to its voltage, first-order lag). Its output feeds two 3/2-way proportional

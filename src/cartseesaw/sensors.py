@@ -1,6 +1,6 @@
 """Sensors: the cart-position and seesaw-angle measurements, and optional chamber pressures.
 
-Chain for each potentiometer channel (MODEL.md §6, NI PCI-MIO-16E-4)::
+Chain for each potentiometer channel (docs/model.md §6, NI PCI-MIO-16E-4)::
 
     volts  = gain · (x + offset_error + drift · t) + std · n        (n a standard normal)
     counts = round((volts + range) / (2 range) · (2^bits − 1)), clipped to [0, 2^bits − 1]

@@ -70,7 +70,7 @@ def test_discrete_lqr_on_zoh_model():
 def test_paper_gains_are_stable_but_barely_damped_on_the_corrected_model():
     d = analyze_gains(PAPER, PAPER_GAINS)
     assert d.stable
-    assert d.min_damping < 0.01  # the seesaw mode is almost undamped (MODEL.md §5)
+    assert d.min_damping < 0.01  # the seesaw mode is almost undamped (docs/model.md §5)
     # and they are the LQR gain for Q ≈ diag(27.1, 0.108, 0, 0), R = 1
     assert_allclose(
         design_lqr(PAPER, [27.1, 0.108, 0, 0], 1.0).K, PAPER_GAINS, rtol=PAPER_GAIN_RTOL

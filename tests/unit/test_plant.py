@@ -81,14 +81,14 @@ def test_eq3_matches_independent_lagrangian(symbolic_accelerations):
 
 
 def test_paper_eigenvalues_and_modes():
-    # MODEL.md §4: ±1.9486 (a saddle) and ±10.158j at the origin.
+    # docs/model.md §4: ±1.9486 (a saddle) and ±10.158j at the origin.
     ev = CartSeesawPlant(SeesawParams()).eigenvalues(0.0)
     assert_allclose(sorted(ev.real), [-1.9486, 0, 0, 1.9486], atol=1e-4)
     assert_allclose(sorted(np.abs(ev.imag)), [0, 0, 10.158, 10.158], atol=1e-3)
 
 
 def test_full_stroke_tilt_is_a_few_degrees():
-    # MODEL.md §3: at full stroke the seesaw tilts 2.76 deg and needs about 0.17 N.
+    # docs/model.md §3: at full stroke the seesaw tilts 2.76 deg and needs about 0.17 N.
     eq = CartSeesawPlant(SeesawParams()).equilibrium(0.12)
     assert math.degrees(eq.theta) == pytest.approx(-2.76, abs=0.005)
     assert abs(eq.tau) == pytest.approx(0.17, abs=0.005)
@@ -169,8 +169,9 @@ def test_controllable_and_observable_over_the_stroke():
 
 
 def test_linearisation_varies_little_over_the_stroke():
-    # MODEL.md §4 says A changes by less than 4 % over the stroke. Entry-wise the largest change
-    # (the theta row) is 5.6 %; the open-loop eigenvalues move by 2.6 %, which is what matters.
+    # docs/model.md §4 says A changes by less than 4 % over the stroke. Entry-wise the largest
+    # change (the theta row) is 5.6 %; the open-loop eigenvalues move by 2.6 %, which is what
+    # matters.
     plant = CartSeesawPlant(SeesawParams())
     ev0 = np.sort(np.abs(plant.eigenvalues(0.0)))
     for r in (-0.12, 0.12):

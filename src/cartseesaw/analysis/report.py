@@ -186,9 +186,10 @@ def build_report(
         f"<title>{html.escape(title)}</title><style>{CSS}</style></head><body>",
         f"<h1>{html.escape(title)}</h1>",
         "<p class='note'>Chen et al.'s pneumatic cart-seesaw, simulated on the corrected rigid "
-        "model of Eq. (3) (MODEL.md) with an ideal force actuator and ideal sensors, sampled "
-        "at 1 ms with a zero-order hold. Every number on this page was computed from the runs "
-        "it describes. Regenerate it with <code>cartseesaw reproduce --out DIR</code>.</p>",
+        "model of Eq. (3) (docs/model.md §2) with an ideal force actuator and ideal sensors, "
+        "sampled at 1 ms with a zero-order hold. Every number on this page was computed from "
+        "the runs it describes. Regenerate it with "
+        "<code>cartseesaw reproduce --out DIR</code>.</p>",
         "<p>Contents: <a href='#findings'>findings</a> · <a href='#controllers'>controllers</a> · "
         + " · ".join(f"<a href='#{html.escape(n)}'>{html.escape(n)}</a>" for n in results)
         + " · <a href='#parameters'>parameters</a> · <a href='#versions'>versions</a></p>",
