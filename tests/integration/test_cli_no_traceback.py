@@ -118,16 +118,57 @@ def test_a_closed_pipe_ends_quietly():
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
     )
-    proc.stdout.read(1)  # like `| head -c 1`: read a little, then go away
-    proc.stdout.close()
+    proc.stdout.close()  # like `| head` that has gone: the first write meets a closed pipe
     err = proc.stderr.read().decode()
     proc.stderr.close()
     proc.wait(timeout=120)
     assert "Traceback" not in err and "BrokenPipe" not in err, err
-    assert proc.returncode == 141
+    assert proc.returncode == 141 and err == ""
+
+
+def test_a_closed_pipe_in_process_returns_141(monkeypatch, capsys):
+    class ClosedPipe:
+        def write(self, text):
+            raise BrokenPipeError(32, "Broken pipe")
+
+        def flush(self):
+            raise BrokenPipeError(32, "Broken pipe")
+
+    monkeypatch.setattr(sys, "stdout", ClosedPipe())
+    assert main(["equilibrium", "--r", "0.1", "--json"]) == 141
+
+
+@pytest.mark.parametrize(
+    "sig, code, line",
+    [(signal.SIGINT, 130, "cartseesaw: interrupted"), (signal.SIGTERM, 143, "(SIGTERM)")],
+)
+def test_a_signal_while_run_starts_is_one_line_in_process(monkeypatch, capsys, sig, code, line):
+    import cartseesaw.cli.run as run_cli
+
+    def signalled(args):  # the signal arrives while the session is being built
+        os.kill(os.getpid(), sig)
+        time.sleep(5)  # the handler interrupts this
+        raise AssertionError("the signal did not interrupt the command")
+
+    monkeypatch.setattr(run_cli, "make_session", signalled)
+    assert main(["run", *SMALL_RUN, "--no-record"]) == code
+    err = capsys.readouterr().err.strip()
+    assert line in err and "\n" not in err
+
+
+def _wait_for_child(pid, timeout=60.0):
+    """Wait until process ``pid`` has a child (the virtual-process rig): well inside start-up."""
+    children = Path(f"/proc/{pid}/task/{pid}/children")
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if children.exists() and children.read_text().strip():
+            return
+        time.sleep(0.01)
+    raise AssertionError("the rig process never started")
 
 
 @pytest.mark.slow
+@pytest.mark.skipif(not Path("/proc/self/task").exists(), reason="needs Linux /proc")
 @pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
 def test_a_signal_early_in_run_ends_in_one_line(sig, code, tmp_path):
     proc = subprocess.Popen(
@@ -136,7 +177,7 @@ def test_a_signal_early_in_run_ends_in_one_line(sig, code, tmp_path):
             "-m",
             "cartseesaw",
             "run",
-            "--rig",
+            "--backend",
             "virtual-process",
             *SMALL_RUN,
             "--duration",
@@ -149,7 +190,7 @@ def test_a_signal_early_in_run_ends_in_one_line(sig, code, tmp_path):
         stderr=subprocess.PIPE,
         text=True,
     )
-    time.sleep(1.0)  # after the package import, inside the ~1.6 s of start-up
+    _wait_for_child(proc.pid)  # the rig process is starting: the ~1.6 s window of the issue
     proc.send_signal(sig)
     err = proc.stderr.read()
     proc.stderr.close()

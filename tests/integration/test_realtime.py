@@ -176,7 +176,7 @@ def test_each_fault_ends_in_the_safe_state_and_the_recording_is_intact(
     code = main(
         [
             "run",
-            "--rig",
+            "--backend",
             "virtual-process",
             "--rig-config",
             str(tmp_path / "rig.toml"),
@@ -327,7 +327,7 @@ def start_cli(tmp_path, *extra):
             "-m",
             "cartseesaw",
             "run",
-            "--rig",
+            "--backend",
             "virtual-process",
             "--controller",
             "state-feedback",
@@ -419,10 +419,13 @@ def test_kill_minus_nine_leaves_a_recording_intact_up_to_the_last_second(tmp_pat
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
-        (["--rig", "virtua"], "--rig: got 'virtua', expected one of virtual, virtual-process"),
+        (
+            ["--backend", "virtua"],
+            "--backend: got 'virtua', expected one of virtual, virtual-process",
+        ),
         (["--dt", "0.00005"], "period: got '0.05 ms', expected a period >= 0.1 ms"),
-        (["--rig", "nidaq"], "--rig-config"),
-        (["--rig", "virtual", "--fault", "rig_died@1"], "--fault"),
+        (["--backend", "nidaq"], "--rig-config"),
+        (["--backend", "virtual", "--fault", "rig_died@1"], "--fault"),
         (["--fault", "melted@1"], "fault.kind: got 'melted'"),
     ],
 )
@@ -458,7 +461,7 @@ def test_nidaq_without_the_driver_is_a_clear_error_and_opens_nothing(
             lines.append(f"{key} = {value}")
     (tmp_path / "rig.toml").write_text("\n".join(lines) + "\n")
     out = tmp_path / "never"
-    argv = ["run", "--rig", "nidaq", "--rig-config", str(tmp_path / "rig.toml")]
+    argv = ["run", "--backend", "nidaq", "--rig-config", str(tmp_path / "rig.toml")]
     argv += ["--duration", "1", "--out", str(out)]
     assert main(["run", str(tmp_path / "sc.toml"), *argv[1:]]) == 2
     err = capsys.readouterr().err
@@ -469,15 +472,15 @@ def test_nidaq_without_the_driver_is_a_clear_error_and_opens_nothing(
     assert not out.exists()
 
 
-def test_simulate_still_takes_rig_as_the_preset_and_run_takes_preset(tmp_path, capsys):
+def test_rig_is_the_preset_in_run_too_and_backend_picks_what_runs_it(tmp_path, capsys):
     assert main(["simulate", "--rig", "paper", "--duration", "0.05"]) == 0
     (tmp_path / "rig.toml").write_text(RIG_TOML)
     code = main(
         [
             "run",
-            "--preset",
-            "paper",
             "--rig",
+            "paper",
+            "--backend",
             "virtual",
             "--rig-config",
             str(tmp_path / "rig.toml"),
@@ -487,6 +490,18 @@ def test_simulate_still_takes_rig_as_the_preset_and_run_takes_preset(tmp_path, c
         ]
     )
     assert code == 0, capsys.readouterr()
+    assert "note:" not in capsys.readouterr().err
+
+
+def test_the_old_run_rig_spelling_still_works_with_one_note(capsys):
+    code = main(["run", "--rig", "virtual", "--duration", "0.05", "--no-record", "--json"])
+    captured = capsys.readouterr()
+    assert code == 0, captured.err
+    assert captured.err.strip() == (
+        "cartseesaw: note: 'run --rig virtual' is now 'run --backend virtual'; --rig names the "
+        "rig preset in every command"
+    )
+    assert json.loads(captured.out)["status"]
 
 
 def test_live_session_in_the_background_for_a_server(tmp_path):

@@ -11,8 +11,45 @@ from typing import Any
 from ..errors import field_error
 
 
-class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
-    """Show defaults and keep the examples' line breaks."""
+class HelpFormatter(argparse.RawDescriptionHelpFormatter):
+    """Show real defaults and keep the examples' line breaks.
+
+    A default is shown only when it means something: not for flags (``False``), empty lists, or
+    ``None`` (an option that falls back to the scenario's value, whose default its help names),
+    and not when the help already says it.
+    """
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        default = action.default
+        hidden = default is None or default is False or default is argparse.SUPPRESS
+        if "default" in text or hidden or (isinstance(default, list) and not default):
+            return text
+        return f"{text} (default: %(default)s)"
+
+
+SCENARIO_DEFAULTS: dict[str, Any] = {
+    "controller": "none",
+    "setpoint": 0.0,
+    "preset": "paper",
+    "plant": "nonlinear",
+    "estimator": "ideal",
+    "duration": 10.0,
+    "dt": 0.001,
+    "n_sub": 10,
+    "delay": 0,
+    "seed": 0,
+}
+"""What a scenario flag falls back to without a scenario file (``Scenario()``, checked by a
+test), shown in ``--help``; a scenario file's own values come first."""
+
+
+def _dflt(key: str) -> str:
+    return (
+        f"(default: the scenario's, else {SCENARIO_DEFAULTS[key]:g})"
+        if isinstance(SCENARIO_DEFAULTS[key], float)
+        else f"(default: the scenario's, else {SCENARIO_DEFAULTS[key]})"
+    )
 
 
 def add_command(sub: Any, name: str, help_text: str, examples: str) -> argparse.ArgumentParser:
@@ -58,8 +95,8 @@ def add_scenario_args(
 ) -> None:
     """The flags every simulating command shares; they override the scenario file.
 
-    ``preset_flags`` names the rig-preset flag: ``--rig`` for ``simulate``; ``run`` uses
-    ``--preset``, because there ``--rig`` picks the runtime rig (virtual, nidaq, ...).
+    ``preset_flags`` names the rig-preset flag: ``--rig`` in every command (``run`` also takes
+    its old spelling ``--preset``; what runs the rig there is ``--backend``).
     """
     p.add_argument(
         "scenario",
@@ -67,7 +104,11 @@ def add_scenario_args(
         metavar="SCENARIO.toml",
         help="scenario file; without it the 'paper' preset is used",
     )
-    p.add_argument("--controller", metavar="NAME", help="controller name (see 'cartseesaw info')")
+    p.add_argument(
+        "--controller",
+        metavar="NAME",
+        help=f"controller name (see 'cartseesaw info') {_dflt('controller')}",
+    )
     p.add_argument(
         "--set",
         dest="settings",
@@ -83,9 +124,16 @@ def add_scenario_args(
     p.add_argument(
         "--x0", metavar="R,RDOT,THETA,THETADOT", help="initial state [m, m/s, rad, rad/s]"
     )
-    p.add_argument("--setpoint", type=float, metavar="R", help="cart set point [m]")
+    p.add_argument(
+        "--setpoint", type=float, metavar="R", help=f"cart set point [m] {_dflt('setpoint')}"
+    )
     p.add_argument("--setpoint-mm", type=float, metavar="R_MM", help="cart set point [mm]")
-    p.add_argument(*preset_flags, dest="preset", metavar="PRESET", help="rig preset (e.g. paper)")
+    p.add_argument(
+        *preset_flags,
+        dest="preset",
+        metavar="PRESET",
+        help=f"rig preset: paper or pneumatic {_dflt('preset')}",
+    )
     p.add_argument(
         "--param",
         action="append",
@@ -93,18 +141,31 @@ def add_scenario_args(
         metavar="NAME=VALUE",
         help="a rig parameter override, SI or with a unit suffix (repeatable)",
     )
-    p.add_argument("--plant", choices=["nonlinear", "linear"], help="plant model")
+    p.add_argument("--plant", choices=["nonlinear", "linear"], help=f"plant model {_dflt('plant')}")
     p.add_argument(
         "--estimator",
         metavar="NAME",
-        help="state estimator: ideal, differentiator, kalman (see 'cartseesaw info')",
+        help="state estimator: ideal, differentiator, kalman (see 'cartseesaw info') "
+        + _dflt("estimator"),
     )
     if duration:
-        p.add_argument("--duration", type=float, metavar="S", help="simulated time [s]")
-    p.add_argument("--dt", type=float, metavar="S", help="sample period [s]")
-    p.add_argument("--n-sub", type=int, metavar="N", help="RK4 sub-steps per sample")
-    p.add_argument("--delay", type=int, choices=[0, 1], help="computation delay [samples]")
-    p.add_argument("--seed", type=int, metavar="S", help="noise seed")
+        p.add_argument(
+            "--duration", type=float, metavar="S", help=f"simulated time [s] {_dflt('duration')}"
+        )
+    p.add_argument("--dt", type=float, metavar="S", help=f"sample period [s] {_dflt('dt')}")
+    p.add_argument(
+        "--n-sub",
+        type=int,
+        metavar="N",
+        help=f"RK4 sub-steps per sample, at most 1000 {_dflt('n_sub')}",
+    )
+    p.add_argument(
+        "--delay",
+        type=int,
+        choices=[0, 1],
+        help=f"computation delay [samples] {_dflt('delay')}",
+    )
+    p.add_argument("--seed", type=int, metavar="S", help=f"noise seed {_dflt('seed')}")
 
 
 def scenario_from_args(args: argparse.Namespace) -> Any:

@@ -14,13 +14,26 @@ EXAMPLES = """  cartseesaw design lqr --q 100,1,10,100 --r 1
   cartseesaw design check --gains 6.73,2.23,-0.38,-0.16
 """
 
+LQR_EXAMPLES = """  cartseesaw design lqr                                   # the default Q and R
+  cartseesaw design lqr --q 27.1,0.108,0,0 --r 1          # the paper's printed gains, nearly
+  cartseesaw design lqr --q 100,1,10,100 --r 0.1 --at 0.06  # at r* = 60 mm
+  cartseesaw design lqr --discrete --dt 0.001 --json      # DARE on the 1 ms ZOH model
+  cartseesaw simulate --controller lqr --q 100,1,10,100 --r 0.1 --x0 0.08,0,0,0  # try it
+"""
+PLACE_EXAMPLES = """  cartseesaw design place --poles -3+3j,-3-3j,-4+10j,-4-10j
+  cartseesaw design place --gamma 2088,840,182,14 --json
+"""
+CHECK_EXAMPLES = """  cartseesaw design check --gains 6.73,2.23,-0.38,-0.16
+  cartseesaw design check --gains 6.73,2.23,-0.38,-0.16 --discrete --at 0.06
+"""
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``design`` with its three actions."""
     p = add_command(sub, "design", "design or check a state-feedback gain", EXAMPLES)
     dsub = p.add_subparsers(dest="design_command", metavar="ACTION")
 
-    lp = dsub.add_parser("lqr", help="LQR gain (CARE, or DARE on the 1 ms ZOH model)")
+    lp = add_command(dsub, "lqr", "LQR gain (CARE, or DARE on the 1 ms ZOH model)", LQR_EXAMPLES)
     lp.add_argument("--q", default="100,1,10,100", metavar="Q1,Q2,Q3,Q4", help="diag(Q)")
     lp.add_argument("--r", default="1", metavar="R", help="input weight R > 0 [1/N^2]")
     _common(lp)
@@ -28,7 +41,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     lp.add_argument("--dt", type=float, default=1e-3, metavar="S", help="sample period [s]")
     lp.set_defaults(func=run_lqr)
 
-    pp = dsub.add_parser("place", help="pole placement (Eq. 11) from poles or gamma")
+    pp = add_command(dsub, "place", "pole placement (Eq. 11) from poles or gamma", PLACE_EXAMPLES)
     pp.add_argument(
         "--poles",
         metavar="P1,P2,P3,P4",
@@ -42,7 +55,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     _common(pp)
     pp.set_defaults(func=run_place)
 
-    cp = dsub.add_parser("check", help="closed-loop poles of a given gain")
+    cp = add_command(dsub, "check", "closed-loop poles of a given gain", CHECK_EXAMPLES)
     cp.add_argument(
         "--gains",
         required=True,

@@ -13,7 +13,10 @@ EXAMPLES = """  cartseesaw lab                      # http://127.0.0.1:8050, the
   cartseesaw lab --max-sessions 4
 """
 LOCAL_HOSTS = ("127.0.0.1", "localhost", "::1")
-RIG_CHOICES = ("virtual", "pneumatic", "nidaq")
+LAB_RIGS = {"paper": "ideal", "pneumatic": "pneumatic"}
+"""The presets the lab offers, and the name of the lab's rig for each."""
+LEGACY_RIGS = {"virtual": "paper"}
+"""Old spellings of ``--rig``, from when it named the rig kind: still accepted, with a note."""
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -23,10 +26,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--port", type=int, default=8050, help="TCP port")
     p.add_argument(
         "--rig",
-        choices=RIG_CHOICES,
-        default="virtual",
-        help="rig new sessions start on: the ideal virtual rig, the pneumatic virtual rig, "
-        "or the NI-DAQ hardware",
+        default="paper",
+        metavar="PRESET",
+        help="rig preset new sessions start on, each a virtual rig: paper (Table I, ideal force "
+        "actuator) or pneumatic (the realistic rig)",
     )
     p.add_argument("--max-sessions", type=int, default=12, help="browser sessions at once")
     p.add_argument("--open", action="store_true", help="open the lab in the web browser")
@@ -46,15 +49,24 @@ def run(args: argparse.Namespace) -> int:
     if args.rig == "nidaq":
         raise DependencyNotInstalled(
             "--rig nidaq: the lab runs virtual rigs only (one per browser tab); drive the "
-            "hardware with the real-time runner, 'cartseesaw run', which has the watchdog and "
-            "limits a real rig needs (use --rig virtual or pneumatic here)"
+            "hardware with the real-time runner, 'cartseesaw run --backend nidaq', which has the "
+            "watchdog and limits a real rig needs (use --rig paper or pneumatic here)"
         )
+    if args.rig in LEGACY_RIGS:
+        print(
+            f"cartseesaw: note: 'lab --rig {args.rig}' is now 'lab --rig "
+            f"{LEGACY_RIGS[args.rig]}'; --rig names the rig preset in every command",
+            file=sys.stderr,
+        )
+        args.rig = LEGACY_RIGS[args.rig]
+    if args.rig not in LAB_RIGS:
+        raise field_error("--rig", args.rig, f"a preset the lab offers: {', '.join(LAB_RIGS)}")
     import uvicorn
 
     from ..app.server import create_app
     from ..app.session import LabConfig, available_rigs
 
-    rig = {"virtual": "ideal", "pneumatic": "pneumatic"}[args.rig]
+    rig = LAB_RIGS[args.rig]
     if rig not in available_rigs():
         raise field_error(
             "--rig", args.rig, f"one of the rigs this build has: {', '.join(available_rigs())}"

@@ -9,11 +9,19 @@ from typing import Any
 
 from ._common import add_command, add_scenario_args, fmt_deg, fmt_mm, print_json, scenario_from_args
 
-EXAMPLES = """  cartseesaw run --rig virtual --controller state-feedback --setpoint-mm 20
-  cartseesaw run scenario.toml --rig virtual-process --out runs/live1
-  cartseesaw run --rig virtual-process --fault sensor_nan@2:theta --out runs/nan-fault
-  cartseesaw run --rig nidaq --rig-config rig.toml --controller state-feedback --duration 30
+EXAMPLES = """  cartseesaw run --controller lqr-ff --setpoint-mm 20 --duration 5
+  cartseesaw run scenario.toml --backend virtual-process --out runs/live1
+  cartseesaw run --backend virtual-process --controller lqr-ff --setpoint-mm 30 \\
+      --fault sensor_nan@2:theta --out runs/nan-fault
+  cartseesaw run --rig pneumatic --controller paper-supervisory --estimator kalman --setpoint-mm 30
+  cartseesaw run --backend nidaq --rig-config examples/rigs/nidaq.toml --estimator kalman \\
+      --controller state-feedback --duration 30
 """
+DEPRECATED_RIG_KIND = (
+    "cartseesaw: note: 'run --rig {kind}' is now 'run --backend {kind}'; --rig names the rig "
+    "preset in every command"
+)
+"""Printed when the old spelling, ``run --rig virtual|virtual-process|nidaq``, is used."""
 VERIFY_EXAMPLES = """  cartseesaw recordings verify runs/live1
   cartseesaw recordings verify runs/live1/trace.csv --json
 """
@@ -30,13 +38,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = add_command(
         sub, "run", "run a controller on a rig in real time (virtual or NI-DAQmx)", EXAMPLES
     )
-    add_scenario_args(p, preset_flags=("--preset",))
+    add_scenario_args(p, preset_flags=("--rig", "--preset"))
     p.add_argument(
-        "--rig",
+        "--backend",
         dest="rig_kind",
         default="virtual",
         metavar="KIND",
-        help="virtual (in process), virtual-process (its own process), or nidaq",
+        help="what runs the rig: virtual (the simulated rig, in process), virtual-process (in "
+        "its own process, over a socket), or nidaq (the real rig through NI-DAQmx)",
     )
     p.add_argument("--rig-config", metavar="FILE", help="rig TOML: runner, limits, NI channels")
     p.add_argument(
@@ -82,20 +91,26 @@ def register(sub: argparse._SubParsersAction) -> None:
 def make_session(args: argparse.Namespace) -> Any:
     """Validate everything (scenario, rig kind, rig config, faults) before anything is opened."""
     from ..errors import field_error
+    from ..params import preset_names
     from ..rig import RIG_KINDS
     from ..rig.config import load_rig_config
     from ..rig.session import LiveSession
     from ..rig.virtual import parse_fault
 
+    if args.preset in RIG_KINDS and args.preset not in preset_names():
+        print(DEPRECATED_RIG_KIND.format(kind=args.preset), file=sys.stderr)
+        args.rig_kind, args.preset = args.preset, None
     if args.rig_kind not in RIG_KINDS:
-        raise field_error("--rig", args.rig_kind, f"one of {', '.join(RIG_KINDS)}")
+        raise field_error("--backend", args.rig_kind, f"one of {', '.join(RIG_KINDS)}")
     scenario = scenario_from_args(args)
     config = load_rig_config(args.rig_config) if args.rig_config else None
     if args.rig_kind == "nidaq" and (config is None or config.nidaq is None):
         raise field_error("--rig-config", args.rig_config, "a rig TOML with a [nidaq] table")
     faults = [parse_fault(text) for text in args.fault]
     if args.rig_kind == "virtual" and any(f.kind == "rig_died" for f in faults):
-        raise field_error("--fault", "rig_died", "--rig virtual-process (a rig process to kill)")
+        raise field_error(
+            "--fault", "rig_died", "--backend virtual-process (a rig process to kill)"
+        )
     out = None
     if not args.no_record:
         out = args.out or f"runs/live-{time.strftime('%Y%m%d-%H%M%S')}"

@@ -70,6 +70,6 @@ def open_rig(
 
     if config is None or config.nidaq is None:
         raise field_error(
-            "--rig-config", None, "a rig TOML file with a [nidaq] table for --rig nidaq"
+            "--rig-config", None, "a rig TOML file with a [nidaq] table for --backend nidaq"
         )
     return NidaqRig(config.nidaq)

@@ -1,6 +1,6 @@
 """The rig configuration file (TOML): runner settings, soft limits and the NI-DAQmx channel map.
 
-Every table is optional except ``[nidaq]`` for ``--rig nidaq``. Keys are SI or carry a unit
+Every table is optional except ``[nidaq]`` for ``--backend nidaq``. Keys are SI or carry a unit
 suffix (``period_ms``, ``stroke_mm``, ``angle_deg``, ``min_supply_pressure_bar``). Unknown keys,
 missing or duplicate channels and invalid calibrations are errors naming the key; a config is
 validated completely before any device, process or file is opened. See ``docs/realtime.md``.

@@ -378,5 +378,21 @@ def serve(fd: int) -> int:
             sock.settimeout(None)
 
 
+def _main(fd: int) -> int:
+    """Run :func:`serve` as a child process: its parent owns the terminal and the signals.
+
+    Ctrl-C reaches the whole process group, but stopping is the parent's decision (it e-stops and
+    then closes this rig), so the child ignores SIGINT. A parent that dies or gives up mid-request
+    closes the socket: the child then ends quietly, without a traceback on the shared terminal.
+    """
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        return serve(fd)
+    except (EOFError, ConnectionError):
+        return 0
+
+
 if __name__ == "__main__":
-    sys.exit(serve(int(sys.argv[1])))
+    sys.exit(_main(int(sys.argv[1])))
