@@ -226,3 +226,15 @@ def test_a_truncated_chunk_on_resume_is_one_line_and_recomputed(tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert "Traceback" not in proc.stderr and "BadZipFile" not in proc.stderr
     assert f"{chunk.name}" in proc.stderr and "recomputing" in proc.stderr
+
+
+def test_a_broken_socket_is_not_mistaken_for_a_closed_stdout(monkeypatch, capfd):
+    import cartseesaw.cli.run as run_cli
+
+    def rig_went_away(args):
+        raise BrokenPipeError(32, "Broken pipe")
+
+    monkeypatch.setattr(run_cli, "make_session", rig_went_away)
+    assert main(["run", *SMALL_RUN, "--no-record"]) == 1
+    err = capfd.readouterr().err.strip()
+    assert err.startswith("cartseesaw: error: a connection closed unexpectedly") and "\n" not in err

@@ -93,7 +93,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except Terminated:
         print("cartseesaw: terminated (SIGTERM)", file=sys.stderr)
         return EXIT_TERMINATED
-    except BrokenPipeError:
+    except BrokenPipeError as exc:
+        if not _stdout_gone():  # a socket or a child's pipe, not our reader: say so
+            print(f"cartseesaw: error: a connection closed unexpectedly ({exc})", file=sys.stderr)
+            return 1
         _silence_stdout()
         return EXIT_BROKEN_PIPE
     finally:
@@ -133,6 +136,19 @@ def join_negative_values(argv: list[str]) -> list[str]:
         else:
             out.append(token)
     return out
+
+
+def _stdout_gone() -> bool:
+    """Whether the reader of stdout has gone (a pipe whose read end is closed reports POLLERR)."""
+    import select
+
+    try:
+        fd = sys.stdout.fileno()
+    except (OSError, ValueError, AttributeError):  # stdout replaced by an object: trust the error
+        return True
+    poller = select.poll()
+    poller.register(fd, select.POLLOUT)
+    return any(event & (select.POLLERR | select.POLLHUP) for _, event in poller.poll(0))
 
 
 def _silence_stdout() -> None:
