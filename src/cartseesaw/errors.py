@@ -66,11 +66,15 @@ def _show(value: object) -> str:
     >>> import numpy as np
     >>> _show(np.float64(0.5)), _show(np.array([1.0, 2.5])), _show("0.5kg")
     ('0.5', '[1.0, 2.5]', "'0.5kg'")
+    >>> _show((np.int64(3), 0.25)), _show((1.5,))
+    ('(3, 0.25)', '(1.5,)')
     """
     if hasattr(value, "dtype") and hasattr(value, "tolist"):  # a NumPy scalar or array
         value = value.tolist()
-    if isinstance(value, list | tuple):
+    if isinstance(value, list):
         return "[" + ", ".join(_show(v) for v in value) + "]"
+    if isinstance(value, tuple):
+        return "(" + ", ".join(_show(v) for v in value) + ("," if len(value) == 1 else "") + ")"
     return repr(value)
 
 

@@ -238,3 +238,14 @@ def test_a_broken_socket_is_not_mistaken_for_a_closed_stdout(monkeypatch, capfd)
     assert main(["run", *SMALL_RUN, "--no-record"]) == 1
     err = capfd.readouterr().err.strip()
     assert err.startswith("cartseesaw: error: a connection closed unexpectedly") and "\n" not in err
+
+
+@pytest.mark.slow
+def test_the_reproduce_folder_follows_the_umask(tmp_path):
+    old = os.umask(0o027)
+    try:
+        assert main(["reproduce", "--only", "fig9", "--json", "--out", str(tmp_path / "p")]) == 0
+    finally:
+        os.umask(old)
+    assert (tmp_path / "p").stat().st_mode & 0o777 == 0o750
+    assert (tmp_path / "p" / "fig9").stat().st_mode & 0o777 == 0o750
