@@ -4,6 +4,7 @@ Output paths are checked before anything is computed (one validator, ``cli/_vali
 every command), so these cases return at once.
 """
 
+import json
 import os
 import signal
 import socket
@@ -113,7 +114,7 @@ def test_lab_bad_host_is_one_line(capsys):
 
 def test_a_closed_pipe_ends_quietly():
     proc = subprocess.Popen(
-        [sys.executable, "-m", "cartseesaw", "experiment", "run", "fig9", "--json"],
+        [sys.executable, "-m", "cartseesaw", "linearize", "--r", "0", "--json"],
         env=ENV,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
@@ -199,33 +200,23 @@ def test_a_signal_early_in_run_ends_in_one_line(sig, code, tmp_path):
     assert proc.returncode == code and len(err.strip().splitlines()) <= 1, err
 
 
-def test_a_truncated_chunk_on_resume_is_one_line_and_recomputed(tmp_path):
+@pytest.mark.slow
+def test_a_truncated_chunk_on_resume_is_one_line_and_recomputed(tmp_path, capsys):
     out = tmp_path / "mc"
-    argv = [
-        "montecarlo",
-        "--n",
-        "8",
-        "--chunk-size",
-        "4",
-        "--workers",
-        "1",
-        *SMALL_RUN,
-        "--out",
-        str(out),
-    ]
-    assert main([*argv, "--json"]) == 0
+    argv = ["montecarlo", "--n", "8", "--chunk-size", "4", "--workers", "1", *SMALL_RUN]
+    argv += ["--out", str(out), "--json"]
+    assert main(argv) == 0
+    first = capsys.readouterr().out
     chunk = sorted((out / "chunks").glob("chunk_*.npz"))[1]
     chunk.write_bytes(chunk.read_bytes()[:200])
-    proc = subprocess.run(
-        [sys.executable, "-m", "cartseesaw", *argv, "--resume", "--json"],
-        env=ENV,
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
-    assert proc.returncode == 0, proc.stderr
-    assert "Traceback" not in proc.stderr and "BadZipFile" not in proc.stderr
-    assert f"{chunk.name}" in proc.stderr and "recomputing" in proc.stderr
+    assert main([*argv, "--resume"]) == 0  # a BadZipFile would propagate out of main here
+    captured = capsys.readouterr()
+    lines = [ln for ln in captured.err.splitlines() if chunk.name in ln]
+    assert len(lines) == 1 and "is damaged" in lines[0] and "recomputing it" in lines[0]
+    metrics = ("fraction_stable", "fraction_within_stroke", "metrics")
+    assert {k: json.loads(captured.out)[k] for k in metrics} == {
+        k: json.loads(first)[k] for k in metrics
+    }
 
 
 def test_a_broken_socket_is_not_mistaken_for_a_closed_stdout(monkeypatch, capfd):

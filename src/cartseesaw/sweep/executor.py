@@ -171,7 +171,7 @@ def load_chunk(folder: Path, index: int) -> dict[str, np.ndarray] | None:
     if not path.exists():
         return None
     try:
-        with np.load(path) as data:
+        with path.open("rb") as fh, np.load(fh) as data:  # (np.load leaks its file on a bad zip)
             return {k: data[k] for k in data.files}
     except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
         print(f"cartseesaw: {path} is damaged ({exc}); recomputing it", file=sys.stderr)
