@@ -85,6 +85,17 @@ def test_design_lqr_with_a_tiny_r_blames_r(capsys):
     assert "--q" not in err
 
 
+def test_simulate_lqr_weights_blame_the_right_flag_too(capsys):
+    err = one_line_error(
+        capsys, ["simulate", "--controller", "lqr", "--q", "0,0,0,0"], "--q: got '0,0,0,0'"
+    )
+    assert "they give K = [" in err
+    err = one_line_error(
+        capsys, ["simulate", "--controller", "lqr-ff", "--r", "1e-300"], "--r: got '1e-300'"
+    )
+    assert "--q" not in err
+
+
 def test_a_grid_over_lqr_weights_without_a_controller_suggests_one(capsys):
     one_line_error(capsys, ["sweep", "--grid", "q_r=1:1000:log:3"], "add --controller lqr")
 

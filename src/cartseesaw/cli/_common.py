@@ -208,6 +208,11 @@ def scenario_from_args(args: argparse.Namespace) -> Any:
             ctl["q"] = parse_floats(q, "--q", 4)
         if r is not None:
             ctl["r"] = parse_floats(r, "--r", 1)[0]
+            q_now = ctl.get("q", controller_spec(ctl["name"]).settings["q"])
+            if isinstance(q_now, list | tuple) and all(isinstance(v, int | float) for v in q_now):
+                from ._validate import check_lqr_weights
+
+                check_lqr_weights([float(v) for v in q_now], ctl["r"], r)
         data["controller"] = ctl
     if args.x0:
         x0 = parse_floats(args.x0, "--x0", 4)
@@ -231,12 +236,20 @@ def scenario_from_args(args: argparse.Namespace) -> Any:
             sim[key] = value
     if sim:
         data["sim"] = sim
-    from ..errors import ScenarioError
+    from ..errors import ParameterError, ScenarioError
 
     try:
         return scenario_from_dict(data)
-    except ScenarioError as exc:
-        raise ScenarioError(f"{prefix}{exc}") from None
+    except ParameterError as exc:
+        if q is not None or r is not None:
+            from ._validate import lqr_weights_error
+
+            flagged = lqr_weights_error(exc, q, r)
+            if flagged is not exc:
+                raise flagged from None
+        if isinstance(exc, ScenarioError):
+            raise ScenarioError(f"{prefix}{exc}") from None
+        raise
 
 
 def print_json(obj: Any) -> None:

@@ -20,6 +20,9 @@ MAX_DPI = 1200
 """Largest ``--dpi``: print quality; a 10 x 6 in figure is already 12000 x 7200 pixels."""
 REALTIME_PRIORITIES = (1, 99)
 """The ``SCHED_FIFO`` priorities Linux accepts (``sched_get_priority_min/max``)."""
+WEIGHT_RATIO_LIMIT = 1e12
+"""Largest ratio between R and max(Q) (either way) handed to the Riccati solver: at 1e-14 the
+CARE residual of the paper's rig is already O(1)."""
 
 
 def check_out_path(text: Any, flag: str = "--out") -> Path:
@@ -78,3 +81,46 @@ def check_args(args: argparse.Namespace) -> None:
             raise field_error(
                 "--controller", name, "a controller name", hint="see 'cartseesaw info'"
             )
+
+
+def check_lqr_weights(q: list[float], r: float, r_text: Any) -> None:
+    """Refuse an input weight R so far from the state weights that the Riccati solve is noise."""
+    scale = max((abs(v) for v in q), default=0.0) or 1.0
+    if r > 0 and not 1 / WEIGHT_RATIO_LIMIT <= r / scale <= WEIGHT_RATIO_LIMIT:
+        raise field_error(
+            "--r",
+            r_text,
+            f"an input weight within {WEIGHT_RATIO_LIMIT:.0e} of the largest state weight "
+            f"({scale:g})",
+            hint="beyond that the Riccati equation is too ill-conditioned to solve",
+        )
+
+
+def lqr_weights_error(exc: Exception, q_text: Any, r_text: Any) -> Exception:
+    """Say which flag a failed LQR design comes from (``--q``, ``--r``), in the flags' terms.
+
+    The design reports the unstable gain it found as the value received; here the gain becomes
+    the reason, and the value received is what the user typed. Other errors pass unchanged.
+    """
+    import re
+
+    from ..errors import ParameterError
+
+    text = str(exc)
+    with_r = f" (with --r {r_text})" if r_text is not None else ""
+    unstable = re.search(
+        r"^q: got (\[[^\]]*\]), expected gains .*\(closed-loop pole (\S+) is (.*)\)$", text
+    )
+    if unstable and q_text is not None:
+        gains, pole, where = unstable.groups()
+        return ParameterError(
+            f"--q: got {q_text!r}{with_r}, expected weights that give a stabilising gain; they "
+            f"give K = {gains}, whose closed-loop pole {pole} is {where} (weight every mode, "
+            "e.g. --q 100,1,10,100)"
+        )
+    if text.startswith("q: got [") and ", expected " in text and q_text is not None:
+        reason = text.split(", expected ", 1)[1]
+        return ParameterError(f"--q: got {q_text!r}{with_r}, expected {reason}")
+    if text.startswith("r: got ") and r_text is not None:
+        return ParameterError("--r: " + text[len("r: ") :])
+    return exc

@@ -122,58 +122,17 @@ def _report(design, args: argparse.Namespace, what: str) -> int:
 def run_lqr(args: argparse.Namespace) -> int:
     """Design an LQR."""
     from ..controllers.lqr import design_lqr
-    from ..errors import ParameterError, field_error
+    from ..errors import ParameterError
+    from ._validate import check_lqr_weights, lqr_weights_error
 
     q = parse_floats(args.q, "--q", 4)
     r = parse_floats(args.r, "--r", 1)[0]
-    scale = max((abs(v) for v in q), default=0.0) or 1.0
-    if r > 0 and not 1 / WEIGHT_RATIO_LIMIT <= r / scale <= WEIGHT_RATIO_LIMIT:
-        raise field_error(
-            "--r",
-            args.r,
-            f"an input weight within {WEIGHT_RATIO_LIMIT:.0e} of the largest state weight "
-            f"({scale:g})",
-            hint="beyond that the Riccati equation is too ill-conditioned to solve",
-        )
+    check_lqr_weights(q, r, args.r)
     try:
         design = design_lqr(_rig(args), q, r, r_star=args.at, discrete=args.discrete, dt=args.dt)
     except ParameterError as exc:
-        raise _weights_error(exc, args) from None
+        raise lqr_weights_error(exc, args.q, args.r) from None
     return _report(design, args, "LQR" + (" (discrete)" if args.discrete else ""))
-
-
-WEIGHT_RATIO_LIMIT = 1e12
-"""Largest ratio between R and max(Q) (either way) handed to the Riccati solver: at 1e-14 the
-CARE residual of the paper's rig is already O(1)."""
-
-
-def _weights_error(exc: Exception, args: argparse.Namespace) -> Exception:
-    """Say which flag a failed LQR design comes from, in the flags' own terms.
-
-    The design reports the unstable gain it found as the value received; here it becomes the
-    reason, and the value received is what the user typed.
-    """
-    import re
-
-    from ..errors import ParameterError
-
-    text = str(exc)
-    unstable = re.search(
-        r"got (\[[^\]]*\]), expected gains .*\(closed-loop pole (\S+) is (.*)\)$", text
-    )
-    if unstable:
-        gains, pole, where = unstable.groups()
-        return ParameterError(
-            f"--q: got {args.q!r} (with --r {args.r}), expected weights that give a stabilising "
-            f"gain; they give K = {gains}, whose closed-loop pole {pole} is {where} (weight every "
-            "mode, e.g. --q 100,1,10,100)"
-        )
-    if text.startswith("q: got ["):
-        reason = text.split(", expected ", 1)[1] if ", expected " in text else text
-        return ParameterError(f"--q: got {args.q!r} (with --r {args.r}), expected {reason}")
-    if text.startswith("r: got "):
-        return ParameterError("--r: " + text[len("r: ") :])
-    return exc
 
 
 def run_place(args: argparse.Namespace) -> int:
