@@ -164,7 +164,6 @@ def _silence_stdout() -> None:
 
 def _main(argv: Sequence[str] | None) -> int:
     from ..errors import CartSeesawError
-    from ._validate import check_args
 
     parser = build_parser()
     argv = join_negative_values(sys.argv[1:] if argv is None else list(argv))
@@ -176,6 +175,8 @@ def _main(argv: Sequence[str] | None) -> int:
         parser.print_help()
         return 2
     try:
+        from ._validate import check_args
+
         check_args(args)
         return int(args.func(args) or 0)
     except CartSeesawError as exc:

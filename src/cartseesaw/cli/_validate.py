@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -49,6 +48,8 @@ def check_out_path(text: Any, flag: str = "--out") -> Path:
         raise field_error(
             flag, str(text), "a folder path", hint=f"{anchor} is a file, not a folder"
         )
+    import tempfile
+
     try:
         os.rmdir(tempfile.mkdtemp(prefix=".cartseesaw-probe-", dir=anchor))
     except OSError as exc:
