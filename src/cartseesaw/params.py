@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from .errors import field_error
-from .units import ATMOSPHERE, DEG, split_suffix
+from .units import ATMOSPHERE, DEG, misplaced_unit, split_suffix
 
 
 def _p(
@@ -649,8 +649,9 @@ def with_overrides(rig: RigParams, overrides: Mapping[str, Any]) -> RigParams:
         if name not in lookup:
             valid = ", ".join(sorted(lookup))
             raise field_error(key, value, f"a known parameter name; valid names: {valid}")
-        if isinstance(value, str):
-            _refuse_unit_in_value(key, name, value)
+        hint = misplaced_unit(key, name, value)
+        if hint:
+            raise field_error(key, value, "a number", hint=hint)
         if factor != 1.0:
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise field_error(key, value, "a number")
@@ -658,23 +659,6 @@ def with_overrides(rig: RigParams, overrides: Mapping[str, Any]) -> RigParams:
         by_group.setdefault(lookup[name], {})[name] = value
     changes = {g: dataclasses.replace(groups[g], **v) for g, v in by_group.items()}
     return dataclasses.replace(rig, **changes)
-
-
-def _refuse_unit_in_value(key: str, name: str, value: str) -> None:
-    """A value like ``"120mm"`` carries its unit in the wrong place: say where it goes."""
-    import re
-
-    from .units import SUFFIX_TO_SI
-
-    found = re.fullmatch(r"\s*([-+]?[0-9.]+(?:[eE][-+]?[0-9]+)?)\s*([A-Za-z_/]+)\s*", value)
-    if found is None:
-        return
-    number, unit = found.groups()
-    if f"_{unit}" in SUFFIX_TO_SI:
-        hint = f"the unit goes in the name: {name}_{unit}={number}"
-    else:
-        hint = f"values are SI numbers without a unit, e.g. {key}={number}, or use a name suffix"
-    raise field_error(key, value, "a number", hint=hint)
 
 
 _PRESETS: dict[str, RigParams] = {}

@@ -57,3 +57,28 @@ def rad2deg(value: float) -> float:
 def deg2rad(value: float) -> float:
     """Degrees to radians."""
     return value * DEG
+
+
+def misplaced_unit(key: str, name: str, value: object) -> str:
+    """A hint when ``value`` carries its unit in the wrong place (``"120mm"``), else ``""``.
+
+    Examples
+    --------
+    >>> misplaced_unit("half_stroke", "half_stroke", "120mm")
+    'the unit goes in the name: half_stroke_mm=120'
+    >>> misplaced_unit("cart_mass", "cart_mass", "0.5 kg")
+    'values are SI numbers without a unit, e.g. cart_mass=0.5, or use a name suffix'
+    >>> misplaced_unit("cart_mass", "cart_mass", 0.5)
+    ''
+    """
+    import re
+
+    if not isinstance(value, str):
+        return ""
+    found = re.fullmatch(r"\s*([-+]?[0-9.]+(?:[eE][-+]?[0-9]+)?)\s*([A-Za-z_/]+)\s*", value)
+    if found is None:
+        return ""
+    number, unit = found.groups()
+    if f"_{unit}" in SUFFIX_TO_SI:
+        return f"the unit goes in the name: {name}_{unit}={number}"
+    return f"values are SI numbers without a unit, e.g. {key}={number}, or use a name suffix"
