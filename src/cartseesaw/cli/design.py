@@ -9,9 +9,22 @@ from ._common import add_command, parse_floats
 
 EXAMPLES = """  cartseesaw design lqr --q 100,1,10,100 --r 1
   cartseesaw design lqr --q 100,1,10,100 --r 1 --at 0.06 --discrete --json
-  cartseesaw design place --poles=-3+3j,-3-3j,-4+10j,-4-10j
+  cartseesaw design place --poles -3+3j,-3-3j,-4+10j,-4-10j
   cartseesaw design place --gamma 2088,840,182,14
   cartseesaw design check --gains 6.73,2.23,-0.38,-0.16
+"""
+
+LQR_EXAMPLES = """  cartseesaw design lqr                                   # the default Q and R
+  cartseesaw design lqr --q 27.1,0.108,0,0 --r 1          # the paper's printed gains, nearly
+  cartseesaw design lqr --q 100,1,10,100 --r 0.1 --at 0.06  # at r* = 60 mm
+  cartseesaw design lqr --discrete --dt 0.001 --json      # DARE on the 1 ms ZOH model
+  cartseesaw simulate --controller lqr --q 100,1,10,100 --r 0.1 --x0 0.08,0,0,0  # try it
+"""
+PLACE_EXAMPLES = """  cartseesaw design place --poles -3+3j,-3-3j,-4+10j,-4-10j
+  cartseesaw design place --gamma 2088,840,182,14 --json
+"""
+CHECK_EXAMPLES = """  cartseesaw design check --gains 6.73,2.23,-0.38,-0.16
+  cartseesaw design check --gains 6.73,2.23,-0.38,-0.16 --discrete --at 0.06
 """
 
 
@@ -20,7 +33,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = add_command(sub, "design", "design or check a state-feedback gain", EXAMPLES)
     dsub = p.add_subparsers(dest="design_command", metavar="ACTION")
 
-    lp = dsub.add_parser("lqr", help="LQR gain (CARE, or DARE on the 1 ms ZOH model)")
+    lp = add_command(dsub, "lqr", "LQR gain (CARE, or DARE on the 1 ms ZOH model)", LQR_EXAMPLES)
     lp.add_argument("--q", default="100,1,10,100", metavar="Q1,Q2,Q3,Q4", help="diag(Q)")
     lp.add_argument("--r", default="1", metavar="R", help="input weight R > 0 [1/N^2]")
     _common(lp)
@@ -28,11 +41,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     lp.add_argument("--dt", type=float, default=1e-3, metavar="S", help="sample period [s]")
     lp.set_defaults(func=run_lqr)
 
-    pp = dsub.add_parser("place", help="pole placement (Eq. 11) from poles or gamma")
+    pp = add_command(dsub, "place", "pole placement (Eq. 11) from poles or gamma", PLACE_EXAMPLES)
     pp.add_argument(
         "--poles",
         metavar="P1,P2,P3,P4",
-        help="desired poles [1/s], complex as -3+3j (write --poles=-3,... for a leading minus)",
+        help="desired poles [1/s], complex as -3+3j",
     )
     pp.add_argument(
         "--gamma",
@@ -42,12 +55,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     _common(pp)
     pp.set_defaults(func=run_place)
 
-    cp = dsub.add_parser("check", help="closed-loop poles of a given gain")
+    cp = add_command(dsub, "check", "closed-loop poles of a given gain", CHECK_EXAMPLES)
     cp.add_argument(
         "--gains",
         required=True,
         metavar="K1,K2,K3,K4",
-        help="K in SI units (write --gains=-6.7,... for a leading minus)",
+        help="K in SI units",
     )
     _common(cp)
     cp.add_argument("--discrete", action="store_true", help="on the ZOH model at --dt")
@@ -109,10 +122,16 @@ def _report(design, args: argparse.Namespace, what: str) -> int:
 def run_lqr(args: argparse.Namespace) -> int:
     """Design an LQR."""
     from ..controllers.lqr import design_lqr
+    from ..errors import ParameterError
+    from ._validate import check_lqr_weights, lqr_weights_error
 
     q = parse_floats(args.q, "--q", 4)
     r = parse_floats(args.r, "--r", 1)[0]
-    design = design_lqr(_rig(args), q, r, r_star=args.at, discrete=args.discrete, dt=args.dt)
+    check_lqr_weights(q, r, args.r)
+    try:
+        design = design_lqr(_rig(args), q, r, r_star=args.at, discrete=args.discrete, dt=args.dt)
+    except ParameterError as exc:
+        raise lqr_weights_error(exc, args.q, args.r) from None
     return _report(design, args, "LQR" + (" (discrete)" if args.discrete else ""))
 
 

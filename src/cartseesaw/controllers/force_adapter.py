@@ -3,7 +3,7 @@ r"""The force-to-valve adapter: a controller's force command becomes valve volta
 The paper's controllers command a force; the rig's actuator takes two valve voltages (and the E/P
 transducer voltage, held constant). The 3/2 proportional valves meter *flow*, so force is the
 integral of what they do: no static map from voltage to force exists. The adapter therefore
-inverts the model (MODEL.md §6) each sample:
+inverts the model (docs/model.md §6) each sample:
 
 1. Target pressures: Δp* = F*/A around the common-mode pressure p_m at which the closed valves'
    leakage balances, p_A* = p_m + Δp*/2, p_B* = p_m − Δp*/2, shifted (keeping Δp*) to stay within

@@ -1,7 +1,7 @@
 r"""Linear-quadratic regulators and linear state feedback about an operating point.
 
 The paper's Eq. (8)–(11): minimise ``∫ (x_δᵀ Q x_δ + u_δᵀ R u_δ) dt`` for the linearisation of
-Eq. (3) about the equilibrium ``(x*, τ*)`` of a cart position ``r*`` (MODEL.md §4), and apply
+Eq. (3) about the equilibrium ``(x*, τ*)`` of a cart position ``r*`` (docs/model.md §4), and apply
 ``u = −kᵀ (x − x*)``, optionally plus the holding force ``τ*`` (the paper's ``u_δ = τ − τ*``).
 
 - :func:`design_lqr` solves the continuous algebraic Riccati equation (CARE, Eq. 10) or, with
@@ -31,9 +31,9 @@ from .basic import check_gains, linear_params
 from .kernels import FAMILY
 
 PAPER_GAINS = (6.73, 2.23, -0.38, -0.16)
-"""The paper's printed gains k = [k1, k2, k3, k4] (Sec. 5), in SI units (MODEL.md §5)."""
+"""The paper's printed gains k = [k1, k2, k3, k4] (Sec. 5), in SI units (docs/model.md §5)."""
 DEFAULT_Q = (100.0, 1.0, 10.0, 100.0)
-"""Default LQR state weights diag(Q): weighting θ̇ damps the seesaw mode (ζ ≈ 0.29, MODEL.md §5)."""
+"""Default LQR state weights diag(Q): weighting θ̇ damps the seesaw mode (ζ ≈ 0.29, docs/model.md §5)."""
 DEFAULT_R = 1.0
 """Default LQR input weight R [1/N²]."""
 DEFAULT_DT = 1e-3
@@ -334,7 +334,7 @@ def design_lqr(
     r : float
         Input weight R > 0 [1/N²].
     r_star : float
-        Operating point r* [m] (MODEL.md §4: linearise at (x*, τ*), not at x = 0).
+        Operating point r* [m] (docs/model.md §4: linearise at (x*, τ*), not at x = 0).
     discrete : bool
         Solve the DARE of the ZOH model at ``dt`` instead of the CARE.
     dt : float
