@@ -33,7 +33,8 @@ from .kernels import FAMILY
 PAPER_GAINS = (6.73, 2.23, -0.38, -0.16)
 """The paper's printed gains k = [k1, k2, k3, k4] (Sec. 5), in SI units (docs/model.md §5)."""
 DEFAULT_Q = (100.0, 1.0, 10.0, 100.0)
-"""Default LQR state weights diag(Q): weighting θ̇ damps the seesaw mode (ζ ≈ 0.29, docs/model.md §5)."""
+"""Default LQR state weights diag(Q): weighting θ̇ damps the seesaw mode (ζ ≈ 0.29,
+docs/model.md §5)."""
 DEFAULT_R = 1.0
 """Default LQR input weight R [1/N²]."""
 DEFAULT_DT = 1e-3
