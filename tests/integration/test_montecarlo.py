@@ -40,7 +40,7 @@ def test_montecarlo_writes_folder_and_rerun_reproduces_a_row(tmp_path, capsys):
     assert err == ""  # quiet when not on a terminal
     summary = json.loads(text)
     assert summary["n"] == 12 and summary["chunks"] == 3
-    assert 0 <= summary["fraction_stable"] <= 1
+    assert 0 <= summary["fraction_settled"] <= 1 and 0 <= summary["fraction_ok"] <= 1
     assert set(summary["metrics"]) >= {"iae_r", "settling_time_r", "peak_force"}
     rows = read_rows(out / "samples.csv")
     assert len(rows) == 12
@@ -198,7 +198,7 @@ def test_cli_subprocess_montecarlo_is_quiet_when_piped(tmp_path):
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     assert proc.stderr == ""
-    assert "stable" in proc.stdout and "rerun: cartseesaw montecarlo" in proc.stdout
+    assert "settled" in proc.stdout and "rerun: cartseesaw montecarlo" in proc.stdout
     assert_array_equal(0, 0)
 
 
@@ -229,3 +229,17 @@ def test_rerun_command_keeps_lqr_weights(capsys):
     code, text, _ = run_cli(capsys, *rerun.split()[1:], "--json")
     assert code == 0
     assert json.loads(text)["metrics"]["status"] == "ok"
+
+
+@pytest.mark.slow
+def test_sweep_without_a_step_says_so_and_lists_each_front_point_once(capsys):
+    args = ["sweep", "--controller", "lqr", "--duration", "1", "--grid", "q_r=1,10,100",
+            "--workers", "1"]  # fmt: skip
+    code, text, err = run_cli(capsys, *args, "--json")
+    assert code == 0, err
+    summary = json.loads(text)
+    assert summary["step_r"] is False and "no step in r" in summary["note"]
+    objectives = [tuple(p[o] for o in summary["objectives"]) for p in summary["front"]]
+    assert len(objectives) == len(set(objectives)) == 1
+    code, text, err = run_cli(capsys, *args)
+    assert code == 0 and "note: no step in r" in text and "nan %" not in text

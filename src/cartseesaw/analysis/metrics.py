@@ -40,6 +40,24 @@ def mode_period(p: Any) -> float:
     return 2 * math.pi / math.sqrt(-lam2)
 
 
+def steady_span(duration: float, period: float) -> float:
+    """Length [s] of the steady window: whole seesaw periods within the last 2 s (or all)."""
+    window = min(STEADY_WINDOW, duration)
+    n_periods = math.floor(window / period)
+    return n_periods * period if n_periods >= 1 else window
+
+
+def steady_mask(time: np.ndarray, ref: np.ndarray, period: float) -> np.ndarray:
+    """The samples of the steady window after the reference's last change (finite rows only)."""
+    i0 = _last_change(ref)
+    mask = np.zeros(time.size, dtype=bool)
+    if i0 >= time.size - 1:
+        return mask
+    span = steady_span(float(time[-1] - time[i0]), period)
+    mask[i0:] = time[i0:] >= time[-1] - span
+    return mask
+
+
 def _last_change(ref: np.ndarray) -> int:
     changes = np.flatnonzero(np.abs(np.diff(ref)) > 0)
     return int(changes[-1] + 1) if changes.size else 0
@@ -91,10 +109,7 @@ def step_metrics(
         out[f"settling_time_{kind}"] = math.inf
     else:
         out[f"settling_time_{kind}"] = float(seg_t[outside[-1] + 1] - seg_t[0])
-    window = min(STEADY_WINDOW, seg_t[-1] - seg_t[0])
-    n_periods = math.floor(window / period)
-    span = n_periods * period if n_periods >= 1 else window
-    tail = seg_t >= seg_t[-1] - span
+    tail = seg_t >= seg_t[-1] - steady_span(float(seg_t[-1] - seg_t[0]), period)
     out[f"steady_state_error_{kind}"] = float(np.mean(seg_e[tail]))
     return out
 
@@ -190,10 +205,7 @@ def chatter_metrics(result: SimResult, period: float) -> dict[str, float]:
     t = result.time[valid]
     if f.size < 3:
         return {"force_rate_rms": math.nan, "force_jump_max": math.nan}
-    window = min(STEADY_WINDOW, t[-1] - t[0])
-    n_periods = math.floor(window / period)
-    span = n_periods * period if n_periods >= 1 else window
-    tail = t >= t[-1] - span
+    tail = t >= t[-1] - steady_span(float(t[-1] - t[0]), period)
     df = np.diff(f[tail])
     return {
         "force_rate_rms": float(np.sqrt(np.mean((df / result.dt) ** 2))) if df.size else 0.0,
@@ -234,6 +246,12 @@ def compute_metrics(result: SimResult) -> dict[str, Any]:
     if integral is not None and np.any(np.isfinite(integral)):
         m["integral_force_max"] = float(np.nanmax(np.abs(integral)))
         m["integral_force_final"] = float(integral[np.isfinite(integral)][-1])
+    from .verdict import judge  # verdict builds on this module's windows
+
+    verdict = judge(result)
+    m["verdict"] = verdict.text
+    m["verdict_detail"] = verdict.explanation
+    m["unsettled"] = list(verdict.unsettled)
     return m
 
 

@@ -16,6 +16,7 @@ from typing import Any
 
 from ..params import RigParams, parameter_table
 from ..units import DEG, MM
+from .verdict import withheld
 
 METRIC_COLUMNS: tuple[tuple[str, str, float, str], ...] = (
     ("overshoot_r_worst", "overshoot r [%]", 1.0, "{:.2f}"),
@@ -94,8 +95,14 @@ def metrics_table_html(
     rows = []
     for label, m in metrics.items():
         cls = "paper" if label in paper_labels else "best" if label == best else ""
-        cells = "".join(f"<td>{_fmt(m.get(k), f, p)}</td>" for k, _, f, p in cols)
-        status = "" if m.get("status", "ok") == "ok" else f" ({html.escape(str(m['status']))})"
+        cells = "".join(
+            f"<td title='{html.escape(m.get('verdict_detail', ''))}'>n/a ({html.escape(why)})</td>"
+            if (why := withheld(m, k))
+            else f"<td>{_fmt(m.get(k), f, p)}</td>"
+            for k, _, f, p in cols
+        )
+        verdict = m.get("verdict", m.get("status", "ok"))
+        status = "" if verdict == "ok" else f" <b>({html.escape(str(verdict))})</b>"
         rows.append(f'<tr class="{cls}"><td>{html.escape(label)}{status}</td>{cells}</tr>')
     table = f"<table><tr><th>controller</th>{head}</tr>{''.join(rows)}</table>"
     return f"<div style='overflow-x:auto'>{table}</div>"

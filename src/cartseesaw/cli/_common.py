@@ -194,3 +194,30 @@ def fmt_mm(value: float) -> str:
 def fmt_deg(value: float) -> str:
     """An angle in degrees for people."""
     return f"{math.degrees(value):+.3f} deg"
+
+
+def step_lines(metrics: dict[str, Any]) -> list[str]:
+    """The steady-state error, settling time and overshoot lines of a run's summary.
+
+    They describe a settled step; where the verdict withholds one (a signal that still rings or
+    drifts, a run on an end stop or saturated: :mod:`cartseesaw.analysis.verdict`) the line says
+    why instead of printing a number averaged over the motion.
+    """
+    from ..analysis.verdict import withheld
+
+    def value(key: str, fmt: Any) -> str:
+        why = withheld(metrics, key)
+        if why:
+            return f"n/a ({why})"
+        v = metrics[key]
+        if key.startswith("overshoot") and not math.isfinite(v):
+            return "n/a (step below 1 mm)"
+        return fmt(v)
+
+    return [
+        f"steady-state error r {value('steady_state_error_r', fmt_mm)}, "
+        f"theta {value('steady_state_error_theta', fmt_deg)}",
+        f"settling time (2 %) r {value('settling_time_r', lambda v: f'{v:.3f} s')}, "
+        f"overshoot r {value('overshoot_r', lambda v: f'{v:.1f} %')}, "
+        f"peak force {metrics['peak_force']:.3f} N",
+    ]

@@ -241,6 +241,7 @@ def _write_experiment(
 
 
 def _print_table(res: Any) -> None:
+    from ..analysis.verdict import withheld
     from ..units import DEG, MM
 
     print(
@@ -259,6 +260,8 @@ def _print_table(res: Any) -> None:
         m = run.metrics
 
         def num(key: str, factor: float = 1.0, fmt: str = "{:.2f}", m: dict = m) -> str:
+            if withheld(m, key):
+                return "n/a"
             v = m.get(key)
             if v is None or (isinstance(v, float) and math.isnan(v)):
                 return "-"
@@ -266,7 +269,8 @@ def _print_table(res: Any) -> None:
                 return "inf"
             return fmt.format(v * factor)
 
-        flag = "" if m.get("status") == "ok" else f"  ({m.get('status')})"
+        verdict = m.get("verdict", m.get("status"))
+        flag = "" if verdict == "ok" else f"  ({verdict})"
         print(
             f"  {run.entry.label:<26}{num('overshoot_r_worst'):>10}"
             f"{num('settling_time_r_worst'):>10}"
@@ -275,6 +279,11 @@ def _print_table(res: Any) -> None:
             f"{num('iae_r', 1 / MM, '{:.1f}'):>10}{num('peak_force', 1, '{:.3f}'):>8}"
             f"{num('switch_count', 1, '{:.0f}'):>8}{num('time_in_integral_mode', 1, '{:.1f}'):>7}"
             f"{flag}"
+        )
+    if any(run.metrics.get("verdict", "ok") != "ok" for run in res.runs):
+        print(
+            "  n/a: a step metric of a signal that still rings or drifts at the end, or of a run "
+            "on an end stop or saturated (see verdict_detail in metrics.json)"
         )
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import shlex
 import sys
@@ -15,9 +16,12 @@ from ._common import add_command, add_scenario_args, fmt_mm, print_json, scenari
 MC_EXAMPLES = """  cartseesaw montecarlo --controller state-feedback --x0 0.08,0,0,0 --n 1000 \\
       --vary cart_mass=10% --vary spring_stiffness=5%
   cartseesaw montecarlo scenario.toml --n 100000 --vary seesaw_inertia=normal:5% --out runs/mc
-  cartseesaw montecarlo --n 2000 --vary cart_mass=20% --dask-local 2 --out runs/mc --json
-  cartseesaw montecarlo --n 2000 --vary cart_mass=20% --out runs/mc --resume
-  cartseesaw montecarlo --n 2000 --vary cart_mass=20% --rerun 17
+  cartseesaw montecarlo --controller lqr --setpoint-mm 50 --n 2000 --vary cart_mass=20% \\
+      --dask-local 2 --out runs/mc --json
+  cartseesaw montecarlo --controller lqr --setpoint-mm 50 --n 2000 --vary cart_mass=20% \\
+      --out runs/mc --resume
+  cartseesaw montecarlo --controller lqr --setpoint-mm 50 --n 2000 --vary cart_mass=20% \\
+      --rerun 17
 """
 SWEEP_EXAMPLES = """  cartseesaw sweep --controller state-feedback --x0 0.08,0,0,0 \\
       --grid cart_mass=0.3:0.45:lin:4 --grid spring_stiffness=6:12:lin:4
@@ -193,10 +197,15 @@ def _rerun(plan: Any, args: argparse.Namespace, hint: str) -> int:
         print_json({"index": args.rerun, "params": values, "metrics": metrics})
         return 0
     params = ", ".join(f"{k} = {v:.6g}" for k, v in values.items()) or "nominal"
-    print(f"rollout {args.rerun} ({params}), seed {int(plan.seeds()[args.rerun])}: {result.status}")
+    seed = int(plan.seeds()[args.rerun])
+    print(f"rollout {args.rerun} ({params}), seed {seed}: {metrics['verdict']}")
+    if metrics["verdict"] != "ok":
+        print(f"  {metrics['verdict_detail']}")
+    settle = metrics["settling_time_r"] if metrics["verdict"] == "ok" else math.nan
     print(
-        f"  iae r {metrics['iae_r']:.4g} m*s, settling r {metrics['settling_time_r']:.3f} s, "
-        f"max |r| {fmt_mm(metrics['max_abs_r'])}, peak force {metrics['peak_force']:.3f} N"
+        f"  iae r {metrics['iae_r']:.4g} m*s, settling r "
+        + (f"{settle:.3f} s" if math.isfinite(settle) else f"n/a ({metrics['verdict']})")
+        + f", max |r| {fmt_mm(metrics['max_abs_r'])}, peak force {metrics['peak_force']:.3f} N"
     )
     print(f"  run folder: {args.out}" if args.out else "  (no --out given: nothing written)")
     return 0
@@ -210,7 +219,8 @@ def _print_mc(s: dict[str, Any]) -> None:
         f"{s['wall_time_s']:.1f} s)\n"
     )
     out.write(
-        f"  stable {s['fraction_stable'] * 100:.1f} %, within stroke "
+        f"  ok {s['fraction_ok'] * 100:.1f} % (completed, settled, off the end stops); "
+        f"settled {s['fraction_settled'] * 100:.1f} %, within stroke "
         f"{s['fraction_within_stroke'] * 100:.1f} %, "
         f"completed {s['fraction_completed'] * 100:.1f} %\n"
     )
@@ -276,22 +286,26 @@ def run_sweep_cmd(args: argparse.Namespace) -> int:
         f"sweep: controller {summary['controller']}, {summary['n']} points over "
         f"{', '.join(summary['axes'])} ({summary['executor']}, {summary['wall_time_s']:.1f} s)"
     )
-    print(f"  {summary['fraction_stable'] * 100:.1f} % stable and within the stroke")
+    print(f"  {summary['fraction_settled'] * 100:.1f} % settled within the stroke")
+    if summary["note"]:
+        print(f"  note: {summary['note']}")
     print(
         f"  Pareto front ({len(summary['front'])} points): settling r [s], overshoot r [%], effort"
     )
     for row in summary["front"][:10]:
         values = ", ".join(f"{k}={v:.4g}" for k, v in row["values"].items())
+        over = row["overshoot_r"]
         print(
-            f"    {values}: {row['settling_time_r']:.3f} s, {row['overshoot_r']:.1f} %, "
-            f"{row['force_effort']:.4g} N^2*s"
+            f"    {values}: {row['settling_time_r']:.3f} s, "
+            + (f"{over:.1f} %" if math.isfinite(over) else "n/a")
+            + f", {row['force_effort']:.4g} N^2*s"
         )
     best = summary["best"]
     if best:
         print(f"  best design: {', '.join(f'{k}={v:.4g}' for k, v in best['values'].items())}")
         print(f"    reproduce: {best['command']}")
     else:
-        print("  no stable design within the stroke on this grid")
+        print("  no settled design within the stroke on this grid")
     print(
         f"  report: {summary['report']}" if "report" in summary else "  (no --out: nothing written)"
     )

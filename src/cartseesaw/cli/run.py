@@ -11,7 +11,8 @@ from ._common import add_command, add_scenario_args, fmt_deg, fmt_mm, print_json
 
 EXAMPLES = """  cartseesaw run --rig virtual --controller state-feedback --setpoint-mm 20
   cartseesaw run scenario.toml --rig virtual-process --out runs/live1
-  cartseesaw run --rig virtual-process --fault sensor_nan@2:theta --out runs/nan-fault
+  cartseesaw run --rig virtual-process --controller lqr --setpoint-mm 30 \\
+      --fault sensor_nan@2:theta --out runs/nan-fault
   cartseesaw run --rig nidaq --rig-config rig.toml --controller state-feedback --duration 30
 """
 VERIFY_EXAMPLES = """  cartseesaw recordings verify runs/live1
@@ -128,10 +129,17 @@ def report(args: argparse.Namespace, scenario: Any, outcome: Any, out: Any) -> i
         reason = outcome.fault["detail"]
         code = EXIT_SIGNAL if outcome.fault["kind"] == "e-stop" and reason.startswith("SIG") else 0
         code = code or EXIT_SAFE_STATE
+    verdict = None
+    if outcome.status == "ok" and outcome.result.time.size > 2:
+        from ..analysis.verdict import judge
+
+        verdict = judge(outcome.result)
     if args.json:
         print_json(
             {
                 "status": outcome.status,
+                "verdict": verdict.text if verdict else outcome.status,
+                "verdict_detail": verdict.explanation if verdict else outcome.status,
                 "fault": outcome.fault,
                 "timing": timing,
                 "out": str(out) if out else None,
@@ -142,8 +150,11 @@ def report(args: argparse.Namespace, scenario: Any, outcome: Any, out: Any) -> i
     res = outcome.result
     print(
         f"controller {scenario.controller} on the {args.rig_kind} rig, "
-        f"{res.time.size} samples at {timing['period_s'] * 1e3:g} ms: {outcome.status}"
+        f"{res.time.size} samples at {timing['period_s'] * 1e3:g} ms: "
+        + (verdict.text if verdict else outcome.status)
     )
+    if verdict and not verdict.ok:
+        print(f"  {verdict.explanation}")
     if res.time.size:
         print(f"  last r     {fmt_mm(res.states[-1, 0])}   theta {fmt_deg(res.states[-1, 2])}")
     us = 1e6

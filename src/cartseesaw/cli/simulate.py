@@ -5,9 +5,17 @@ from __future__ import annotations
 import argparse
 import time
 
-from ._common import add_command, add_scenario_args, fmt_deg, fmt_mm, print_json, scenario_from_args
+from ._common import (
+    add_command,
+    add_scenario_args,
+    fmt_deg,
+    fmt_mm,
+    print_json,
+    scenario_from_args,
+    step_lines,
+)
 
-EXAMPLES = """  cartseesaw simulate
+EXAMPLES = """  cartseesaw simulate --controller lqr --setpoint-mm 50
   cartseesaw simulate --controller state-feedback --x0 0.08,0,0,0 --setpoint 0 --duration 10
   cartseesaw simulate scenario.toml --setpoint-mm 50 --out runs/demo
   cartseesaw simulate --controller constant --set force=0.2 --duration 2 --json
@@ -54,18 +62,19 @@ def run(args: argparse.Namespace) -> int:
     x_end = result.states[-1]
     print(
         f"controller {scenario.controller} on rig '{scenario.preset}', "
-        f"{scenario.duration:g} s at dt = {scenario.timing.dt * 1e3:g} ms: {result.status}"
+        f"{scenario.duration:g} s at dt = {scenario.timing.dt * 1e3:g} ms: {metrics['verdict']}"
     )
+    if metrics["verdict"] != "ok":
+        print(f"  {metrics['verdict_detail']}")
     print(f"  final r     {fmt_mm(x_end[0])}   (reference {fmt_mm(result.reference[-1, 0])})")
     print(f"  final theta {fmt_deg(x_end[2])} (reference {fmt_deg(result.reference[-1, 2])})")
-    print(
-        f"  steady-state error r {fmt_mm(metrics['steady_state_error_r'])}, "
-        f"theta {fmt_deg(metrics['steady_state_error_theta'])}"
-    )
-    print(
-        f"  settling time (2 %) r {metrics['settling_time_r']:.3f} s, "
-        f"overshoot r {metrics['overshoot_r']:.1f} %, peak force {metrics['peak_force']:.3f} N"
-    )
+    for line in step_lines(metrics):
+        print(f"  {line}")
+    if scenario.controller == "none" and not metrics["max_abs_r"] and not metrics["peak_force"]:
+        print(
+            "  note: controller 'none' from rest: nothing moves; give one, e.g. "
+            "--controller lqr --setpoint-mm 50"
+        )
     if "p_a" in result.actuator_state_names and scenario.estimator == "ideal":
         print("  note: velocities came from the true state; the real rig needs --estimator kalman")
     if "p_a" in result.actuator_state_names:

@@ -17,6 +17,8 @@ from typing import Any
 
 import numpy as np
 
+from ..analysis.metrics import MIN_STEP
+from ..analysis.verdict import settled_flags
 from ..sim.compiled import METRIC_NAMES, STATUS_OK
 from .executor import Pool, Progress, run_chunks
 from .spec import GridAxis
@@ -24,6 +26,12 @@ from .tasks import ChunkTask, chunk_size_for, prepare_folder, run_chunk, warm_up
 
 OBJECTIVES = ("settling_time_r", "overshoot_r", "force_effort")
 """Minimised together; NaN overshoot (a step too small to measure) counts as 0."""
+NO_STEP_NOTE = (
+    f"no step in r: the cart starts within {MIN_STEP['r'] * 1e3:g} mm of its set point, so "
+    "settling time and overshoot are 0 or n/a at every point and the front ranks effort only; "
+    "give --x0 (e.g. --x0 0.08,0,0,0) or --setpoint-mm for a step response"
+)
+"""What a sweep without a step in r says instead of a front of identical points."""
 MAX_POINTS = 1_000_000
 """Largest grid accepted."""
 
@@ -132,17 +140,23 @@ def run_sweep(
     obj = np.column_stack([np.nan_to_num(metrics[o], nan=0.0) for o in OBJECTIVES])
     candidate = (
         (metrics["status"] == STATUS_OK)
-        & (metrics["stable"] == 1)
+        & (settled_flags(metrics) == 1)
         & (metrics["within_stroke"] == 1)
         & np.all(np.isfinite(obj), axis=1)
     )
     front = pareto_front(obj, candidate)
+    # Points with equal objectives do not dominate each other; list each objective tuple once.
+    _, first = np.unique(obj[front], axis=0, return_index=True)
+    front = front[np.sort(first)]
+    has_step = bool(np.any(np.isfinite(metrics["overshoot_r"])))
     summary: dict[str, Any] = {
         "n": n,
         "axes": {a.name: list(a.values) for a in plan.axes},
         "controller": plan.scenario.controller,
         "objectives": list(OBJECTIVES),
-        "fraction_stable": float(np.mean(candidate)),
+        "fraction_settled": float(np.mean(candidate)),
+        "step_r": has_step,
+        "note": "" if has_step else NO_STEP_NOTE,
         "front": [],
         "best": None,
         "executor": pool.label,

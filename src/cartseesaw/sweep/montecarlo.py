@@ -16,7 +16,8 @@ from typing import Any
 
 import numpy as np
 
-from ..sim.compiled import METRIC_NAMES, STATUS_OK, STATUS_TEXT
+from ..analysis.verdict import judge_metrics, settled_flags
+from ..sim.compiled import METRIC_NAMES, STATUS_OK
 from .executor import Pool, Progress, run_chunks
 from .spec import Variation, draw_values
 from .tasks import (
@@ -126,13 +127,22 @@ def run_montecarlo(
 
 
 def badness(metrics: dict[str, np.ndarray]) -> np.ndarray:
-    """Sort key of the worst cases: stopped, then unstable, then outside the stroke, then IAE."""
+    """Sort key of the worst cases: stopped, then not settled, then past the stroke, then IAE."""
     iae = np.nan_to_num(metrics["iae_r"], nan=np.inf)
     return (
         (metrics["status"] != STATUS_OK) * 1e12
-        + (metrics["stable"] == 0) * 1e9
+        + (settled_flags(metrics) == 0) * 1e9
         + (metrics["within_stroke"] == 0) * 1e6
         + np.minimum(iae, 1e5)
+    )
+
+
+def _ok_mask(metrics: dict[str, np.ndarray]) -> np.ndarray:
+    """Rollouts whose verdict is ``ok``: completed, settled, never past the stroke."""
+    return (
+        (metrics["status"] == STATUS_OK)
+        & (settled_flags(metrics) == 1)
+        & (metrics["within_stroke"] == 1)
     )
 
 
@@ -143,21 +153,24 @@ def summarize(
     metrics: dict[str, np.ndarray],
     rerun_hint: str = "",
 ) -> dict[str, Any]:
-    """Distribution of every metric, fractions stable and within stroke, the worst cases."""
+    """Distribution of every metric, fractions settled and within stroke, the worst cases.
+
+    Each worst case carries its verdict (:func:`cartseesaw.analysis.verdict.judge_metrics`):
+    ``ok`` only for a rollout that completed, settled and stayed off the end stops.
+    """
     status = metrics["status"]
     order = np.argsort(-badness(metrics), kind="stable")[:WORST_COUNT]
     worst = []
     for i in order:
-        code = int(status[i])
+        verdict = judge_metrics(metrics, int(i))
         worst.append(
             {
                 "index": int(i),
                 "seed": int(seeds[i]),
                 "params": {k: float(v[i]) for k, v in values.items()},
-                "status": "ok"
-                if code == STATUS_OK
-                else f"{STATUS_TEXT[code]} at t = {metrics['t_stop'][i]:.6g} s",
-                "stable": bool(metrics["stable"][i]),
+                "status": verdict.explanation,
+                "verdict": verdict.text,
+                "settled": bool(settled_flags(metrics)[i]),
                 "within_stroke": bool(metrics["within_stroke"][i]),
                 "iae_r": float(metrics["iae_r"][i]),
                 "settling_time_r": float(metrics["settling_time_r"][i]),
@@ -172,7 +185,8 @@ def summarize(
         "controller": plan.scenario.controller,
         "variations": [v.text() for v in plan.variations],
         "fraction_completed": float(np.mean(status == STATUS_OK)),
-        "fraction_stable": float(np.mean(metrics["stable"] == 1)),
+        "fraction_settled": float(np.mean(settled_flags(metrics) == 1)),
+        "fraction_ok": float(np.mean(_ok_mask(metrics))),
         "fraction_within_stroke": float(np.mean(metrics["within_stroke"] == 1)),
         "parameters": {k: distribution(v) for k, v in values.items()},
         "metrics": {m: distribution(metrics[m]) for m in SUMMARY_METRICS},

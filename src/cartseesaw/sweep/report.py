@@ -104,7 +104,7 @@ def montecarlo_report(
     param_rows = [{"parameter": k, **v} for k, v in summary["parameters"].items()]
     metric_rows = [{"metric": k, **v} for k, v in summary["metrics"].items()]
     stat_cols = ["count", "mean", "std", "min", "p05", "median", "p95", "max", "n_inf", "n_nan"]
-    worst_cols = ["index", "seed", "status", "stable", "within_stroke", "iae_r", "max_abs_r"]
+    worst_cols = ["index", "seed", "status", "settled", "within_stroke", "iae_r", "max_abs_r"]
     worst_rows = [{**w, **w["params"]} for w in summary["worst"]]
     pcols = list(values)
     text = f"""<!doctype html><html><head><meta charset="utf-8">
@@ -113,7 +113,8 @@ def montecarlo_report(
 <p>Variations: {html.escape(", ".join(summary["variations"]) or "none")}; seed {
         summary["seed"]
     }.</p>
-<p><b>{summary["fraction_stable"] * 100:.1f} %</b> stable,
+<p><b>{summary["fraction_ok"] * 100:.1f} %</b> ok (completed, settled, never past the stroke);
+<b>{summary["fraction_settled"] * 100:.1f} %</b> settled,
 <b>{summary["fraction_within_stroke"] * 100:.1f} %</b> within the stroke,
 {summary["fraction_completed"] * 100:.1f} % completed (did not fall over or diverge).</p>
 <img src="data:image/png;base64,{hist}" alt="metric histograms">
@@ -161,13 +162,14 @@ def sweep_report(
         "<p>Best design (closest to the utopia point): "
         f"<code>{html.escape(best['command'])}</code></p>"
         if best
-        else "<p>No stable design within the stroke on this grid.</p>"
+        else "<p>No settled design within the stroke on this grid.</p>"
     )
+    note = f"<p><b>Note:</b> {html.escape(summary['note'])}.</p>" if summary.get("note") else ""
     text = f"""<!doctype html><html><head><meta charset="utf-8"><title>cartseesaw sweep</title>
 {_STYLE}</head><body>
 <h1>Sweep: {html.escape(summary["controller"])}, {summary["n"]} points</h1>
-<p>Axes: {html.escape(", ".join(axes))}. {summary["fraction_stable"] * 100:.1f} % of the points are
-stable and within the stroke.</p>{best_html}
+<p>Axes: {html.escape(", ".join(axes))}. {summary["fraction_settled"] * 100:.1f} % of the points
+settled within the stroke.</p>{note}{best_html}
 <img src="data:image/png;base64,{img}" alt="settling time against effort">
 <h2>Pareto front ({len(rows)} points)</h2>{_table(rows, cols)}
 <p>Units: {html.escape(SIGNALS["force"].unit)} for force; s; %.</p>
