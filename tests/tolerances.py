@@ -121,3 +121,10 @@ through a stable closed loop for 2e3-1e4 samples, stay near 1e-12 relative; 1e-9
 for sums of many terms and still catches any wrong equation (those differ by > 1e-4)."""
 FAST_KERNEL_ATOL = 1e-12
 """Absolute floor for fast-kernel metrics near zero (steady-state errors) [SI]."""
+
+ORPHAN_EXIT_S = 5.0
+"""Workers and the resource tracker must be gone this long after kill -9 of their driver: the
+kernel's parent-death signal acts at once; 5 s leaves room for a loaded 2-core machine."""
+INTERRUPT_STOP_S = 3.0
+"""Ctrl-C of montecarlo must end the process within this (issue #12 asks for about a second;
+the margin covers process teardown on a loaded 2-core machine)."""

@@ -243,3 +243,50 @@ def test_sweep_without_a_step_says_so_and_lists_each_front_point_once(capsys):
     assert len(objectives) == len(set(objectives)) == 1
     code, text, err = run_cli(capsys, *args)
     assert code == 0 and "note: no step in r" in text and "nan %" not in text
+
+
+@pytest.mark.slow
+def test_resume_recomputes_a_chunk_copied_over_another(tmp_path, capsys):
+    import shutil
+
+    out = tmp_path / "mc"
+    args = [*MC, "--out", str(out), "--chunk-size", "4", "--json"]
+    assert run_cli(capsys, *args)[0] == 0
+    full = read_rows(out / "samples.csv")
+    chunks = sorted((out / "chunks").glob("chunk_*.npz"))
+    shutil.copyfile(chunks[0], chunks[1])  # a valid chunk, in the wrong place
+    code, _, err = run_cli(capsys, *args, "--resume")
+    assert code == 0, err
+    assert "chunk 1 (chunk_00001.npz) is bad: it holds chunk 0" in err
+    assert "resume: reused 2 of 3 chunks, computing 1" in err
+    assert read_rows(out / "samples.csv") == full
+
+
+def test_cold_numba_cache_is_detected(tmp_path):
+    code = "from cartseesaw.sweep.tasks import kernels_cached; print(kernels_cached())"
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "empty-cache")}
+    env["PYTHONPATH"] = str(Path(__file__).parents[2] / "src")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
+                          timeout=120, check=True)  # fmt: skip
+    assert proc.stdout.strip() == "False"
+
+
+def test_compiling_message_only_on_a_cold_cache(monkeypatch):
+    import concurrent.futures as cf
+
+    from cartseesaw.scenario import scenario_from_dict
+    from cartseesaw.sweep import tasks as tasks_mod
+    from cartseesaw.sweep.executor import Pool
+
+    data = scenario_from_dict({"controller": {"name": "lqr"}, "sim": {"duration": 0.01}}).to_dict()
+    task = tasks_mod.ChunkTask(scenario=data, start=0, seeds=np.array([1]))
+    pool = Pool(lambda: cf.ThreadPoolExecutor(1), lambda: None, "threads")
+    try:
+        for cached, expected in ((False, 1), (True, 0)):
+            monkeypatch.setattr(tasks_mod, "kernels_cached", lambda c=cached: c)
+            notes = []
+            tasks_mod.run_plan([task], {"k": 1}, pool, label="t", progress=True,
+                               notify=notes.append)  # fmt: skip
+            assert sum("compiling kernels (first run only" in n for n in notes) == expected
+    finally:
+        pool.close()

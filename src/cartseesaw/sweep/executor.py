@@ -10,18 +10,31 @@ Three executors share one shape:
 :func:`run_chunks` submits every unfinished chunk, writes each finished one to
 ``chunks/chunk_NNNNN.npz`` atomically, and resubmits a chunk whose worker died (a broken
 process pool is rebuilt). With ``resume`` the chunks already on disk are loaded, not rerun.
+
+Each chunk file carries its index, the hash of the plan it belongs to and a SHA-256 checksum of
+its columns, so a chunk copied over another, one of another sweep, or a truncated one is found on
+``--resume``, reported and recomputed (:func:`check_chunk`).
+
+Local workers die with their driver: each one asks Linux to kill it when its parent dies
+(``prctl(PR_SET_PDEATHSIG)``) and, on every platform, a watcher thread exits when the parent pid
+changes. An interrupted run (Ctrl-C) terminates its workers instead of waiting for their chunks.
 """
 
 from __future__ import annotations
 
 import concurrent.futures as cf
 import contextlib
+import ctypes
+import hashlib
 import logging
 import os
 import re
+import signal
 import sys
 import tempfile
+import threading
 import time
+import zipfile
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
@@ -35,6 +48,11 @@ MAX_RETRIES = 2
 SCHEDULER_TIMEOUT_S = 5.0
 """How long to wait for an existing Dask scheduler before giving up."""
 _SCHEDULER_RE = re.compile(r"^(tcp|tls|inproc|ws|wss)://[^\s:/]+:\d{1,5}$")
+PARENT_POLL_S = 0.25
+"""How often a local worker's watcher thread checks that its driver is alive."""
+_PR_SET_PDEATHSIG = 1  # linux/prctl.h
+_META = ("_chunk_index", "_plan_hash", "_checksum")
+"""Integrity entries of a chunk file, next to its columns."""
 
 
 class Pool:
@@ -46,11 +64,13 @@ class Pool:
         close: Callable[[], None],
         label: str,
         local: bool = True,
+        processes: Callable[[], Sequence[Any]] | None = None,
     ):
         self.local = local
         """Whether the workers run on this machine (and share its numba cache)."""
         self._make = make
         self._close_extra = close
+        self._processes = processes
         self.label = label
         self.executor = make()
 
@@ -65,6 +85,44 @@ class Pool:
         with contextlib.suppress(Exception):
             self.executor.shutdown(wait=True, cancel_futures=True)
         self._close_extra()
+
+    def abort(self) -> None:
+        """Stop now (after Ctrl-C or an error): terminate local workers, drop queued chunks."""
+        procs = list(self._processes()) if self._processes else []
+        for proc in procs:
+            with contextlib.suppress(Exception):
+                proc.terminate()
+        with contextlib.suppress(Exception):
+            self.executor.shutdown(wait=False, cancel_futures=True)
+        for proc in procs:
+            with contextlib.suppress(Exception):
+                proc.join(timeout=1.0)
+                if proc.is_alive():
+                    proc.kill()
+        self._close_extra()
+
+
+def exit_with_parent(parent_pid: int) -> None:
+    """Initializer of a local worker: exit when the driver ``parent_pid`` dies (kill -9 too).
+
+    On Linux the kernel delivers SIGKILL when the parent dies (``PR_SET_PDEATHSIG``; it fires
+    when the thread that started the worker exits, which for a pool is the driver's submitting
+    thread). Everywhere, a daemon thread also polls the parent pid every
+    :data:`PARENT_POLL_S`; it needs the GIL, so it is the fallback, not the first line.
+    """
+    if sys.platform.startswith("linux"):
+        with contextlib.suppress(OSError, AttributeError):
+            ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL))
+    if os.getppid() != parent_pid:  # died before prctl took effect
+        os._exit(1)
+
+    def watch() -> None:
+        while True:
+            time.sleep(PARENT_POLL_S)
+            if os.getppid() != parent_pid:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="cartseesaw-parent-watch", daemon=True).start()
 
 
 def _dask():
@@ -99,14 +157,22 @@ def open_pool(
 
         ctx = multiprocessing.get_context("spawn")
         pool = Pool(
-            lambda: cf.ProcessPoolExecutor(max_workers=count, mp_context=ctx),
+            lambda: cf.ProcessPoolExecutor(
+                max_workers=count,
+                mp_context=ctx,
+                initializer=exit_with_parent,
+                initargs=(os.getpid(),),
+            ),
             lambda: None,
             f"local process pool, {count} workers",
+            processes=multiprocessing.active_children,
         )
     try:
         yield pool
-    finally:
-        pool.close()
+    except BaseException:
+        pool.abort()  # Ctrl-C or an error: do not wait for running chunks
+        raise
+    pool.close()
 
 
 def _scheduler_pool(address: str) -> Pool:
@@ -156,24 +222,70 @@ def chunk_path(folder: Path, index: int) -> Path:
     return folder / f"chunk_{index:05d}.npz"
 
 
-def _write_chunk(folder: Path, index: int, result: dict[str, np.ndarray]) -> None:
+def plan_hash(manifest: dict[str, Any]) -> str:
+    """A short hash of a plan's manifest (stored in every chunk it writes)."""
+    import json
+
+    text = json.dumps(manifest, sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def chunk_checksum(result: dict[str, np.ndarray]) -> str:
+    """SHA-256 over a chunk's columns: names, dtypes, shapes and bytes, in name order."""
+    h = hashlib.sha256()
+    for name in sorted(k for k in result if k not in _META):
+        a = np.ascontiguousarray(result[name])
+        h.update(f"{name}|{a.dtype.str}|{a.shape}|".encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def _write_chunk(folder: Path, index: int, result: dict[str, np.ndarray], digest: str) -> None:
     folder.mkdir(parents=True, exist_ok=True)
     final = chunk_path(folder, index)
     tmp = final.with_suffix(".partial.npz")
-    np.savez(tmp, **result)
+    meta = {
+        "_chunk_index": np.array(index, dtype=np.int64),
+        "_plan_hash": np.array(digest),
+        "_checksum": np.array(chunk_checksum(result)),
+    }
+    np.savez(tmp, **result, **meta)
     os.replace(tmp, final)
 
 
-def load_chunk(folder: Path, index: int) -> dict[str, np.ndarray] | None:
-    """A finished chunk, or None if it is missing or unreadable (then it is rerun)."""
+def check_chunk(
+    folder: Path, index: int, digest: str = ""
+) -> tuple[dict[str, np.ndarray] | None, str | None]:
+    """(the chunk's columns, None) if chunk ``index`` on disk is sound, else (None, why).
+
+    ``why`` is None when the file does not exist (nothing to report); otherwise it names the
+    fault: unreadable or truncated, no integrity record, another chunk's index, another plan,
+    or a checksum mismatch.
+    """
     path = chunk_path(folder, index)
     if not path.exists():
-        return None
+        return None, None
     try:
-        with np.load(path) as data:
-            return {k: data[k] for k in data.files}
-    except (OSError, ValueError, EOFError):
-        return None
+        with path.open("rb") as fh, np.load(fh, allow_pickle=False) as data:
+            loaded = {k: data[k] for k in data.files}
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+        return None, f"unreadable ({type(exc).__name__}: truncated or damaged)"
+    if any(k not in loaded for k in _META):
+        return None, "no integrity record (index, plan hash, checksum)"
+    stored = int(loaded["_chunk_index"])
+    if stored != index:
+        return None, f"it holds chunk {stored}, not chunk {index} (copied over?)"
+    if str(loaded["_plan_hash"]) != digest:
+        return None, "it belongs to another plan (plan hash differs)"
+    result = {k: v for k, v in loaded.items() if k not in _META}
+    if chunk_checksum(result) != str(loaded["_checksum"]):
+        return None, "checksum mismatch (contents changed)"
+    return result, None
+
+
+def load_chunk(folder: Path, index: int, digest: str = "") -> dict[str, np.ndarray] | None:
+    """A finished, sound chunk, or None if it is missing or fails :func:`check_chunk`."""
+    return check_chunk(folder, index, digest)[0]
 
 
 class Progress:
@@ -211,23 +323,39 @@ def run_chunks(
     resume: bool = False,
     progress: Progress | None = None,
     max_retries: int = MAX_RETRIES,
+    digest: str = "",
+    notify: Callable[[str], None] | None = None,
+    before_first: Callable[[], None] | None = None,
 ) -> list[dict[str, np.ndarray]]:
     """Run ``fn(task)`` for every task, writing each result to ``folder`` as it arrives.
 
     Returns the results in task order. A chunk whose future fails (its worker died, or the
     process pool broke) is resubmitted up to ``max_retries`` times; errors the package raises on
-    purpose (bad input) are not retried.
+    purpose (bad input) are not retried. With ``resume``, sound chunks of plan ``digest`` are
+    reused; ``notify`` hears how many, and every damaged chunk that is recomputed.
+    ``before_first`` runs once, only if some chunk is left to compute (a warm-up).
     """
     results: dict[int, dict[str, np.ndarray]] = {}
     if resume:
         for i in range(len(tasks)):
-            done = load_chunk(folder, i)
+            done, problem = check_chunk(folder, i, digest)
             if done is not None:
                 results[i] = done
+            elif problem and notify:
+                notify(
+                    f"chunk {i} ({chunk_path(folder, i).name}) is bad: {problem}; recomputing it"
+                )
+        if notify:
+            notify(
+                f"resume: reused {len(results)} of {len(tasks)} chunks, "
+                f"computing {len(tasks) - len(results)}"
+            )
     tries = dict.fromkeys(range(len(tasks)), 0)
     if progress:
         progress.update(len(results))
     pending: dict[cf.Future, int] = {}
+    if before_first and len(results) < len(tasks):
+        before_first()
 
     def submit(i: int) -> None:
         pending[pool.executor.submit(fn, tasks[i])] = i
@@ -255,7 +383,7 @@ def run_chunks(
                 broken = broken or isinstance(exc, cf.BrokenExecutor)
                 failed.append(i)
                 continue
-            _write_chunk(folder, i, result)
+            _write_chunk(folder, i, result, digest)
             results[i] = result
             if progress:
                 progress.update(len(results))

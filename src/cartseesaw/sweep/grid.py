@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import itertools
 import json
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -19,10 +18,10 @@ import numpy as np
 
 from ..analysis.metrics import MIN_STEP
 from ..analysis.verdict import settled_flags
-from ..sim.compiled import METRIC_NAMES, STATUS_OK
-from .executor import Pool, Progress, run_chunks
+from ..sim.compiled import STATUS_OK
+from .executor import Pool
 from .spec import GridAxis
-from .tasks import ChunkTask, chunk_size_for, prepare_folder, run_chunk, warm_up, write_table
+from .tasks import ChunkTask, chunk_size_for, run_plan, write_table
 
 OBJECTIVES = ("settling_time_r", "overshoot_r", "force_effort")
 """Minimised together; NaN overshoot (a step too small to measure) counts as 0."""
@@ -113,8 +112,6 @@ def run_sweep(
         raise field_error("--grid", f"{n} points", f"at most {MAX_POINTS} points")
     points = plan.points()
     size = chunk_size_for(n, workers, chunk_size)
-    if out is not None:
-        prepare_folder(out, plan.manifest(size), resume, overwrite)
     data = plan.scenario.to_dict()
     seeds = np.full(n, plan.scenario.seed, dtype=np.int64)
     params = [a.name for a in plan.axes if a.kind == "param"]
@@ -130,13 +127,16 @@ def run_sweep(
         )
         for s in range(0, n, size)
     ]
-    with tempfile.TemporaryDirectory(prefix="cartseesaw-sweep-") as tmp:
-        folder = (out / "chunks") if out is not None else Path(tmp)
-        bar = Progress(len(tasks), "sweep", enabled=progress)
-        if pool.local:
-            warm_up(tasks[0])
-        results = run_chunks(run_chunk, tasks, folder, pool, resume=resume, progress=bar)
-    metrics = {name: np.concatenate([r[name] for r in results]) for name in METRIC_NAMES}
+    metrics = run_plan(
+        tasks,
+        plan.manifest(size),
+        pool,
+        label="sweep",
+        out=out,
+        resume=resume,
+        overwrite=overwrite,
+        progress=progress,
+    )
     obj = np.column_stack([np.nan_to_num(metrics[o], nan=0.0) for o in OBJECTIVES])
     candidate = (
         (metrics["status"] == STATUS_OK)

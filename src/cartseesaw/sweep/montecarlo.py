@@ -9,7 +9,6 @@ seed ``seed + i``; the draws depend only on ``seed``, so any rollout can be reru
 from __future__ import annotations
 
 import json
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -18,17 +17,9 @@ import numpy as np
 
 from ..analysis.verdict import judge_metrics, settled_flags
 from ..sim.compiled import METRIC_NAMES, STATUS_OK
-from .executor import Pool, Progress, run_chunks
+from .executor import Pool
 from .spec import Variation, draw_values
-from .tasks import (
-    ChunkTask,
-    chunk_size_for,
-    distribution,
-    prepare_folder,
-    run_chunk,
-    warm_up,
-    write_table,
-)
+from .tasks import ChunkTask, chunk_size_for, distribution, run_plan, write_table
 
 WORST_COUNT = 5
 """Worst cases listed in the summary."""
@@ -89,8 +80,6 @@ def run_montecarlo(
     values = plan.values()
     seeds = plan.seeds()
     size = chunk_size_for(plan.n, workers, chunk_size)
-    if out is not None:
-        prepare_folder(out, plan.manifest(size), resume, overwrite)
     scenario_data = plan.scenario.to_dict()
     tasks = [
         ChunkTask(
@@ -101,13 +90,16 @@ def run_montecarlo(
         )
         for a in range(0, plan.n, size)
     ]
-    with tempfile.TemporaryDirectory(prefix="cartseesaw-mc-") as tmp:
-        folder = (out / "chunks") if out is not None else Path(tmp)
-        bar = Progress(len(tasks), "montecarlo", enabled=progress)
-        if pool.local:
-            warm_up(tasks[0])
-        results = run_chunks(run_chunk, tasks, folder, pool, resume=resume, progress=bar)
-    metrics = {name: np.concatenate([r[name] for r in results]) for name in METRIC_NAMES}
+    metrics = run_plan(
+        tasks,
+        plan.manifest(size),
+        pool,
+        label="montecarlo",
+        out=out,
+        resume=resume,
+        overwrite=overwrite,
+        progress=progress,
+    )
     summary = summarize(plan, values, seeds, metrics, rerun_hint)
     summary["executor"] = pool.label
     summary["chunks"] = len(tasks)

@@ -3,6 +3,7 @@
 A :class:`ChunkTask` is plain, picklable data: the scenario as a dict, the per-rollout rig
 overrides and controller settings, and the seeds. :func:`run_chunk` runs it on the compiled
 batch engine in whatever process receives it, a local worker or a Dask worker.
+:func:`run_plan` is the one chunk/resume skeleton that Monte-Carlo studies and grid sweeps share.
 """
 
 from __future__ import annotations
@@ -11,6 +12,10 @@ import csv
 import json
 import math
 import shutil
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -122,6 +127,79 @@ def warm_up(task: ChunkTask) -> None:
         design_on_nominal=task.design_on_nominal,
     )
     run_chunk(one)
+
+
+def kernels_cached() -> bool | None:
+    """Whether numba's on-disk cache holds the batch kernel for this machine (None: unknown).
+
+    False means the first chunk compiles it (about half a minute); later runs load it.
+    """
+    try:
+        from ..sim.compiled import _batch_serial
+
+        magic = _batch_serial.targetctx.codegen().magic_tuple()
+        index = _batch_serial._cache._cache_file._load_index()
+        return any(key[1] == magic for key in index)
+    except Exception:  # numba internals moved: say nothing rather than guess
+        return None
+
+
+def _message(text: str) -> None:
+    sys.stderr.write(f"cartseesaw: {text}\n")
+    sys.stderr.flush()
+
+
+def run_plan(
+    tasks: Sequence[ChunkTask],
+    manifest: dict[str, Any],
+    pool: Any,
+    *,
+    label: str,
+    out: Path | None = None,
+    resume: bool = False,
+    overwrite: bool = False,
+    progress: bool | None = None,
+    notify: Callable[[str], None] | None = None,
+) -> dict[str, np.ndarray]:
+    """Run a plan's chunks on ``pool``, in ``out/chunks`` (resumable) or a temporary folder.
+
+    Returns every metric column of :data:`~cartseesaw.sim.compiled.METRIC_NAMES`, in rollout
+    order. On a local pool one worker first runs a two-sample warm-up, so numba compiles (or
+    loads) the kernels once and the other workers find them cached; when the cache is cold and
+    the progress bar is on, it says so. ``notify`` (default: a line on stderr) hears what a
+    resume reused and every damaged chunk recomputed.
+    """
+    from ..sim.compiled import METRIC_NAMES
+    from .executor import Progress, plan_hash, run_chunks
+
+    notify = notify or _message
+    if out is not None:
+        prepare_folder(out, manifest, resume, overwrite)
+    bar = Progress(len(tasks), label, enabled=progress)
+
+    def warm() -> None:
+        if not pool.local:
+            return
+        if bar.enabled and kernels_cached() is False:
+            notify("compiling kernels (first run only, about 30 s) ...")
+        start = time.perf_counter()
+        pool.executor.submit(warm_up, tasks[0]).result()
+        bar.start += time.perf_counter() - start  # the bar times the chunks, not the warm-up
+
+    with tempfile.TemporaryDirectory(prefix=f"cartseesaw-{label}-") as tmp:
+        folder = (out / "chunks") if out is not None else Path(tmp)
+        results = run_chunks(
+            run_chunk,
+            tasks,
+            folder,
+            pool,
+            resume=resume,
+            progress=bar,
+            digest=plan_hash(manifest),
+            notify=notify,
+            before_first=warm,
+        )
+    return {name: np.concatenate([r[name] for r in results]) for name in METRIC_NAMES}
 
 
 def chunk_size_for(n: int, workers: int, requested: int | None = None) -> int:
