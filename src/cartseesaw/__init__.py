@@ -4,26 +4,47 @@ The core (parameters, physics, controllers, the sampled-data engine) does no I/O
 optional dependency. See ``README.md`` and ``docs/``.
 """
 
-from .controllers import AbstractController as AbstractController
-from .controllers import StateFeedback as StateFeedback
-from .controllers import make_controller as make_controller
-from .disturbances import Disturbance as Disturbance
-from .disturbances import Pulse as Pulse
-from .errors import CartSeesawError as CartSeesawError
-from .errors import ParameterError as ParameterError
-from .params import RigParams as RigParams
-from .params import SeesawParams as SeesawParams
-from .params import preset as preset
-from .params import with_overrides as with_overrides
-from .plant import CartSeesawPlant as CartSeesawPlant
-from .scenario import Scenario as Scenario
-from .scenario import run_scenario as run_scenario
-from .scenario import scenario_from_dict as scenario_from_dict
-from .sim import SimResult as SimResult
-from .sim import Timing as Timing
-from .sim import simulate as simulate
-from .trajectories import SetPoint as SetPoint
-from .trajectories import SetPointSequence as SetPointSequence
+import importlib
+from typing import Any
+
+_EXPORTS = {
+    "AbstractController": "controllers",
+    "StateFeedback": "controllers",
+    "make_controller": "controllers",
+    "Disturbance": "disturbances",
+    "Pulse": "disturbances",
+    "CartSeesawError": "errors",
+    "ParameterError": "errors",
+    "RigParams": "params",
+    "SeesawParams": "params",
+    "preset": "params",
+    "with_overrides": "params",
+    "CartSeesawPlant": "plant",
+    "Scenario": "scenario",
+    "run_scenario": "scenario",
+    "scenario_from_dict": "scenario",
+    "SimResult": "sim",
+    "Timing": "sim",
+    "simulate": "sim",
+    "SetPoint": "trajectories",
+    "SetPointSequence": "trajectories",
+}
+"""Public name -> the submodule that defines it. They are imported on first use (PEP 562), so
+``import cartseesaw`` (and ``cartseesaw --help``) does not load NumPy, SciPy or numba."""
+
+
+def __getattr__(name: str) -> Any:
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'cartseesaw' has no attribute '{name}'")
+    value = getattr(importlib.import_module(f".{module}", __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))
+
 
 __version__ = "0.1.0"
 

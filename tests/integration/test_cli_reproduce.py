@@ -209,10 +209,15 @@ def test_reproduce_writes_everything(capsys, tmp_path):
 @pytest.mark.slow
 def test_reproduce_in_parallel_processes_matches_in_process(capsys, tmp_path):
     argv = ["reproduce", "--only", "transfer", "--only", "fig9", "--json"]
-    code, out_serial, _ = run_cli(capsys, *argv, "--jobs", "1")
+    code, out_serial, err = run_cli(capsys, *argv, "--jobs", "1")
     assert code == 0
-    code, out_parallel, _ = run_cli(capsys, *argv, "--jobs", "2")
+    # progress on stderr, one line per experiment, so stdout stays clean JSON
+    assert err.startswith("reproduce: 2 experiments, 14 simulations")
+    assert "[1/2] fig9: 7 controllers" in err and "s left" in err
+    assert "[2/2] transfer: 7 controllers" in err
+    code, out_parallel, err = run_cli(capsys, *argv, "--jobs", "2")
     assert code == 0
+    assert err.count("controllers, ") == 2 and "[2/2]" in err
     serial, parallel = json.loads(out_serial), json.loads(out_parallel)
     assert list(parallel["experiments"]) == ["fig9", "transfer"]
     assert parallel["experiments"] == serial["experiments"]  # bit-for-bit the same metrics

@@ -185,22 +185,69 @@ def _run_named(name: str) -> tuple[Any, dict[str, float]]:
     return _run_spec(load_experiment(name))
 
 
-def _run_all(names: list[str], jobs: int) -> dict[str, tuple[Any, dict[str, float]]]:
+class ExperimentProgress:
+    """One line per finished experiment on stderr, with the time left estimated.
+
+    The estimate weighs each experiment by its simulated time × its number of controllers
+    (the cost of the interpreted engine is about proportional to both).
+    """
+
+    def __init__(self, names: list[str], stream: Any = None):
+        from ..experiments import load_experiment
+
+        self.stream = stream or sys.stderr
+        specs = {n: load_experiment(n) for n in names}
+        self.weight = {n: s.scenario.duration * len(s.labels()) for n, s in specs.items()}
+        self.total = sum(self.weight.values())
+        self.done_weight = 0.0
+        self.count = 0
+        self.n = len(names)
+        self.start = time.perf_counter()
+        sims = sum(len(s.labels()) for s in specs.values())
+        self.stream.write(
+            f"reproduce: {self.n} experiment{'s' if self.n != 1 else ''}, {sims} simulations "
+            "(the first run also compiles the kernels) ...\n"
+        )
+        self.stream.flush()
+
+    def finished(self, name: str, controllers: int) -> None:
+        """Report experiment ``name`` as done."""
+        self.count += 1
+        self.done_weight += self.weight[name]
+        elapsed = time.perf_counter() - self.start
+        left = self.total - self.done_weight
+        eta = f", about {elapsed / self.done_weight * left:.0f} s left" if left > 0 else ""
+        self.stream.write(
+            f"  [{self.count}/{self.n}] {name}: {controllers} controllers, "
+            f"{elapsed:.1f} s elapsed{eta}\n"
+        )
+        self.stream.flush()
+
+
+def _run_all(
+    names: list[str], jobs: int, progress: ExperimentProgress | None = None
+) -> dict[str, tuple[Any, dict[str, float]]]:
     """Run experiments, in ``jobs`` spawned processes when > 1; results in ``names`` order."""
     import os
+
+    def report(name: str, got: tuple[Any, dict[str, float]]) -> tuple[Any, dict[str, float]]:
+        if progress:
+            progress.finished(name, len(got[0].runs))
+        return got
 
     if jobs == 0:
         jobs = min(os.cpu_count() or 1, 4, len(names))
     if jobs <= 1 or len(names) <= 1:
-        return {n: _run_named(n) for n in names}
+        return {n: report(n, _run_named(n)) for n in names}
     import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
+    from concurrent.futures import ProcessPoolExecutor, as_completed
 
     # spawn, not fork: forking a process that may hold threads (numba, BLAS) can deadlock
     ctx = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
-        futures = {n: pool.submit(_run_named, n) for n in names}
-        return {n: futures[n].result() for n in names}
+        futures = {pool.submit(_run_named, n): n for n in names}
+        done = {futures[f]: report(futures[f], f.result()) for f in as_completed(futures)}
+        return {n: done[n] for n in names}
 
 
 def _run_spec(spec: Any, labels: list[str] | None = None) -> tuple[Any, dict[str, float]]:
@@ -360,7 +407,8 @@ def run_reproduce(args: argparse.Namespace) -> int:
         raise field_error("--jobs", args.jobs, "an integer >= 0")
     start = time.perf_counter()
     results, walls = {}, {}
-    for name, (res, wall) in _run_all(names, args.jobs).items():
+    progress = ExperimentProgress(names)
+    for name, (res, wall) in _run_all(names, args.jobs, progress).items():
         results[name], walls[name] = res, wall
         if not args.json:
             _print_table(res)
