@@ -186,14 +186,17 @@ def test_experiment_run_writes_run_folders(capsys, tmp_path):
 @pytest.mark.slow
 def test_reproduce_writes_everything(capsys, tmp_path):
     out_dir = tmp_path / "paper"
-    code, out, _ = run_cli(capsys, "reproduce", "--out", str(out_dir), "--trace-step", "20")
+    code, out, err = run_cli(capsys, "reproduce", "--out", str(out_dir), "--trace-step", "20")
     assert code == 0
+    assert "[5/5]" in err
     assert "[holds]" in out and "FAILS" not in out
     for exp in ("fig9", "fig10", "fig11", "transfer", "saturation"):
         assert (out_dir / exp / "figure.png").exists()
         assert (out_dir / exp / "paper-lqr" / "trace.csv").exists()
+        assert (out_dir / exp / "paper_view.png").exists()  # the paper's view leads
     html = (out_dir / "report.html").read_text()
-    assert html.count("data:image/png;base64,") == 5
+    assert html.count("data:image/png;base64,") == 10  # paper view + improved, per experiment
+    assert html.index("Paper view") < html.index("The improved controllers in detail")
     assert "src='http" not in html and 'src="http' not in html  # self-contained
     assert "stabilise the corrected model" in html
     summary = json.loads((out_dir / "summary.json").read_text())

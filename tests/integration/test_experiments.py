@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_array_equal
 
-from cartseesaw.analysis.findings import compute_findings
+from cartseesaw.analysis.findings import HEADLINE, compute_findings
 from cartseesaw.analysis.plots import figure_data, plot_experiment
 from cartseesaw.errors import ParameterError, ScenarioError
 from cartseesaw.experiments import (
@@ -196,3 +196,69 @@ def test_experiments_and_findings_import_no_plotting():
         [sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=120
     )
     assert out.stdout.strip() == "False"
+
+
+@pytest.fixture(scope="module")
+def fig9_four():
+    return run_experiment(
+        "fig9", ["paper-lqr", "paper-supervisory", "lqr-ff", "supervisory-smooth"]
+    )
+
+
+def test_paper_view_shows_only_the_paper_controllers_r_and_theta(fig9_four):
+    from cartseesaw.analysis.plots import plot_paper_view
+
+    fig = plot_paper_view(fig9_four)
+    axes = fig.get_axes()
+    assert [a.get_ylabel() for a in axes] == ["cart position r [mm]", "seesaw angle θ [deg]"]
+    for ax in axes:
+        assert {ln.get_label() for ln in ax.get_lines()} == {
+            "paper-lqr",
+            "paper-supervisory",
+            "reference",
+        }
+    assert "Fig. 9" in fig._suptitle.get_text()
+
+
+def test_coincident_curves_are_told_apart(fig9_four):
+    labels = ["lqr-ff", "supervisory-smooth"]
+    data = figure_data(fig9_four, labels)
+    assert data["coincide"] == {"lqr-ff": ["supervisory-smooth"], "supervisory-smooth": ["lqr-ff"]}
+    fig = plot_experiment(fig9_four, labels)
+    lines = [ln for ln in fig.get_axes()[0].get_lines() if ln.get_label() != "reference"]
+    assert {ln.get_label() for ln in lines} == {
+        "lqr-ff (on top of supervisory-smooth)",
+        "supervisory-smooth (on top of lqr-ff)",
+    }
+    a, b = lines
+    assert (a.get_linestyle(), a.get_marker()) != (b.get_linestyle(), b.get_marker())
+    assert a.get_markevery()[0] != b.get_markevery()[0]  # their markers alternate
+    assert "improved controllers" in fig._suptitle.get_text()
+
+
+def test_clipped_axes_say_so(fig9_four):
+    fig = plot_experiment(fig9_four, ["lqr-ff", "supervisory-smooth"])
+    error_ax, force_ax = fig.get_axes()[1], fig.get_axes()[3]
+    note = [t.get_text() for t in error_ax.texts if t.get_text().startswith("axis clipped")]
+    assert len(note) == 1 and "lqr-ff to 60" in note[0]  # the 60 mm step leaves the zoom
+    assert any(ln.get_label() == "_clipped" for ln in error_ax.get_lines())
+    theta_ax = fig.get_axes()[2]
+    assert not [t for t in theta_ax.texts if t.get_text().startswith("axis clipped")]
+    assert force_ax.get_ylim()[1] < 0.612  # the first-sample kick is clipped, and said to be
+    assert any(t.get_text().startswith("axis clipped") for t in force_ax.texts)
+
+
+@pytest.mark.slow
+def test_best_improved_finding_says_what_it_covers(results):
+    f = {f.key: f for f in compute_findings(results, PAPER)}["best_improved"]
+    assert "everywhere" not in f.title and "(not on every metric)" in f.title
+    card = f.numbers["scorecard"]["fig10"]["disturbance_peak_r"]
+    assert not card["beats_both"]
+    assert card["value"] / MM == pytest.approx(16.07, abs=0.01)
+    assert card["paper-supervisory"] / MM == pytest.approx(2.13, abs=0.01)
+    assert (
+        "fig10 peak |r − r*| after the load step 16.07 mm against paper-supervisory's 2.13 mm"
+        in f.text
+    )
+    assert all(card["beats_both"] for e in ("fig9", "fig10", "fig11")
+               for k, card in f.numbers["scorecard"][e].items() if k in HEADLINE)  # fmt: skip

@@ -21,6 +21,27 @@ from ..units import DEG, MM
 
 HEADLINE = ("overshoot_r_worst", "settling_time_r_worst", "steady_state_error_r_worst")
 """The three metrics of the 'beats the paper' claim: worst step over each experiment."""
+SCORED = (
+    *HEADLINE,
+    "iae_r",
+    "peak_force",
+    "force_rate_rms",
+    "disturbance_peak_r",
+    "recovery_time_r",
+)
+"""Every metric the best improved controller is scored on against both paper controllers; the
+finding's title claims only :data:`HEADLINE` and its text names each exception among the rest."""
+SCORED_TEXT = {
+    "overshoot_r_worst": ("worst-step overshoot", "{:.2f} %", 1.0),
+    "settling_time_r_worst": ("worst-step 2 % settling time", "{:.2f} s", 1.0),
+    "steady_state_error_r_worst": ("worst-step steady-state error of r", "{:.3f} mm", 1 / MM),
+    "iae_r": ("IAE of r", "{:.1f} mm·s", 1 / MM),
+    "peak_force": ("peak force", "{:.3f} N", 1.0),
+    "force_rate_rms": ("force rate (chattering)", "{:.2f} N/s", 1.0),
+    "disturbance_peak_r": ("peak |r − r*| after the load step", "{:.2f} mm", 1 / MM),
+    "recovery_time_r": ("recovery time after the load step", "{:.2f} s", 1.0),
+}
+"""How the findings name and print each scored metric (display units)."""
 MAIN_EXPERIMENTS = ("fig9", "fig10", "fig11")
 """The paper's three experiments."""
 OFFSET_REMOVED = 1e-6
@@ -351,6 +372,7 @@ def best_improved(results: Mapping[str, Any]) -> Finding:
         }
         for e in exps
     }
+    scorecard, exceptions = _scorecard(results, exps, best) if best else ({}, [])
     if best is None:
         text = "No improved controller beats both paper controllers on every headline metric."
     else:
@@ -366,19 +388,65 @@ def best_improved(results: Mapping[str, Any]) -> Finding:
                 f"settling {_s(b[ts])}{after} (paper {_s(pl[ts])} / {_s(ps[ts])}), "
                 f"steady-state error {_mm(b[ss])} (paper {_mm(pl[ss])} / {_mm(ps[ss])})"
             )
+        covered = ", ".join(SCORED_TEXT[k][0] for k in SCORED)
         text = (
             f"On the pure rigid model the best improved controller is {best}; it beats both "
             "paper-lqr and paper-supervisory on the worst-step overshoot, 2 % settling time and "
             f"steady-state error of r in all three experiments. {'; '.join(parts)}. Controllers "
-            f"that also beat both everywhere: {', '.join(passing)}."
+            f"that also beat both on these three metrics: {', '.join(passing)}. "
+            f"Scored on every metric ({covered}), {best} does not beat both paper controllers "
+            + (f"on: {'; '.join(exceptions)}." if exceptions else "anywhere else: none.")
         )
     return Finding(
         "best_improved",
-        "The best improved controller beats both paper controllers everywhere",
+        "The best improved controller beats both paper controllers on overshoot, settling time "
+        "and steady-state error of r in fig9–fig11"
+        + (" (not on every metric)" if exceptions else ""),
         best is not None,
         text,
-        {"best": best, "passing": passing, "ranks": ranks, "table": table, "paper": paper},
+        {
+            "best": best,
+            "passing": passing,
+            "ranks": ranks,
+            "table": table,
+            "paper": paper,
+            "scorecard": scorecard,
+            "exceptions": exceptions,
+        },
     )
+
+
+def _scorecard(
+    results: Mapping[str, Any], exps: list[str], best: str
+) -> tuple[dict[str, dict[str, dict[str, Any]]], list[str]]:
+    """Per experiment and metric of :data:`SCORED`: the values and whether ``best`` beats both.
+
+    Returns the scorecard and one sentence per (experiment, metric) where it does not.
+    """
+    card: dict[str, dict[str, dict[str, Any]]] = {}
+    exceptions = []
+    for e in exps:
+        mine = _m(results, e, best)
+        for k in SCORED:
+            if k not in mine:
+                continue
+            theirs = {
+                p: _m(results, e, p).get(k, math.nan) for p in ("paper-lqr", "paper-supervisory")
+            }
+            wins = all(_beats(mine[k], v, k) for v in theirs.values())
+            card.setdefault(e, {})[k] = {"value": mine[k], **theirs, "beats_both": wins}
+            if not wins:
+                name, fmt, scale = SCORED_TEXT[k]
+
+                def show(v: float, fmt: str = fmt, scale: float = scale) -> str:
+                    return fmt.format(v * scale) if math.isfinite(v) else "never (∞)"
+
+                lost = [p for p, v in theirs.items() if not _beats(mine[k], v, k)]
+                exceptions.append(
+                    f"{e} {name} {show(mine[k])} against "
+                    + " and ".join(f"{p}'s {show(theirs[p])}" for p in lost)
+                )
+    return card, exceptions
 
 
 def saturation(results: Mapping[str, Any]) -> Finding:

@@ -165,7 +165,7 @@ def _params_html(rig: RigParams) -> str:
 
 def build_report(
     results: Mapping[str, Any],
-    figures: Mapping[str, bytes],
+    figures: Mapping[str, bytes | Sequence[bytes]],
     findings: Sequence[Any],
     rig: RigParams,
     meta: Mapping[str, Any],
@@ -177,8 +177,8 @@ def build_report(
     ----------
     results : mapping of experiment name to ExperimentResult
         The runs.
-    figures : mapping of experiment name to PNG bytes
-        One figure per experiment.
+    figures : mapping of experiment name to PNG bytes, or to [paper view, detail] PNG bytes
+        The figures of each experiment; with two, the paper's view leads.
     findings : sequence of Finding
         From :func:`cartseesaw.analysis.findings.compute_findings`.
     rig : RigParams
@@ -231,10 +231,24 @@ def build_report(
             + "</h2>"
         )
         parts.append(f"<p>{html.escape(spec.summary)}</p>")
-        if name in figures:
-            b64 = base64.b64encode(figures[name]).decode("ascii")
+        pngs = figures.get(name, [])
+        pngs = [pngs] if isinstance(pngs, bytes) else list(pngs)
+        captions = (
+            [
+                "Paper view: the paper's two controllers, r(t) and θ(t), as in the paper's figure.",
+                "The improved controllers in detail: r, the error r − r* (zoomed), θ and the "
+                "force. A clipped axis says so; ▲▼ mark samples beyond it.",
+            ]
+            if len(pngs) == 2
+            else [""]
+        )
+        for png, caption in zip(pngs, captions, strict=False):
+            b64 = base64.b64encode(png).decode("ascii")
             parts.append(
-                f"<img alt='{html.escape(name)} figure' src='data:image/png;base64,{b64}'>"
+                f"<figure><img alt='{html.escape(name)} figure' "
+                f"src='data:image/png;base64,{b64}'>"
+                + (f"<figcaption>{html.escape(caption)}</figcaption>" if caption else "")
+                + "</figure>"
             )
         parts.append(
             metrics_table_html(

@@ -264,10 +264,14 @@ def _run_spec(spec: Any, labels: list[str] | None = None) -> tuple[Any, dict[str
 
 
 def _write_experiment(
-    folder: Path, res: Any, walls: dict[str, float], step: int, dpi: int = 100
+    folder: Path, res: Any, walls: dict[str, float], step: int, dpi: int = 100, split: bool = False
 ) -> bytes:
-    """Write one experiment's run folders and figure under ``folder``; return the PNG."""
-    from ..analysis.plots import figure_png, plot_experiment
+    """Write one experiment's run folders and figure under ``folder``; return figure.png.
+
+    With ``split``, ``paper_view.png`` shows the paper's controllers as the paper does (r and θ)
+    and ``figure.png`` the others in detail; without, ``figure.png`` shows every controller.
+    """
+    from ..analysis.plots import figure_png, plot_experiment, plot_paper_view
     from ..io.config import dump_scenario
     from ..io.runfolder import run_meta, write_run
 
@@ -281,7 +285,12 @@ def _write_experiment(
             {"experiment": res.spec.name, "controller_label": run.entry.label, "trace_step": step},
         )
         write_run(d, _decimate(run.result, step), run.metrics, dump_scenario(run.scenario), meta)
-    png = figure_png(plot_experiment(res), dpi=dpi)
+    labels = None
+    if split:
+        if any(run.entry.is_paper for run in res.runs):
+            (folder / "paper_view.png").write_bytes(figure_png(plot_paper_view(res), dpi=dpi))
+        labels = [run.entry.label for run in res.runs if not run.entry.is_paper] or None
+    png = figure_png(plot_experiment(res, labels), dpi=dpi)
     (folder / "figure.png").write_bytes(png)
     (folder / "experiment.toml").write_text(res.spec.source)
     return png
@@ -357,7 +366,7 @@ def run_one(args: argparse.Namespace) -> int:
     if args.out:
 
         def writer(tmp: Path) -> None:
-            _write_experiment(tmp, res, walls, step, args.dpi)
+            _write_experiment(tmp, res, walls, step, args.dpi, split=rig_name == "paper")
             if "p_a" in res.runs[0].result.actuator_state_names:
                 from ..analysis.plots import figure_png
                 from ..analysis.pneumatic_report import plot_pneumatics
@@ -434,7 +443,11 @@ def run_reproduce(args: argparse.Namespace) -> int:
     if args.out:
 
         def writer(tmp: Path) -> None:
-            figures = {n: _write_experiment(tmp / n, r, walls[n], step) for n, r in results.items()}
+            figures: dict[str, list[bytes]] = {}
+            for n, r in results.items():
+                main = _write_experiment(tmp / n, r, walls[n], step, split=True)
+                view = tmp / n / "paper_view.png"
+                figures[n] = [view.read_bytes(), main] if view.exists() else [main]
             import matplotlib
 
             meta = run_meta(
@@ -455,7 +468,11 @@ def run_reproduce(args: argparse.Namespace) -> int:
     print(f"\nwall time {time.perf_counter() - start:.1f} s")
     if args.out:
         print(f"report: {Path(args.out) / 'report.html'}")
-        print(f"figures: {', '.join(str(Path(args.out) / n / 'figure.png') for n in names)}")
+        print(
+            "figures: "
+            + ", ".join(str(Path(args.out) / n / "paper_view.png") for n in names)
+            + " (the paper's view); figure.png beside each (the improved controllers)"
+        )
     else:
         print("(no --out given: nothing written)", file=sys.stderr)
     return 0 if all(f.passed for f in findings) else 1
