@@ -112,10 +112,13 @@ def figure_data(result: Any, labels: list[str] | None = None) -> dict[str, Any]:
     }
 
 
-def _styles(labels: list[str], n: int) -> dict[str, dict[str, Any]]:
-    """Line styles for ``labels`` on ``n`` samples, each curve's markers offset from the rest."""
+def _styles(labels: list[str], n: int | None = None) -> dict[str, dict[str, Any]]:
+    """Line styles for ``labels``; on ``n`` samples, markers offset from the other curves'.
+
+    Without ``n`` the curves get colours and line styles only (no markers).
+    """
     out, i = {}, 0
-    spacing = max(1, n // MARKERS_PER_CURVE)
+    spacing = max(1, (n or 0) // MARKERS_PER_CURVE)
     for j, lab in enumerate(labels):
         if lab in STYLES:
             style = dict(STYLES[lab])
@@ -123,8 +126,11 @@ def _styles(labels: list[str], n: int) -> dict[str, dict[str, Any]]:
             style = {"color": OTHER_COLORS[i % len(OTHER_COLORS)], "lw": 1.2, "ls": "-."}
             style["marker"] = OTHER_MARKERS[i % len(OTHER_MARKERS)]
             i += 1
-        offset = (j * spacing) // max(1, len(labels)) + spacing // (2 * max(1, len(labels)))
-        style |= {"markevery": (offset, spacing), "ms": 5, "mfc": "none", "mew": 1.2}
+        if n is None:
+            style.pop("marker")
+        else:
+            offset = (j * spacing) // max(1, len(labels)) + spacing // (2 * max(1, len(labels)))
+            style |= {"markevery": (offset, spacing), "ms": 5, "mfc": "none", "mew": 1.2}
         out[lab] = style
     return out
 
