@@ -260,7 +260,10 @@ def build_report(
             "the worst segment is shown; steady-state errors are averaged over whole seesaw "
             "periods in the last 2 s of a segment; ∞ means the error never stayed within 2 % of "
             "the step (0.5 mm at least). The force rate is the RMS sample-to-sample change of the "
-            "force over the same steady window: the chattering.</p>"
+            "force over the same steady window: the chattering. n/a (oscillating) or n/a (not "
+            "settled): that signal still rings or drifts at the end, so its step metrics would "
+            "be averages over motion; a run on an end stop or saturated has none (the controller "
+            "column names the verdict; metrics.json keeps the raw numbers).</p>"
         )
         parts.append(
             "<details><summary>experiment spec (TOML, with the documented choices)</summary>"
