@@ -226,7 +226,7 @@ SUBPROCESS = textwrap.dedent(
     cpu = (cpu1.ru_utime - cpu0.ru_utime) + (cpu1.ru_stime - cpu0.ru_stime)
     print(json.dumps({"import": t_import, "first_call": t_first, "wall": wall, "cpu": cpu,
                       "maxrss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
-                      "stable": float(res.metrics["stable"].mean()),
+                      "settled": float(res.metrics["settled"].mean()),
                       "iae_r": float(res.metrics["iae_r"][0]),
                       "max_abs_error_r": float(res.metrics["max_abs_error_r"][0])}))
     """

@@ -121,3 +121,9 @@ LAB_DISTURBANCE_ONSET_RTOL = 1e-3
 """Lab disturbance against simulate(), as a fraction of the response's peak: offline, RK4's last
 stage of the interval before t_k already sees a pulse that starts at t_k, the lab's starts at the
 sample; the traces then differ by 2e-4 (a torque step) to 6e-4 (a push) of the peak, measured."""
+ORPHAN_EXIT_S = 5.0
+"""Workers and the resource tracker must be gone this long after kill -9 of their driver: the
+kernel's parent-death signal acts at once; 5 s leaves room for a loaded 2-core machine."""
+INTERRUPT_STOP_S = 3.0
+"""Ctrl-C of montecarlo must end the process within this (issue #12 asks for about a second;
+the margin covers process teardown on a loaded 2-core machine)."""

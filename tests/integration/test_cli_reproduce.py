@@ -186,14 +186,17 @@ def test_experiment_run_writes_run_folders(capsys, tmp_path):
 @pytest.mark.slow
 def test_reproduce_writes_everything(capsys, tmp_path):
     out_dir = tmp_path / "paper"
-    code, out, _ = run_cli(capsys, "reproduce", "--out", str(out_dir), "--trace-step", "20")
+    code, out, err = run_cli(capsys, "reproduce", "--out", str(out_dir), "--trace-step", "20")
     assert code == 0
+    assert "[5/5]" in err
     assert "[holds]" in out and "FAILS" not in out
     for exp in ("fig9", "fig10", "fig11", "transfer", "saturation"):
         assert (out_dir / exp / "figure.png").exists()
         assert (out_dir / exp / "paper-lqr" / "trace.csv").exists()
+        assert (out_dir / exp / "paper_view.png").exists()  # the paper's view leads
     html = (out_dir / "report.html").read_text()
-    assert html.count("data:image/png;base64,") == 5
+    assert html.count("data:image/png;base64,") == 10  # paper view + improved, per experiment
+    assert html.index("Paper view") < html.index("The improved controllers in detail")
     assert "src='http" not in html and 'src="http' not in html  # self-contained
     assert "stabilise the corrected model" in html
     summary = json.loads((out_dir / "summary.json").read_text())
@@ -209,10 +212,15 @@ def test_reproduce_writes_everything(capsys, tmp_path):
 @pytest.mark.slow
 def test_reproduce_in_parallel_processes_matches_in_process(capsys, tmp_path):
     argv = ["reproduce", "--only", "transfer", "--only", "fig9", "--json"]
-    code, out_serial, _ = run_cli(capsys, *argv, "--jobs", "1")
+    code, out_serial, err = run_cli(capsys, *argv, "--jobs", "1")
     assert code == 0
-    code, out_parallel, _ = run_cli(capsys, *argv, "--jobs", "2")
+    # progress on stderr, one line per experiment, so stdout stays clean JSON
+    assert err.startswith("reproduce: 2 experiments, 14 simulations")
+    assert "[1/2] fig9: 7 controllers" in err and "s left" in err
+    assert "[2/2] transfer: 7 controllers" in err
+    code, out_parallel, err = run_cli(capsys, *argv, "--jobs", "2")
     assert code == 0
+    assert err.count("controllers, ") == 2 and "[2/2]" in err
     serial, parallel = json.loads(out_serial), json.loads(out_parallel)
     assert list(parallel["experiments"]) == ["fig9", "transfer"]
     assert parallel["experiments"] == serial["experiments"]  # bit-for-bit the same metrics

@@ -43,12 +43,13 @@ def test_montecarlo_writes_folder_and_rerun_reproduces_a_row(tmp_path, capsys):
     rows = read_rows(out / "samples.csv")
     assert len(rows) == 12
     # The summary's fractions are those of the rows written: every run completes inside the
-    # stroke, and none is 'stable' yet, as 1 s is too short for the paper gains' ζ = 0.003
+    # stroke, and none is 'settled' yet, as 1 s is too short for the paper gains' ζ = 0.003
     # seesaw mode to stop moving the cart by more than a tenth of its 80 mm step.
-    column = {k: [float(r[k]) for r in rows] for k in ("status", "within_stroke", "stable")}
+    column = {k: [float(r[k]) for r in rows] for k in ("status", "within_stroke", "settled")}
     assert column["status"] == [0.0] * 12 and summary["fraction_completed"] == 1.0
     assert column["within_stroke"] == [1.0] * 12 and summary["fraction_within_stroke"] == 1.0
-    assert summary["fraction_stable"] == sum(column["stable"]) / 12 == 0.0
+    assert summary["fraction_settled"] == sum(column["settled"]) / 12 == 0.0
+    assert summary["fraction_ok"] == 0.0  # ok needs settled
     assert (out / "report.html").read_text().count("data:image/png;base64") == 1
     worst = summary["worst"][0]
     assert worst["rerun"].endswith(f"--rerun {worst['index']}")
@@ -205,7 +206,10 @@ def test_cli_subprocess_montecarlo_is_quiet_when_piped(tmp_path):
     assert proc.stderr == ""
     lines = proc.stdout.splitlines()
     assert lines[0].startswith("Monte-Carlo: controller state-feedback, N = 12, ")
-    assert lines[1] == "  stable 0.0 %, within stroke 100.0 %, completed 100.0 %"
+    assert lines[1] == (
+        "  ok 0.0 % (completed, settled, off the end stops); settled 0.0 %, within stroke "
+        "100.0 %, completed 100.0 %"
+    )
     assert "rerun: cartseesaw montecarlo" in proc.stdout
     assert "\r" not in proc.stdout and "chunks" not in proc.stdout  # no progress bar in a pipe
 
@@ -237,3 +241,64 @@ def test_rerun_command_keeps_lqr_weights(capsys):
     code, text, _ = run_cli(capsys, *rerun.split()[1:], "--json")
     assert code == 0
     assert json.loads(text)["metrics"]["status"] == "ok"
+
+
+@pytest.mark.slow
+def test_sweep_without_a_step_says_so_and_lists_each_front_point_once(capsys):
+    args = ["sweep", "--controller", "lqr", "--duration", "1", "--grid", "q_r=1,10,100",
+            "--workers", "1"]  # fmt: skip
+    code, text, err = run_cli(capsys, *args, "--json")
+    assert code == 0, err
+    summary = json.loads(text)
+    assert summary["step_r"] is False and "no step in r" in summary["note"]
+    objectives = [tuple(p[o] for o in summary["objectives"]) for p in summary["front"]]
+    assert len(objectives) == len(set(objectives)) == 1
+    code, text, err = run_cli(capsys, *args)
+    assert code == 0 and "note: no step in r" in text and "nan %" not in text
+
+
+@pytest.mark.slow
+def test_resume_recomputes_a_chunk_copied_over_another(tmp_path, capsys):
+    import shutil
+
+    out = tmp_path / "mc"
+    args = [*MC, "--out", str(out), "--chunk-size", "4", "--json"]
+    assert run_cli(capsys, *args)[0] == 0
+    full = read_rows(out / "samples.csv")
+    chunks = sorted((out / "chunks").glob("chunk_*.npz"))
+    shutil.copyfile(chunks[0], chunks[1])  # a valid chunk, in the wrong place
+    code, _, err = run_cli(capsys, *args, "--resume")
+    assert code == 0, err
+    assert "chunk 1 (chunk_00001.npz) is bad: it holds chunk 0" in err
+    assert "resume: reused 2 of 3 chunks, computing 1" in err
+    assert read_rows(out / "samples.csv") == full
+
+
+def test_cold_numba_cache_is_detected(tmp_path):
+    code = "from cartseesaw.sweep.tasks import kernels_cached; print(kernels_cached())"
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "empty-cache")}
+    env["PYTHONPATH"] = str(Path(__file__).parents[2] / "src")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
+                          timeout=120, check=True)  # fmt: skip
+    assert proc.stdout.strip() == "False"
+
+
+def test_compiling_message_only_on_a_cold_cache(monkeypatch):
+    import concurrent.futures as cf
+
+    from cartseesaw.scenario import scenario_from_dict
+    from cartseesaw.sweep import tasks as tasks_mod
+    from cartseesaw.sweep.executor import Pool
+
+    data = scenario_from_dict({"controller": {"name": "lqr"}, "sim": {"duration": 0.01}}).to_dict()
+    task = tasks_mod.ChunkTask(scenario=data, start=0, seeds=np.array([1]))
+    pool = Pool(lambda: cf.ThreadPoolExecutor(1), lambda: None, "threads")
+    try:
+        for cached, expected in ((False, 1), (True, 0)):
+            monkeypatch.setattr(tasks_mod, "kernels_cached", lambda c=cached: c)
+            notes = []
+            tasks_mod.run_plan([task], {"k": 1}, pool, label="t", progress=True,
+                               notify=notes.append)  # fmt: skip
+            assert sum("compiling kernels (first run only" in n for n in notes) == expected
+    finally:
+        pool.close()

@@ -16,6 +16,7 @@ from typing import Any
 
 from ..params import RigParams, parameter_table
 from ..units import DEG, MM
+from .verdict import withheld
 
 REAL_POLE_IMAG = 1e-12
 """A pole whose imaginary part is below this [1/s] is printed as real."""
@@ -159,8 +160,15 @@ def metrics_table_html(
     rows, classes = [], []
     for label, m in metrics.items():
         classes.append("paper" if label in paper_labels else "best" if label == best else "")
-        status = "" if m.get("status", "ok") == "ok" else f" ({html.escape(str(m['status']))})"
-        rows.append([html.escape(label) + status] + [_fmt(m.get(k), f, p) for k, _, f, p in cols])
+        cells = [
+            f"<td title='{html.escape(m.get('verdict_detail', ''))}'>n/a ({html.escape(why)})</td>"
+            if (why := withheld(m, k))
+            else _fmt(m.get(k), f, p)
+            for k, _, f, p in cols
+        ]
+        verdict = m.get("verdict", m.get("status", "ok"))
+        status = "" if verdict == "ok" else f" <b>({html.escape(str(verdict))})</b>"
+        rows.append([html.escape(label) + status, *cells])
     table = html_table(["controller"] + [h for _, h, _, _ in cols], rows, classes)
     return f"<div style='overflow-x:auto'>{table}</div>"
 
@@ -220,7 +228,7 @@ def params_html(rig: RigParams) -> str:
 
 def build_report(
     results: Mapping[str, Any],
-    figures: Mapping[str, bytes],
+    figures: Mapping[str, bytes | Sequence[bytes]],
     findings: Sequence[Any],
     rig: RigParams,
     meta: Mapping[str, Any],
@@ -232,8 +240,8 @@ def build_report(
     ----------
     results : mapping of experiment name to ExperimentResult
         The runs.
-    figures : mapping of experiment name to PNG bytes
-        One figure per experiment.
+    figures : mapping of experiment name to PNG bytes, or to [paper view, detail] PNG bytes
+        The figures of each experiment; with two, the paper's view leads.
     findings : sequence of Finding
         From :func:`cartseesaw.analysis.findings.compute_findings`.
     rig : RigParams
@@ -277,15 +285,33 @@ def build_report(
             + "</h2>"
         )
         parts.append(f"<p>{html.escape(spec.summary)}</p>")
-        if name in figures:
-            parts.append(img_html(figures[name], f"{name} figure"))
+        pngs = figures.get(name, [])
+        pngs = [pngs] if isinstance(pngs, bytes) else list(pngs)
+        captions = (
+            [
+                "Paper view: the paper's two controllers, r(t) and θ(t), as in the paper's figure.",
+                "The improved controllers in detail: r, the error r − r* (zoomed), θ and the "
+                "force. A clipped axis says so; ▲▼ mark samples beyond it.",
+            ]
+            if len(pngs) == 2
+            else [""]
+        )
+        for png, caption in zip(pngs, captions, strict=False):
+            parts.append(
+                f"<figure>{img_html(png, f'{name} figure')}"
+                + (f"<figcaption>{html.escape(caption)}</figcaption>" if caption else "")
+                + "</figure>"
+            )
         parts.append(metrics_table_html(res.metrics_table(), best=best, **table_options(res)))
         parts.append(
             "<p class='note'>Step metrics are scored per segment between set-point changes and "
             "the worst segment is shown; steady-state errors are averaged over whole seesaw "
             "periods in the last 2 s of a segment; ∞ means the error never stayed within 2 % of "
             "the step (0.5 mm at least). The force rate is the RMS sample-to-sample change of the "
-            "force over the same steady window: the chattering.</p>"
+            "force over the same steady window: the chattering. n/a (oscillating) or n/a (not "
+            "settled): that signal still rings or drifts at the end, so its step metrics would "
+            "be averages over motion; a run on an end stop or saturated has none (the controller "
+            "column names the verdict; metrics.json keeps the raw numbers).</p>"
         )
         parts.append(
             "<details><summary>experiment spec (TOML, with the documented choices)</summary>"

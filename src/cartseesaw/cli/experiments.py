@@ -10,7 +10,14 @@ import time
 from pathlib import Path
 
 from ._common import add_command
-from ._experiment_runs import check_jobs, print_table, run_all, run_spec, write_experiment
+from ._experiment_runs import (
+    ExperimentProgress,
+    check_jobs,
+    print_table,
+    run_all,
+    run_spec,
+    write_experiment,
+)
 
 REPRODUCE_EXAMPLES = """  cartseesaw reproduce --out runs/paper
   cartseesaw reproduce --out runs/paper --jobs 0          # one process per CPU (up to 4)
@@ -188,7 +195,7 @@ def run_one(args: argparse.Namespace) -> int:
     if args.out:
 
         def writer(tmp: Path) -> None:
-            write_experiment(tmp, res, walls, step, args.dpi)
+            write_experiment(tmp, res, walls, step, args.dpi, split=rig_name == "paper")
             if "p_a" in res.runs[0].result.actuator_state_names:
                 from ..analysis.plots import figure_png
                 from ..analysis.pneumatic_report import plot_pneumatics
@@ -235,7 +242,8 @@ def run_reproduce(args: argparse.Namespace) -> int:
     check_jobs(args.jobs)
     start = time.perf_counter()
     results, walls = {}, {}
-    for name, (res, wall) in run_all(names, args.jobs).items():
+    progress = ExperimentProgress(names)
+    for name, (res, wall) in run_all(names, args.jobs, progress).items():
         results[name], walls[name] = res, wall
         if not args.json:
             print_table(res)
@@ -261,7 +269,11 @@ def run_reproduce(args: argparse.Namespace) -> int:
     if args.out:
 
         def writer(tmp: Path) -> None:
-            figures = {n: write_experiment(tmp / n, r, walls[n], step) for n, r in results.items()}
+            figures: dict[str, list[bytes]] = {}
+            for n, r in results.items():
+                main = write_experiment(tmp / n, r, walls[n], step, split=True)
+                view = tmp / n / "paper_view.png"
+                figures[n] = [view.read_bytes(), main] if view.exists() else [main]
             import matplotlib
 
             meta = run_meta(
@@ -282,7 +294,11 @@ def run_reproduce(args: argparse.Namespace) -> int:
     print(f"\nwall time {time.perf_counter() - start:.1f} s")
     if args.out:
         print(f"report: {Path(args.out) / 'report.html'}")
-        print(f"figures: {', '.join(str(Path(args.out) / n / 'figure.png') for n in names)}")
+        print(
+            "figures: "
+            + ", ".join(str(Path(args.out) / n / "paper_view.png") for n in names)
+            + " (the paper's view); figure.png beside each (the improved controllers)"
+        )
     else:
         print("(no --out given: nothing written)", file=sys.stderr)
     return 0 if all(f.passed for f in findings) else 1

@@ -147,10 +147,17 @@ def report(args: argparse.Namespace, scenario: Any, outcome: Any, out: Any) -> i
         reason = outcome.fault["detail"]
         code = EXIT_SIGNAL if outcome.fault["kind"] == "e-stop" and reason.startswith("SIG") else 0
         code = code or EXIT_SAFE_STATE
+    verdict = None
+    if outcome.status == "ok" and outcome.result.time.size > 2:
+        from ..analysis.verdict import judge
+
+        verdict = judge(outcome.result)
     if args.json:
         print_json(
             {
                 "status": outcome.status,
+                "verdict": verdict.text if verdict else outcome.status,
+                "verdict_detail": verdict.explanation if verdict else outcome.status,
                 "fault": outcome.fault,
                 "timing": timing,
                 "out": str(out) if out else None,
@@ -161,8 +168,11 @@ def report(args: argparse.Namespace, scenario: Any, outcome: Any, out: Any) -> i
     res = outcome.result
     print(
         f"controller {scenario.controller} on the {args.rig_kind} rig, "
-        f"{res.time.size} samples at {timing['period_s'] * 1e3:g} ms: {outcome.status}"
+        f"{res.time.size} samples at {timing['period_s'] * 1e3:g} ms: "
+        + (verdict.text if verdict else outcome.status)
     )
+    if verdict and not verdict.ok:
+        print(f"  {verdict.explanation}")
     if res.time.size:
         print(f"  last r     {fmt_mm(res.states[-1, 0])}   theta {fmt_deg(res.states[-1, 2])}")
     us = 1e6

@@ -10,20 +10,27 @@ from __future__ import annotations
 
 import itertools
 import json
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ..sim.compiled import METRIC_NAMES, STATUS_OK
-from .executor import Pool, Progress, run_chunks
+from ..analysis.metrics import MIN_STEP
+from ..analysis.verdict import settled_flags
+from ..sim.compiled import STATUS_OK
+from .executor import Pool
 from .spec import GridAxis
-from .tasks import ChunkTask, chunk_size_for, prepare_folder, run_chunk, warm_up, write_table
+from .tasks import ChunkTask, chunk_size_for, run_plan, write_table
 
 OBJECTIVES = ("settling_time_r", "overshoot_r", "force_effort")
 """Minimised together; NaN overshoot (a step too small to measure) counts as 0."""
+NO_STEP_NOTE = (
+    f"no step in r: the cart starts within {MIN_STEP['r'] * 1e3:g} mm of its set point, so "
+    "settling time and overshoot are 0 or n/a at every point and the front ranks effort only; "
+    "give --x0 (e.g. --x0 0.08,0,0,0) or --setpoint-mm for a step response"
+)
+"""What a sweep without a step in r says instead of a front of identical points."""
 MAX_POINTS = 1_000_000
 """Largest grid accepted."""
 
@@ -105,8 +112,6 @@ def run_sweep(
         raise field_error("--grid", f"{n} points", f"at most {MAX_POINTS} points")
     points = plan.points()
     size = chunk_size_for(n, workers, chunk_size)
-    if out is not None:
-        prepare_folder(out, plan.manifest(size), resume, overwrite)
     data = plan.scenario.to_dict()
     seeds = np.full(n, plan.scenario.seed, dtype=np.int64)
     params = [a.name for a in plan.axes if a.kind == "param"]
@@ -122,27 +127,36 @@ def run_sweep(
         )
         for s in range(0, n, size)
     ]
-    with tempfile.TemporaryDirectory(prefix="cartseesaw-sweep-") as tmp:
-        folder = (out / "chunks") if out is not None else Path(tmp)
-        bar = Progress(len(tasks), "sweep", enabled=progress)
-        if pool.local:
-            warm_up(tasks[0])
-        results = run_chunks(run_chunk, tasks, folder, pool, resume=resume, progress=bar)
-    metrics = {name: np.concatenate([r[name] for r in results]) for name in METRIC_NAMES}
+    metrics = run_plan(
+        tasks,
+        plan.manifest(size),
+        pool,
+        label="sweep",
+        out=out,
+        resume=resume,
+        overwrite=overwrite,
+        progress=progress,
+    )
     obj = np.column_stack([np.nan_to_num(metrics[o], nan=0.0) for o in OBJECTIVES])
     candidate = (
         (metrics["status"] == STATUS_OK)
-        & (metrics["settled"] == 1)
+        & (settled_flags(metrics) == 1)
         & (metrics["within_stroke"] == 1)
         & np.all(np.isfinite(obj), axis=1)
     )
     front = pareto_front(obj, candidate)
+    # Points with equal objectives do not dominate each other; list each objective tuple once.
+    _, first = np.unique(obj[front], axis=0, return_index=True)
+    front = front[np.sort(first)]
+    has_step = bool(np.any(np.isfinite(metrics["overshoot_r"])))
     summary: dict[str, Any] = {
         "n": n,
         "axes": {a.name: list(a.values) for a in plan.axes},
         "controller": plan.scenario.controller,
         "objectives": list(OBJECTIVES),
-        "fraction_stable": float(np.mean(candidate)),
+        "fraction_settled": float(np.mean(candidate)),
+        "step_r": has_step,
+        "note": "" if has_step else NO_STEP_NOTE,
         "front": [],
         "best": None,
         "executor": pool.label,

@@ -9,25 +9,17 @@ seed ``seed + i``; the draws depend only on ``seed``, so any rollout can be reru
 from __future__ import annotations
 
 import json
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ..sim.compiled import METRIC_NAMES, STATUS_OK, STATUS_TEXT
-from .executor import Pool, Progress, run_chunks
+from ..analysis.verdict import judge_metrics, settled_flags
+from ..sim.compiled import METRIC_NAMES, STATUS_OK
+from .executor import Pool
 from .spec import Variation, draw_values
-from .tasks import (
-    ChunkTask,
-    chunk_size_for,
-    distribution,
-    prepare_folder,
-    run_chunk,
-    warm_up,
-    write_table,
-)
+from .tasks import ChunkTask, chunk_size_for, distribution, run_plan, write_table
 
 WORST_COUNT = 5
 """Worst cases listed in the summary."""
@@ -88,8 +80,6 @@ def run_montecarlo(
     values = plan.values()
     seeds = plan.seeds()
     size = chunk_size_for(plan.n, workers, chunk_size)
-    if out is not None:
-        prepare_folder(out, plan.manifest(size), resume, overwrite)
     scenario_data = plan.scenario.to_dict()
     tasks = [
         ChunkTask(
@@ -100,13 +90,16 @@ def run_montecarlo(
         )
         for a in range(0, plan.n, size)
     ]
-    with tempfile.TemporaryDirectory(prefix="cartseesaw-mc-") as tmp:
-        folder = (out / "chunks") if out is not None else Path(tmp)
-        bar = Progress(len(tasks), "montecarlo", enabled=progress)
-        if pool.local:
-            warm_up(tasks[0])
-        results = run_chunks(run_chunk, tasks, folder, pool, resume=resume, progress=bar)
-    metrics = {name: np.concatenate([r[name] for r in results]) for name in METRIC_NAMES}
+    metrics = run_plan(
+        tasks,
+        plan.manifest(size),
+        pool,
+        label="montecarlo",
+        out=out,
+        resume=resume,
+        overwrite=overwrite,
+        progress=progress,
+    )
     summary = summarize(plan, values, seeds, metrics, rerun_hint)
     summary["executor"] = pool.label
     summary["chunks"] = len(tasks)
@@ -126,13 +119,22 @@ def run_montecarlo(
 
 
 def badness(metrics: dict[str, np.ndarray]) -> np.ndarray:
-    """Sort key of the worst cases: stopped, then unstable, then outside the stroke, then IAE."""
+    """Sort key of the worst cases: stopped, then not settled, then past the stroke, then IAE."""
     iae = np.nan_to_num(metrics["iae_r"], nan=np.inf)
     return (
         (metrics["status"] != STATUS_OK) * 1e12
-        + (metrics["settled"] == 0) * 1e9
+        + (settled_flags(metrics) == 0) * 1e9
         + (metrics["within_stroke"] == 0) * 1e6
         + np.minimum(iae, 1e5)
+    )
+
+
+def _ok_mask(metrics: dict[str, np.ndarray]) -> np.ndarray:
+    """Rollouts whose verdict is ``ok``: completed, settled, never past the stroke."""
+    return (
+        (metrics["status"] == STATUS_OK)
+        & (settled_flags(metrics) == 1)
+        & (metrics["within_stroke"] == 1)
     )
 
 
@@ -143,21 +145,24 @@ def summarize(
     metrics: dict[str, np.ndarray],
     rerun_hint: str = "",
 ) -> dict[str, Any]:
-    """Distribution of every metric, fractions stable and within stroke, the worst cases."""
+    """Distribution of every metric, fractions settled and within stroke, the worst cases.
+
+    Each worst case carries its verdict (:func:`cartseesaw.analysis.verdict.judge_metrics`):
+    ``ok`` only for a rollout that completed, settled and stayed off the end stops.
+    """
     status = metrics["status"]
     order = np.argsort(-badness(metrics), kind="stable")[:WORST_COUNT]
     worst = []
     for i in order:
-        code = int(status[i])
+        verdict = judge_metrics(metrics, int(i))
         worst.append(
             {
                 "index": int(i),
                 "seed": int(seeds[i]),
                 "params": {k: float(v[i]) for k, v in values.items()},
-                "status": "ok"
-                if code == STATUS_OK
-                else f"{STATUS_TEXT[code]} at t = {metrics['t_stop'][i]:.6g} s",
-                "settled": bool(metrics["settled"][i]),
+                "status": verdict.explanation,
+                "verdict": verdict.text,
+                "settled": bool(settled_flags(metrics)[i]),
                 "within_stroke": bool(metrics["within_stroke"][i]),
                 "iae_r": float(metrics["iae_r"][i]),
                 "settling_time_r": float(metrics["settling_time_r"][i]),
@@ -172,7 +177,8 @@ def summarize(
         "controller": plan.scenario.controller,
         "variations": [v.text() for v in plan.variations],
         "fraction_completed": float(np.mean(status == STATUS_OK)),
-        "fraction_stable": float(np.mean(metrics["settled"] == 1)),
+        "fraction_settled": float(np.mean(settled_flags(metrics) == 1)),
+        "fraction_ok": float(np.mean(_ok_mask(metrics))),
         "fraction_within_stroke": float(np.mean(metrics["within_stroke"] == 1)),
         "parameters": {k: distribution(v) for k, v in values.items()},
         "metrics": {m: distribution(metrics[m]) for m in SUMMARY_METRICS},
