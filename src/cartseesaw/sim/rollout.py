@@ -19,8 +19,19 @@ from ..controllers.kernels import controller_logs, controller_step
 from ..plant import SEESAW
 from ..sensors import N_MEAS, N_NOISE, measure
 from ..timing import MAX_ABS_ANGLE
-from .model import ACTUATOR, cart_force, friction_forces
-from .sample import WIRE, actuate, advance_sample, estimate_ideal, initial_actuation, record
+from .model import ACTUATOR, advance_into, cart_force, friction_forces
+from .rigid import advance_rigid
+from .sample import (
+    ACT,
+    WIRE,
+    actuate,
+    estimate_ideal,
+    has_disturbance,
+    hold_force,
+    initial_actuation,
+    record,
+    rigid_ideal,
+)
 from .streaming import (
     ACC,
     STATUS_DIVERGED,
@@ -79,6 +90,10 @@ def rollout(
     x_hat = np.zeros(4)
     log_row = np.zeros(max(n_log, 1))
     pneumatic = pw[WIRE.pneumatic] != 0.0
+    limit = pw[WIRE.force_limit]
+    delay = pw[WIRE.delay_steps] != 0.0
+    rigid = rigid_ideal(x, pp, pa)
+    has_dist = has_disturbance(dist_times, dist_values)
     u = np.zeros(3 if pneumatic else 1)
     work = np.zeros(8)
     act = initial_actuation(pw)
@@ -125,7 +140,10 @@ def rollout(
             status = STATUS_NONFINITE
             t_stop = t
             break
-        actuate(cmd, x_hat[0], x_hat[1], x, p_noise_row, ps, pw, q, act, u, work)
+        if pneumatic:
+            actuate(cmd, x_hat[0], x_hat[1], x, p_noise_row, ps, pw, q, act, u, work)
+        else:  # actuate()'s ideal branch; inlining all of actuate here costs ~30 % (refcounts)
+            u[0], act[ACT.pending] = hold_force(cmd, limit, delay, act[ACT.pending])
         force = cart_force(x, u, pa)
         if n_log:
             controller_logs(code, params, state, 0, log_row)
@@ -152,9 +170,10 @@ def rollout(
             )
         if k == n:
             break
-        advance_sample(
-            x, u, force, t, dt, n_sub, pp, pa, dist_times, dist_values, k1, k2, k3, k4, xs
-        )
+        if rigid:  # advance_sample()'s choice, made once for the whole rollout
+            advance_rigid(x, force, t, dt, n_sub, pp, dist_times, dist_values, has_dist)
+        else:
+            advance_into(x, u, t, dt, n_sub, pp, pa, dist_times, dist_values, k1, k2, k3, k4, xs, x)
         finite = True
         for j in range(nx):
             if not math.isfinite(x[j]):

@@ -219,6 +219,12 @@ def has_disturbance(dist_times, dist_values):
 
 
 @njit(cache=True, inline="always")
+def rigid_ideal(x, pp, pa):
+    """Whether the rig is the rigid nonlinear plant with the ideal actuator (4 states)."""
+    return x.size == 4 and pp[PLANT.linear] == 0.0 and pa[ACTUATOR.kind] == ACTUATOR_IDEAL
+
+
+@njit(cache=True, inline="always")
 def advance_sample(x, u, force, t, dt, n_sub, pp, pa, dist_times, dist_values, k1, k2, k3, k4, xs):
     """Advance the rig in place over [t, t + dt) with the input held (RK4, ``n_sub`` steps).
 
@@ -226,7 +232,7 @@ def advance_sample(x, u, force, t, dt, n_sub, pp, pa, dist_times, dist_values, k
     same stages in scalars, the same double); every other rig
     :func:`cartseesaw.sim.model.advance_into`. ``force`` is the held actuator force [N].
     """
-    if x.size == 4 and pp[PLANT.linear] == 0.0 and pa[ACTUATOR.kind] == ACTUATOR_IDEAL:
+    if rigid_ideal(x, pp, pa):
         has = has_disturbance(dist_times, dist_values)
         advance_rigid(x, force, t, dt, n_sub, pp, dist_times, dist_values, has)
     else:

@@ -136,7 +136,7 @@ def kernels_cached() -> bool | None:
     False means the first chunk compiles it (about half a minute); later runs load it.
     """
     try:
-        from ..sim.compiled import _batch_serial
+        from ..sim.rollout import _batch_serial
 
         magic = _batch_serial.targetctx.codegen().magic_tuple()
         index = _batch_serial._cache._cache_file._load_index()
