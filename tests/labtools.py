@@ -16,7 +16,23 @@ from pathlib import Path
 with warnings.catch_warnings():
     # starlette 1.x warns that it would rather use httpx2; httpx is what the test extra installs.
     warnings.simplefilter("ignore")
-    from starlette.testclient import TestClient as TestClient
+    from starlette.testclient import TestClient as _StarletteTestClient
+
+
+class TestClient(_StarletteTestClient):
+    """starlette's TestClient speaking to the lab as ``127.0.0.1`` (its default ``testserver``
+    is not a name the lab answers to: the Host check refuses it, as it should)."""
+
+    __test__ = False
+
+    def __init__(self, app, base_url: str = "http://127.0.0.1", **kwargs) -> None:
+        super().__init__(app, base_url=base_url, **kwargs)
+
+    def websocket_connect(self, url: str, *args, **kwargs):
+        from urllib.parse import urljoin
+
+        return super().websocket_connect(urljoin("ws://127.0.0.1", url), *args, **kwargs)
+
 
 ROOT = Path(__file__).resolve().parents[1]
 SERVER_START_TIMEOUT = 60.0
@@ -30,16 +46,23 @@ def free_port() -> int:
 
 
 @contextlib.contextmanager
-def lab_server(*extra: str) -> Iterator[str]:
-    """Start ``cartseesaw lab`` on 127.0.0.1 on a free port; yield its URL; stop it."""
+def lab_server(*extra: str, log: Path | None = None) -> Iterator[str]:
+    """Start ``cartseesaw lab`` on 127.0.0.1 on a free port; yield its URL; stop it.
+
+    The server's stdout and stderr go to ``log`` (a temporary file if None), never to a pipe
+    nobody reads (a chatty server would block on a full pipe).
+    """
+    import tempfile
+
     port = free_port()
     env = dict(os.environ)
     env["PYTHONPATH"] = str(ROOT / "src") + os.pathsep + env.get("PYTHONPATH", "")
+    out = open(log, "w+") if log is not None else tempfile.TemporaryFile("w+")  # noqa: SIM115
     proc = subprocess.Popen(
         [sys.executable, "-m", "cartseesaw", "lab", "--port", str(port), *extra],
         env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
+        stdout=out,
+        stderr=subprocess.STDOUT,
         text=True,
     )
     url = f"http://127.0.0.1:{port}/"
@@ -47,9 +70,10 @@ def lab_server(*extra: str) -> Iterator[str]:
         deadline = time.monotonic() + SERVER_START_TIMEOUT
         while True:
             if proc.poll() is not None:
-                raise RuntimeError(f"cartseesaw lab exited: {proc.stderr.read()}")
+                out.seek(0)
+                raise RuntimeError(f"cartseesaw lab exited: {out.read()}")
             try:
-                with urllib.request.urlopen(url + "api/info", timeout=2):
+                with urllib.request.urlopen(url + "api/mode", timeout=2):
                     break
             except OSError:
                 if time.monotonic() > deadline:
@@ -63,5 +87,4 @@ def lab_server(*extra: str) -> Iterator[str]:
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.wait()
-        proc.stdout.close()
-        proc.stderr.close()
+        out.close()

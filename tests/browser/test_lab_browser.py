@@ -3,7 +3,6 @@
 import io
 import json
 import os
-import shutil
 import subprocess
 import sys
 import time
@@ -12,69 +11,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests.browser.pagetools import VIEWPORT, Page
 from tests.labtools import ROOT, lab_server
 from tests.tolerances import LAB_MIN_REDRAW_RATE, LAB_MIN_UPDATE_RATE, LAB_RESPONSE_THETA_DEG
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
-
-CHROMIUM = "/usr/bin/chromium"
-CHROMIUM_ARGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--no-first-run",
-]
-ARTIFACTS = ROOT / "test-artifacts"
-VIEWPORT = {"width": 1600, "height": 1000}
 
 
 @pytest.fixture(scope="module")
 def server():
     with lab_server("--max-sessions", "6") as url:
         yield url
-
-
-@pytest.fixture(scope="module")
-def browser():
-    if not Path(CHROMIUM).exists() or shutil.which(CHROMIUM) is None:
-        pytest.fail(f"{CHROMIUM} is missing: apt-get install -y chromium (.ci/run does this)")
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=CHROMIUM_ARGS)
-        yield b
-        b.close()
-
-
-class Page:
-    """A lab page with its console errors collected."""
-
-    def __init__(self, context, url):
-        self.page = context.new_page()
-        self.errors = []
-        self.page.on("console", lambda m: self.errors.append(m.text) if m.type == "error" else None)
-        self.page.on("pageerror", lambda e: self.errors.append(str(e)))
-        self.page.goto(url)
-        self.wait("window.lab && window.lab.stats.telemetry > 5", timeout=30000)
-
-    def js(self, expr, *args):
-        return self.page.evaluate(expr, *args)
-
-    def wait(self, expr, timeout=10000):
-        """Poll a JS expression from outside: Playwright's wait_for_function needs eval, which the
-        panel's Content-Security-Policy forbids (and should)."""
-        deadline = time.monotonic() + timeout / 1000
-        while not self.page.evaluate(expr):
-            if time.monotonic() > deadline:
-                raise AssertionError(f"timed out waiting for {expr}")
-            self.page.wait_for_timeout(50)
-
-    def shot(self, name):
-        ARTIFACTS.mkdir(exist_ok=True)
-        self.page.screenshot(path=str(ARTIFACTS / name))
 
 
 @pytest.fixture
@@ -154,7 +101,7 @@ def test_estop_stops_the_rig(lab):
     assert later.sum() > 100
     assert np.all(np.array(trace["f"])[later] == 0.0)
     assert np.all(np.array(trace["c"])[later] == 0.0)
-    assert lab.page.locator("#runstate").inner_text() == "E-STOP"
+    assert lab.page.locator("#runstate").inner_text().startswith("E-STOP")  # + alarms, if any
     lab.shot("lab-estop.png")
     lab.page.click("#btn-reset")
     lab.wait("lab.state.estop === false", timeout=5000)
@@ -172,20 +119,26 @@ def test_downloaded_csv_parses_and_matches_the_run(lab):
         link.click()
     text = Path(info.value.path()).read_text()
     header = text.splitlines()[0].split(",")
-    assert header[:6] == ["t", "r", "r_dot", "theta", "theta_dot", "force"]
+    assert header[:6] == ["t [s]", "r [m]", "r_dot [m/s]", "theta [rad]", "theta_dot [rad/s]"] + [
+        "force [N]"
+    ]
+    assert "force_ref [N]" in header and not any(h.startswith("tau_ref") for h in header)
     table = np.loadtxt(io.StringIO(text), delimiter=",", skiprows=1)
     assert table.shape[0] > 1500
     csv_t = table[:, 0]
-    assert np.all(np.diff(csv_t) > 0)
+    assert csv_t[0] == 0.0 and np.all(np.diff(csv_t) > 0)
+    # t runs from 0 at the recording's start; the list says when that was in session time.
+    t0 = lab.js("lab.recordings.find((r) => r.finished).t_start")
     trace = lab.js("({t: lab.trace.t, r: lab.trace.r, force: lab.trace.force})")
     t = np.array(trace["t"])
-    inside = (t >= csv_t[0]) & (t <= csv_t[-1])
-    rows = np.searchsorted(csv_t, t[inside])
+    r_col = table[:, header.index("r [m]")]
+    k = np.rint((t - t0) / 1e-3).astype(int)
+    inside = (k >= 0) & (k < table.shape[0])
+    np.testing.assert_allclose(csv_t[k[inside]] + t0, t[inside], rtol=0, atol=1e-9)
     assert inside.sum() > 200
-    np.testing.assert_array_equal(csv_t[rows], t[inside])
-    np.testing.assert_array_equal(table[rows, header.index("r")], np.array(trace["r"])[inside])
+    np.testing.assert_array_equal(r_col[k[inside]], np.array(trace["r"])[inside])
     np.testing.assert_array_equal(
-        table[rows, header.index("force")], np.array(trace["force"])[inside]
+        table[k[inside], header.index("force [N]")], np.array(trace["force"])[inside]
     )
     lab.page.locator("input[data-rec]").first.check()
     lab.page.wait_for_timeout(500)
@@ -227,12 +180,14 @@ def test_clicking_on_the_beam_moves_the_set_point_there(lab):
     # The beam is drawn 566 mm long over 86 % of the canvas width, centred on the pivot.
     x_mm = 60.0
     px_per_mm = 0.86 * box["width"] / 566.0
-    lab.page.mouse.click(box["x"] + box["width"] / 2 + x_mm * px_per_mm, box["y"] + 100)
-    lab.wait("Math.abs(lab.state.setpoint - 0.06) < 0.0015", timeout=5000)
-    assert lab.page.locator("#sp-value").inner_text() in ("59 mm", "60 mm", "61 mm")
+    lab.page.mouse.click(box["x"] + box["width"] / 2 + x_mm * px_per_mm, box["y"] + 60)
+    tol_mm = 1.0 / px_per_mm + 1.0  # a pixel of the drawing, and the set point's 1 mm steps
+    lab.wait(f"Math.abs(lab.state.setpoint - 0.06) < {tol_mm * 1e-3}", timeout=5000)
+    shown = float(lab.page.locator("#sp-value").inner_text().split()[0])
+    assert abs(shown - x_mm) <= tol_mm
 
 
-def test_the_escape_key_is_an_estop(lab):
-    lab.page.locator("#q0").focus()
-    lab.page.keyboard.press("Escape")
+def test_the_space_bar_is_the_keyboard_estop(lab):
+    lab.page.locator("#btn-pause").focus()
+    lab.page.keyboard.press("Space")
     lab.wait("lab.state.estop === true", timeout=5000)

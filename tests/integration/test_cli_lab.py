@@ -1,8 +1,5 @@
-import subprocess
-import sys
-
 from cartseesaw.cli import main
-from tests.labtools import ROOT, free_port, lab_server
+from tests.labtools import lab_server
 
 
 def test_lab_help_has_examples(capsys):
@@ -27,20 +24,26 @@ def test_default_host_is_loopback():
         assert url.startswith("http://127.0.0.1:")
 
 
-def test_another_host_prints_a_warning():
-    port = free_port()
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "cartseesaw", "lab", "--host", "0.0.0.0", "--port", str(port)],
-        cwd=ROOT,
-        env={"PYTHONPATH": str(ROOT / "src"), "PATH": "/usr/bin:/bin"},
-        stderr=subprocess.PIPE,
-        stdout=subprocess.DEVNULL,
-        text=True,
-    )
-    try:
-        line = proc.stderr.readline()
-    finally:
-        proc.terminate()
-        proc.wait(timeout=10)
-        proc.stderr.close()
-    assert "warning" in line and "0.0.0.0" in line and "no login" in line
+def test_another_host_without_classroom_is_refused_before_binding(capsys):
+    assert main(["lab", "--host", "0.0.0.0"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("cartseesaw: error: --host: got '0.0.0.0'") and "--classroom" in err
+    assert "\n" not in err
+
+
+def test_classroom_prints_the_join_link_and_the_teachers_page(tmp_path):
+    log = tmp_path / "lab.log"
+    with lab_server("--classroom", log=log) as url:
+        import json
+        import urllib.error
+        import urllib.request
+
+        with urllib.request.urlopen(url + "api/mode", timeout=5) as resp:
+            assert json.load(resp) == {"classroom": True}
+        try:
+            urllib.request.urlopen(url + "api/info", timeout=5)
+            raise AssertionError("/api/info answered without a token")
+        except urllib.error.HTTPError as exc:
+            assert exc.code == 401
+    text = log.read_text()
+    assert f"students join at {url}?class=" in text and f"{url}teacher#key=" in text

@@ -14,6 +14,15 @@ from tests.labtools import TestClient
 from tests.unit.test_app_protocol import schema_messages
 
 
+def resp_csp(c, sid, report):
+    """The Content-Security-Policy of a session's report page."""
+    resp = c.get(f"/api/sessions/{sid}/report/{report}")
+    assert resp.status_code == 200
+    csp = resp.headers["content-security-policy"]
+    assert "default-src 'none'" in csp and "frame-ancestors 'none'" in csp
+    return csp
+
+
 def receive_until(ws, kind, limit=500):
     for _ in range(limit):
         msg = ws.receive_json()
@@ -187,10 +196,13 @@ def test_experiments_run_and_their_report_is_served_to_that_session_only():
         other_sid = other.receive_json()["session"]
         assert c.get("/api/info").json()["experiments"] is True
         ws.send_text('{"type": "experiments", "action": "run"}')
-        assert receive_until(ws, "experiments")["state"] == "running"
+        assert receive_until(ws, "experiments")["state"] in ("queued", "running")
         assert c.get(f"/api/sessions/{sid}/report/report.html").status_code == 404
         done = receive_until(ws, "experiments", limit=50 * 300)
+        if done["state"] == "running":  # the queue's "now running" message
+            done = receive_until(ws, "experiments", limit=50 * 300)
         assert done["state"] == "done", done["message"]
+        assert "script-src" not in resp_csp(c, sid, done["report"])
         resp = c.get(f"/api/sessions/{sid}/report/{done['report']}")
         assert resp.status_code == 200 and "fig9" in resp.text
         assert c.get(f"/api/sessions/{other_sid}/report/report.html").status_code == 404
@@ -237,8 +249,12 @@ def test_a_running_experiments_job_ends_with_its_session():
         with c.websocket_connect("/ws") as ws:
             sid = ws.receive_json()["session"]
             ws.send_text('{"type": "experiments", "action": "run"}')
-            assert receive_until(ws, "experiments")["state"] == "running"
+            assert receive_until(ws, "experiments")["state"] in ("queued", "running")
             job = app.state.manager.sessions[sid].experiments
+            for _ in range(200):
+                if job.proc is not None:
+                    break
+                time.sleep(0.01)
         for _ in range(200):
             if not job.folder.exists():
                 break
@@ -253,7 +269,7 @@ def test_a_cross_origin_page_cannot_open_a_session(client):
         with client.websocket_connect("/ws", headers={"origin": "http://evil.example"}) as ws:
             ws.receive_json()
     assert exc.value.code == 1008
-    with client.websocket_connect("/ws", headers={"origin": "http://testserver"}) as ws:
+    with client.websocket_connect("/ws", headers={"origin": "http://127.0.0.1"}) as ws:
         assert ws.receive_json()["type"] == "config"
 
 

@@ -5,11 +5,10 @@ import pytest
 from numpy.testing import assert_array_equal
 
 from cartseesaw.app.protocol import ProtocolError
+from cartseesaw.app.recording import recording_csv, recording_result
 from cartseesaw.app.session import (
     LabConfig,
     LabSession,
-    recording_csv,
-    recording_result,
     rig_params,
 )
 from cartseesaw.controllers.registry import make_controller
@@ -57,7 +56,8 @@ def test_session_loop_equals_simulate_bit_for_bit(rig_name):
         assert_array_equal(rec.controller_log[name], values)
 
 
-def test_recording_csv_has_the_trace_csv_columns(session):
+def test_recording_csv_has_the_trace_csv_columns_with_units_and_t_from_zero(session):
+    session.advance(30)
     session.start_recording()
     session.advance(50)
     session.stop_recording()
@@ -65,9 +65,13 @@ def test_recording_csv_has_the_trace_csv_columns(session):
     header = text.splitlines()[0].split(",")
     rig = preset("paper")
     ref = simulate(rig, make_controller("state-feedback", rig), duration=0.01)
-    assert header == trace_table(ref)[0]
+    names = [h.split(" [")[0] for h in header]
+    assert names == [("force_ref" if n == "tau_ref" else n) for n in trace_table(ref)[0]]
+    assert header[:3] == ["t [s]", "r [m]", "r_dot [m/s]"]
+    assert "force_ref [N]" in header and "theta [rad]" in header
     table = np.loadtxt(io.StringIO(text), delimiter=",", skiprows=1)
     assert table.shape == (50, len(header))
+    assert table[0, 0] == 0.0 and table[-1, 0] == pytest.approx(0.049)
 
 
 def test_telemetry_is_decimated_and_in_si(session):

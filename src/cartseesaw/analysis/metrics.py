@@ -99,6 +99,27 @@ def step_metrics(
     return out
 
 
+RISE_FROM, RISE_TO = 0.1, 0.9
+"""Rise time: from 10 % to 90 % of the step."""
+
+
+def rise_time(time: np.ndarray, y: np.ndarray, final: float, kind: str) -> float:
+    """10–90 % rise time [s] of a step from ``y[0]`` to ``final``.
+
+    NaN for a step smaller than :data:`MIN_STEP` (no meaningful rise), inf while y has not yet
+    reached 90 % of the step.
+    """
+    step = final - y[0]
+    if y.size < 2 or not abs(step) >= MIN_STEP[kind]:
+        return math.nan
+    progress = (y - y[0]) / step
+    lo = np.flatnonzero(progress >= RISE_FROM)
+    hi = np.flatnonzero(progress >= RISE_TO)
+    if hi.size == 0:
+        return math.inf
+    return float(time[hi[0]] - time[lo[0]])
+
+
 def step_segments(ref: np.ndarray) -> list[tuple[int, int]]:
     """Index ranges [start, stop) between the reference's jumps (one range if it never jumps).
 

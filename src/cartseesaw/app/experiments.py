@@ -58,23 +58,46 @@ class ExperimentJob:
             "report": REPORT_NAME if self.state == "done" else None,
         }
 
-    def start(self, notify: Callable[[dict[str, Any]], Awaitable[None]]) -> None:
-        """Start the run in the background; ``notify`` gets the status when it ends."""
-        if self.state == "running":
+    def start(
+        self,
+        notify: Callable[[dict[str, Any]], Awaitable[None]],
+        slots: asyncio.Semaphore | None = None,
+    ) -> None:
+        """Start the run in the background; ``notify`` gets the status when it starts and ends.
+
+        ``slots`` is the server's cap on experiment children, all sessions together: while none
+        is free the job waits in the queue (state ``queued``).
+        """
+        if self.state in ("running", "queued"):
             return
-        self.state, self.message = "running", "running the paper's experiments..."
-        self.task = asyncio.create_task(self._run(notify))
+        self.state, self.message = "queued", "waiting for a free experiment slot..."
+        self.task = asyncio.create_task(self._queued(notify, slots))
+
+    async def _queued(self, notify, slots: asyncio.Semaphore | None) -> None:
+        if slots is None:
+            self.state, self.message = "running", "running the paper's experiments..."
+            await self._run(notify)
+            return
+        async with slots:
+            self.state, self.message = "running", "running the paper's experiments..."
+            with contextlib.suppress(Exception):
+                await notify(self.status())
+            await self._run(notify)
+
+    def command(self) -> list[str]:
+        """The child's command line."""
+        only = [arg for name in self.only for arg in ("--only", name)]
+        return [sys.executable, "-m", "cartseesaw", "reproduce", "--out", str(self.out), *only]
 
     async def _run(self, notify: Callable[[dict[str, Any]], Awaitable[None]]) -> None:
         shutil.rmtree(self.out, ignore_errors=True)
         env = dict(os.environ)
         src = str(Path(__file__).resolve().parents[2])
         env["PYTHONPATH"] = src + os.pathsep + env.get("PYTHONPATH", "")
-        only = [arg for name in self.only for arg in ("--only", name)]
         # A plain Popen (reaped by its own wait), not asyncio's subprocess: a session that ends
         # while the event loop is shutting down must still leave no child behind.
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "cartseesaw", "reproduce", "--out", str(self.out), *only],
+            self.command(),
             stdout=subprocess.DEVNULL,
             stderr=subprocess.PIPE,
             env=env,

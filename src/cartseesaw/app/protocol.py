@@ -18,6 +18,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
+from ..controllers.lqr import Q_WEIGHT_MAX, R_WEIGHT_RANGE
 from ..errors import ParameterError
 
 MAX_MESSAGE_BYTES = 16_384
@@ -91,8 +92,8 @@ SCHEMA: dict[str, dict[str, Field]] = {
         "step_mm": Field("number", required=False, lo=-SETPOINT_LIMIT_MM, hi=SETPOINT_LIMIT_MM),
     },
     "lqr": {
-        "q": Field("numbers", lo=0.0, hi=1e8, length=4),
-        "r": Field("number", lo=1e-6, hi=1e6),
+        "q": Field("numbers", lo=0.0, hi=Q_WEIGHT_MAX, length=4),
+        "r": Field("number", lo=R_WEIGHT_RANGE[0], hi=R_WEIGHT_RANGE[1]),
         "r_mm": Field("number", required=False, lo=-SETPOINT_LIMIT_MM, hi=SETPOINT_LIMIT_MM),
     },
     "disturb": {

@@ -4,13 +4,18 @@ Routes
 ------
 ``GET /``                                    the panel (``static/index.html``)
 ``GET /static/...``                          the front end, from the package only
+``GET /api/mode``                            whether this is a classroom (public)
+``POST /api/join``                           classroom: a class code in, a join token out
 ``GET /api/info``                            rigs, controllers and their settings, limits, schema
 ``WS  /ws``                                  one session: telemetry out, commands in
+``GET /teacher``, ``WS /ws/teacher``         classroom: the teacher's view (``classroom.py``)
 ``GET /api/sessions/{sid}/recordings/{id}.csv``   a recording of that session, as trace.csv
 ``GET /api/sessions/{sid}/recordings/{id}.json``  the same, decimated, for the overlay chart
 
 Nothing else is served: the static folder is the package's own, and a recording is reachable only
-with its session's secret id. See ``docs/lab.md`` for the message protocol.
+with its session's secret id (and, in a classroom, the join token that opened the session). Every
+request must name this server in its Host header (``access.py``). See ``docs/lab.md`` for the
+message protocol.
 """
 
 from __future__ import annotations
@@ -25,23 +30,27 @@ import time
 from pathlib import Path
 from typing import Any
 
-from fastapi import FastAPI, HTTPException, WebSocket, WebSocketDisconnect
-from fastapi.responses import FileResponse, JSONResponse, Response
+from fastapi import FastAPI, HTTPException, Request, WebSocket, WebSocketDisconnect
+from fastapi.responses import FileResponse, JSONResponse, PlainTextResponse, Response
 from fastapi.staticfiles import StaticFiles
 
 from ..controllers.registry import controller_names, controller_spec
 from ..errors import CartSeesawError
 from ..units import MM
 from . import design, experiments
+from .access import REFERRER_POLICY, Access, Student, TokenBucket, csp_for
+from .alarms import Alarms, RealTimeMeter
+from .labels import check_lab_settings, settings_labels
 from .protocol import SCHEMA, ProtocolError, parse_message
+from .recording import recording_csv, recording_result
 from .session import (
     LabConfig,
     LabSession,
     _plain,
     available_rigs,
-    recording_csv,
-    recording_result,
 )
+from .stepmetrics import StepTracker
+from .supervisor import supervisor_command
 
 STATIC_DIR = Path(__file__).parent / "static"
 OVERLAY_POINTS = 2000
@@ -52,11 +61,8 @@ ERROR_INTERVAL = 1.0
 """At most one rate-limit error per this many seconds [s]."""
 
 
-PANEL_CSP = (
-    "default-src 'self'; script-src 'self'; style-src 'self'; img-src 'self' data:; "
-    "connect-src 'self' ws: wss:; frame-ancestors 'none'; base-uri 'none'; form-action 'none'"
-)
-"""Content-Security-Policy of the panel: its own files only, no inline code, no framing."""
+DISCONNECTED = (WebSocketDisconnect, ConnectionError)
+"""What a send to a browser that has gone raises (uvicorn's sans-io websockets raise the first)."""
 
 
 def same_origin(origin: str | None, host: str | None) -> bool:
@@ -71,44 +77,68 @@ def same_origin(origin: str | None, host: str | None) -> bool:
     return parts.scheme in ("http", "https") and parts.netloc.lower() == host.lower()
 
 
-class TokenBucket:
-    """A rate limit: ``rate`` tokens per second, at most ``burst`` saved up."""
+class SessionExtras:
+    """What the server keeps beside a session: its owner, label, alarms, meters and step scorer."""
 
-    def __init__(self, rate: float, burst: float) -> None:
-        self.rate, self.burst = rate, burst
-        self.tokens = burst
-        self.last = time.monotonic()
-
-    def take(self) -> bool:
-        """Whether one more message is allowed now."""
-        now = time.monotonic()
-        self.tokens = min(self.burst, self.tokens + (now - self.last) * self.rate)
-        self.last = now
-        if self.tokens >= 1.0:
-            self.tokens -= 1.0
-            return True
-        return False
+    def __init__(self, session: LabSession, label: str, owner: Student | None) -> None:
+        self.label = label
+        self.owner = owner
+        self.alarms = Alarms()
+        self.meter = RealTimeMeter()
+        self.steps = StepTracker(session.rig.seesaw)
+        self.alarm_state: dict[str, Any] = {"active": [], "counts": {}, "rtf": None}
+        self.metrics: dict[str, Any] | None = None
+        self.recording_id: int | None = None
 
 
 class SessionManager:
     """The running sessions, bounded by ``config.max_sessions``."""
 
-    def __init__(self, config: LabConfig) -> None:
+    def __init__(self, config: LabConfig, access: Access) -> None:
         self.config = config
+        self.access = access
         self.sessions: dict[str, LabSession] = {}
+        self.extras: dict[str, SessionExtras] = {}
+        self.opened = 0
+        self._slots: asyncio.Semaphore | None = None
 
-    def open(self) -> LabSession | None:
+    @property
+    def experiment_slots(self) -> asyncio.Semaphore:
+        """The cap on experiment children, all sessions together (made in the event loop)."""
+        if self._slots is None:
+            self._slots = asyncio.Semaphore(self.access.experiment_slots)
+        return self._slots
+
+    def open(self, owner: Student | None = None) -> LabSession | None:
         """A new session, or None when the lab is full."""
         if len(self.sessions) >= self.config.max_sessions:
             return None
         sid = secrets.token_urlsafe(18)
         session = LabSession(sid, self.config, seed=secrets.randbits(32))
         self.sessions[sid] = session
+        self.opened += 1
+        self.extras[sid] = SessionExtras(session, f"S{self.opened}", owner)
+        if owner is not None:
+            owner.sessions.add(sid)
+        return session
+
+    def owned(self, sid: str, student: Student | None) -> LabSession | None:
+        """Session ``sid`` if ``student`` may reach it (outside a classroom: anyone with the id)."""
+        session = self.sessions.get(sid)
+        if session is None:
+            return None
+        if self.access.classroom is not None and (
+            student is None or self.extras[sid].owner is not student
+        ):
+            return None
         return session
 
     async def close(self, session: LabSession) -> None:
         """Forget a session, its recordings and its experiment report."""
         self.sessions.pop(session.id, None)
+        extras = self.extras.pop(session.id, None)
+        if extras is not None and extras.owner is not None:
+            extras.owner.sessions.discard(session.id)
         if session.experiments is not None:
             await session.experiments.aclose()
 
@@ -137,14 +167,62 @@ def controller_catalogue() -> list[dict[str, Any]]:
     return out
 
 
-def create_app(config: LabConfig | None = None) -> FastAPI:
-    """Build the lab application."""
+def request_token(request: Request | WebSocket) -> str | None:
+    """A join token from the ``token`` query parameter or the ``X-Lab-Token`` header."""
+    return request.query_params.get("token") or request.headers.get("x-lab-token")
+
+
+def create_app(config: LabConfig | None = None, access: Access | None = None) -> FastAPI:
+    """Build the lab application.
+
+    ``access`` holds the accepted Host names, the classroom (tokens) and the experiment cap;
+    the default answers to loopback names only and has no classroom.
+    """
     config = config or LabConfig()
+    access = access or Access()
     app = FastAPI(title="cartseesaw lab", docs_url=None, redoc_url=None, openapi_url=None)
-    manager = SessionManager(config)
+    manager = SessionManager(config, access)
     app.state.manager = manager
     app.state.config = config
+    app.state.access = access
+    classroom = access.classroom
     app.mount("/static", StaticFiles(directory=STATIC_DIR), name="static")
+
+    def student_of(request: Request) -> Student | None:
+        """The request's token holder; in a classroom, no valid token is a 401."""
+        if classroom is None:
+            return None
+        student = classroom.student(request_token(request))
+        if student is None:
+            raise HTTPException(status_code=401, detail="a valid join token is needed")
+        return student
+
+    def teacher_or_student(request: Request) -> None:
+        if classroom is not None and not classroom.is_teacher(request_token(request)):
+            student_of(request)
+
+    @app.get("/api/mode")
+    async def mode() -> JSONResponse:
+        return JSONResponse({"classroom": classroom is not None})
+
+    @app.post("/api/join")
+    async def join(request: Request) -> JSONResponse:
+        if classroom is None:
+            raise HTTPException(status_code=404, detail="this lab is not a classroom")
+        if not classroom.join_bucket.take():
+            raise HTTPException(status_code=429, detail="too many joins; try again in a moment")
+        try:
+            body = await request.json()
+        except ValueError:
+            body = None
+        code = body.get("code") if isinstance(body, dict) else None
+        student = classroom.join(code)
+        if student is None:
+            raise HTTPException(status_code=403, detail="wrong class code (or the class is full)")
+        return JSONResponse(
+            {"token": student.token, "label": student.label, "expires_in": classroom.token_ttl},
+            headers={"Cache-Control": "no-store"},
+        )
 
     @app.get("/", include_in_schema=False)
     async def index() -> FileResponse:
@@ -155,7 +233,9 @@ def create_app(config: LabConfig | None = None) -> FastAPI:
         return FileResponse(STATIC_DIR / "favicon.svg", media_type="image/svg+xml")
 
     @app.get("/api/stats")
-    async def stats() -> JSONResponse:
+    async def stats(request: Request) -> JSONResponse:
+        if classroom is not None and not classroom.is_teacher(request_token(request)):
+            raise HTTPException(status_code=401, detail="the teacher's key is needed")
         now = time.monotonic()
         return JSONResponse(
             {
@@ -165,6 +245,7 @@ def create_app(config: LabConfig | None = None) -> FastAPI:
                         "uptime": now - s.opened,
                         "t": s.t,
                         "samples": s.samples_total,
+                        "rtf": manager.extras[s.id].meter.value if s.id in manager.extras else None,
                     }
                     for s in manager.sessions.values()
                 ]
@@ -172,15 +253,20 @@ def create_app(config: LabConfig | None = None) -> FastAPI:
         )
 
     @app.get("/api/info")
-    async def info() -> JSONResponse:
+    async def info(request: Request) -> JSONResponse:
         from .. import __version__
 
+        teacher_or_student(request)
         return JSONResponse(
             _finite(
                 {
                     "version": __version__,
                     "rigs": available_rigs(),
                     "controllers": controller_catalogue(),
+                    "labels": settings_labels(),
+                    "loop_dt": config.dt,
+                    "max_record_s": config.max_record_s,
+                    "classroom": classroom is not None,
                     "sessions": len(manager.sessions),
                     "max_sessions": config.max_sessions,
                     "telemetry_hz": config.telemetry_hz,
@@ -196,16 +282,16 @@ def create_app(config: LabConfig | None = None) -> FastAPI:
             )
         )
 
-    def _recording(sid: str, rec_id: int):
-        session = manager.sessions.get(sid)
+    def _recording(request: Request, sid: str, rec_id: int):
+        session = manager.owned(sid, student_of(request))
         rec = session.find_recording(rec_id) if session is not None else None
         if rec is None:
             raise HTTPException(status_code=404, detail="no such recording in this session")
         return session, rec
 
     @app.get("/api/sessions/{sid}/recordings/{rec_id}.csv")
-    async def recording_download(sid: str, rec_id: int) -> Response:
-        session, rec = _recording(sid, rec_id)
+    async def recording_download(request: Request, sid: str, rec_id: int) -> Response:
+        session, rec = _recording(request, sid, rec_id)
         text = await asyncio.to_thread(recording_csv, rec, session)
         return Response(
             text,
@@ -217,8 +303,8 @@ def create_app(config: LabConfig | None = None) -> FastAPI:
         )
 
     @app.get("/api/sessions/{sid}/recordings/{rec_id}.json")
-    async def recording_overlay(sid: str, rec_id: int) -> JSONResponse:
-        session, rec = _recording(sid, rec_id)
+    async def recording_overlay(request: Request, sid: str, rec_id: int) -> JSONResponse:
+        session, rec = _recording(request, sid, rec_id)
         result = recording_result(rec, session)
         n = result.time.size
         step = max(1, math.ceil(n / OVERLAY_POINTS))
@@ -234,8 +320,8 @@ def create_app(config: LabConfig | None = None) -> FastAPI:
         return JSONResponse(_finite(body), headers={"Cache-Control": "no-store"})
 
     @app.get("/api/sessions/{sid}/report/{path:path}")
-    async def report_file(sid: str, path: str) -> FileResponse:
-        session = manager.sessions.get(sid)
+    async def report_file(request: Request, sid: str, path: str) -> FileResponse:
+        session = manager.owned(sid, student_of(request))
         job = session.experiments if session is not None else None
         found = job.file(path) if job is not None else None
         if found is None:
@@ -244,21 +330,46 @@ def create_app(config: LabConfig | None = None) -> FastAPI:
 
     @app.middleware("http")
     async def security_headers(request, call_next):
-        response = await call_next(request)
+        host = request.headers.get("host")
+        if not access.host_ok(host):
+            # DNS rebinding: a foreign name pointed at this machine. Refuse before routing.
+            response: Response = PlainTextResponse(
+                "421 Misdirected Request: this lab does not answer to that Host name",
+                status_code=421,
+            )
+        else:
+            response = await call_next(request)
         response.headers["X-Content-Type-Options"] = "nosniff"
-        if request.url.path == "/" or request.url.path.startswith("/static/"):
-            response.headers["Content-Security-Policy"] = PANEL_CSP
+        response.headers["Referrer-Policy"] = REFERRER_POLICY
+        response.headers["Content-Security-Policy"] = csp_for(request.url.path, host or "")
         return response
+
+    if classroom is not None:
+        from .classroom import add_teacher_routes
+
+        add_teacher_routes(app, manager, classroom)
 
     @app.websocket("/ws")
     async def websocket_endpoint(ws: WebSocket) -> None:
+        if not access.host_ok(ws.headers.get("host")):
+            await ws.close(code=1008, reason="unknown Host name refused")
+            return
         if not same_origin(ws.headers.get("origin"), ws.headers.get("host")):
             # Browsers let any web page open a websocket to 127.0.0.1; only the lab's own page
             # (or a non-browser client, which sends no Origin) may drive a rig.
             await ws.close(code=1008, reason="cross-origin connection refused")
             return
+        student = None
+        if classroom is not None:
+            student = classroom.student(request_token(ws))
+            if student is None:
+                await ws.close(code=1008, reason="join token refused: wrong or expired")
+                return
+            if len(student.sessions) >= classroom.sessions_per_token:
+                await ws.close(code=1013, reason="this join token has all its sessions open")
+                return
         await ws.accept()
-        session = manager.open()
+        session = manager.open(student)
         if session is None:
             await ws.send_text(
                 _dumps(
@@ -274,30 +385,49 @@ def create_app(config: LabConfig | None = None) -> FastAPI:
             await ws.close(code=1013, reason="session limit reached")
             return
         try:
-            await _serve(ws, session, config)
+            await _serve(ws, session, manager, student)
+        except DISCONNECTED:
+            pass  # the browser left in the middle of a reply: nothing to report
         finally:
             await manager.close(session)
 
     return app
 
 
-async def _serve(ws: WebSocket, session: LabSession, config: LabConfig) -> None:
+async def _serve(
+    ws: WebSocket, session: LabSession, manager: SessionManager, student: Student | None
+) -> None:
     lock = asyncio.Lock()
+    config = manager.config
+    extras = manager.extras[session.id]
+    gone = False
 
     async def send(obj: dict[str, Any]) -> None:
+        nonlocal gone
+        if gone:
+            return
+        if obj.get("type") == "config":  # the running controller's K, shown beside the designer's
+            k = design.controller_gains(session.controller)
+            obj = {**obj, "gains": k.tolist() if k is not None else None}
         try:
             text = _dumps(obj)
         except ValueError:  # a NaN log value or an infinite limit: send null instead
             text = _dumps(_finite(obj))
-        async with lock:
-            await ws.send_text(text)
+        try:
+            async with lock:
+                await ws.send_text(text)
+        except (*DISCONNECTED, RuntimeError):  # closed while sending: the reader ends the session
+            gone = True
+            return
         session.messages_sent += 1
 
     session.notify = send
+    session.slots = manager.experiment_slots
     await send(session.describe())
-    ticker = asyncio.create_task(_tick(session, config, send))
+    ticker = asyncio.create_task(_tick(session, extras, config, send))
+    bucket = student.bucket if student is not None else None
     try:
-        await _read(ws, session, config, send)
+        await _read(ws, session, config, send, bucket, lambda: gone)
     finally:
         ticker.cancel()
         if session.design_task is not None:
@@ -306,7 +436,49 @@ async def _serve(ws: WebSocket, session: LabSession, config: LabConfig) -> None:
             await ticker
 
 
-async def _tick(session: LabSession, config: LabConfig, send) -> None:
+def saturation_limit(session: LabSession) -> float:
+    """The force bound a command saturates at: the controller's own or the rig's, the smaller."""
+    own = getattr(session.controller, "force_max", math.inf)
+    return min(session.force_limit, own if isinstance(own, float) else math.inf)
+
+
+async def _observe(session: LabSession, extras: SessionExtras, batch: dict[str, Any], send) -> None:
+    """Alarms, the real-time factor, step metrics and the 60 s auto-stop, from one batch.
+
+    Observers only: they read the telemetry ``advance`` returned and never touch the loop.
+    """
+    extras.alarm_state = extras.alarms.update(
+        batch,
+        session.half_stroke,
+        saturation_limit(session),
+        session.adapter is not None,
+        extras.meter.value,
+    )
+    batch["alarms"] = extras.alarm_state
+    metrics = extras.steps.observe(batch)
+    if metrics is not None:
+        extras.metrics = metrics
+        await send(metrics)
+    rec_id = batch["state"]["recording"]
+    if extras.recording_id is not None and rec_id is None:
+        # The recording ended inside the loop (its length limit) or by a command; tell the panel.
+        rec = session.find_recording(extras.recording_id)
+        if rec is not None and rec.count * session.timing.dt >= session.config.max_record_s:
+            await send(
+                {
+                    "type": "event",
+                    "kind": "recording_limit",
+                    "message": (
+                        f"recording run {rec.id} stopped at its {session.config.max_record_s:g} s "
+                        "limit; its CSV is ready"
+                    ),
+                }
+            )
+        await send({"type": "recordings", "items": [r.summary() for r in session.recordings]})
+    extras.recording_id = rec_id
+
+
+async def _tick(session: LabSession, extras: SessionExtras, config: LabConfig, send) -> None:
     """Advance the session in wall-clock time and stream one telemetry batch per tick.
 
     Every tick advances exactly one period of samples (20 at 50 Hz and 1 ms), so simulated time
@@ -324,6 +496,7 @@ async def _tick(session: LabSession, config: LabConfig, send) -> None:
         now = loop.time()
         if now - next_tick > MAX_TICK_BACKLOG * period:
             next_tick = now + period
+        running = not session.paused
         try:
             batch = session.advance(per_tick)
         except Exception as exc:  # a controller that raises: safe state, tell the operator
@@ -331,14 +504,27 @@ async def _tick(session: LabSession, config: LabConfig, send) -> None:
             session.paused = True
             batch = session.advance(0)
             await send({"type": "error", "field": "controller", "message": session.status})
+        extras.meter.tick(
+            loop.time(),
+            len(batch["t"]) * config.decimation * session.timing.dt if running else 0.0,
+            running and not session.paused,
+        )
+        await _observe(session, extras, batch, send)
         await send(batch)
 
 
-async def _read(ws: WebSocket, session: LabSession, config: LabConfig, send) -> None:
-    bucket = TokenBucket(config.rate_limit_per_s, config.rate_burst)
+async def _read(
+    ws: WebSocket,
+    session: LabSession,
+    config: LabConfig,
+    send,
+    bucket: TokenBucket | None,
+    gone=lambda: False,
+) -> None:
+    bucket = bucket or TokenBucket(config.rate_limit_per_s, config.rate_burst)
     last_limit_error = -math.inf
     dropped = 0
-    while True:
+    while not gone():  # a browser that left gets no more work done for it
         try:
             message = await ws.receive()
         except WebSocketDisconnect:
@@ -375,10 +561,18 @@ async def _read(ws: WebSocket, session: LabSession, config: LabConfig, send) -> 
             continue
         except (CartSeesawError, ValueError, TypeError, ArithmeticError) as exc:
             text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-            await send({"type": "error", "field": "", "message": text})
+            await send({"type": "error", "field": error_field(text), "message": text})
             continue
         for item in reply:
             await send(item)
+
+
+def error_field(text: str) -> str:
+    """The field a one-line error names (``controller.q: got ...`` -> ``controller.q``)."""
+    head, sep, _ = text.partition(": got ")
+    if sep and head and all(c.isalnum() or c in "._-" for c in head):
+        return head
+    return ""
 
 
 DESIGN_WORKERS = threading.BoundedSemaphore(2)
@@ -396,7 +590,7 @@ def _design_call(session: LabSession, msg: dict[str, Any]):
     return design.design_view, (
         session.rig,
         msg["name"],
-        msg.get("settings") or {},
+        check_lab_settings(msg["name"], msg.get("settings") or {}, session.timing.dt),
         msg.get("r_mm", 0.0) * MM,
         msg.get("step_mm", 50.0) * MM,
     )
@@ -418,11 +612,13 @@ async def _design_worker(session: LabSession) -> None:
     while pending:
         kind = next(iter(pending))
         msg = pending.pop(kind)
-        fn, args = _design_call(session, msg)
         try:
+            fn, args = _design_call(session, msg)
             reply = await asyncio.to_thread(_limited, fn, *args)
         except (CartSeesawError, ValueError, TypeError, ArithmeticError) as exc:
-            reply = {"type": "error", "field": kind, "message": str(exc).splitlines()[0]}
+            text = str(exc).splitlines()[0]
+            reply = {"type": "error", "field": error_field(text) or kind, "message": text}
+            reply["source"] = kind  # the panel highlights the field but does not repeat Apply's
         if session.notify is not None:
             await session.notify(reply)
 
@@ -436,7 +632,8 @@ async def handle(session: LabSession, msg: dict[str, Any]) -> list[dict[str, Any
         session.set_setpoint(msg["r_mm"] * MM)
         return []
     if kind == "controller":
-        session.set_controller(msg["name"], msg.get("settings"))
+        settings = check_lab_settings(msg["name"], msg.get("settings") or {}, session.timing.dt)
+        session.set_controller(msg["name"], settings)
         return [session.describe()]
     if kind in ("design", "lqr"):
         _start_design(session, msg)
@@ -446,7 +643,7 @@ async def handle(session: LabSession, msg: dict[str, Any]) -> list[dict[str, Any
         session.disturb(msg["kind"], msg.get("value"), duration * 1e-3 if duration else None)
         return [{"type": "event", "message": f"disturbance: {msg['kind']}"}]
     if kind == "supervisor":
-        return [_supervisor(session, msg)]
+        return [supervisor_command(session, msg)]
     if kind == "rig":
         session.set_rig(msg.get("name"), msg.get("noise"))
         return [session.describe()]
@@ -461,6 +658,12 @@ async def handle(session: LabSession, msg: dict[str, Any]) -> list[dict[str, Any
         return [{"type": "event", "message": f"sequence: {msg['name']}"}]
     if kind == "record":
         if msg["action"] == "start":
+            if session.recording is not None:
+                raise ProtocolError(
+                    f"record.action: got 'start' while run {session.recording.id} is recording, "
+                    "expected 'stop' first",
+                    "action",
+                )
             session.start_recording()
         else:
             session.stop_recording()
@@ -475,54 +678,6 @@ async def handle(session: LabSession, msg: dict[str, Any]) -> list[dict[str, Any
         if session.experiments is None:
             session.experiments = experiments.ExperimentJob(session.config.experiments_only)
         if msg["action"] == "run":
-            session.experiments.start(session.notify)
+            session.experiments.start(session.notify, getattr(session, "slots", None))
         return [session.experiments.status()]
     raise ProtocolError(f"type: got {kind!r}, expected a known message type", "type")
-
-
-SUPERVISORS = {"paper": "paper-supervisory", "smooth": "supervisory-smooth"}
-"""Supervisor variant -> controller: Eq. (12) literally, or the improved smooth blend."""
-LQR_FAMILY = ("lqr", "lqr-ff", "supervisory-smooth")
-"""Controllers whose LQR weights (q, r, at) carry over into the smooth supervisor."""
-
-
-def _supervisor(session: LabSession, msg: dict[str, Any]) -> dict[str, Any]:
-    """Toggle the supervisory integral, with M_x and k_I.
-
-    On: the ``paper`` variant runs ``paper-supervisory`` (band M_x, k_I, the printed gains); the
-    ``smooth`` variant runs ``supervisory-smooth`` with full integration inside M_x, fading out
-    by 2.5 M_x, and the current LQR weights. Off: back to the controller that ran before.
-    """
-    from .session import default_controller
-
-    current = session.controller_name
-    if not msg["enabled"]:
-        previous = getattr(session, "pre_supervisor", None) or default_controller()
-        session.set_controller(*previous)
-        session.pre_supervisor = None
-        return session.describe()
-    variant = msg.get("variant", "smooth")
-    name = SUPERVISORS[variant]
-    if name not in controller_names():
-        raise ProtocolError(
-            f"supervisor.variant: got {variant!r}, but '{name}' is not in this build", "variant"
-        )
-    base = dict(session.controller_settings)
-    band = msg.get("band_mm", 2.0 if variant == "paper" else 20.0) * MM
-    settings: dict[str, Any] = {}
-    if variant == "paper":
-        settings = {"band": band, "k_i": msg.get("k_i", 1.0)}
-        if "gains" in base:
-            settings["gains"] = base["gains"]
-    else:
-        settings = {
-            "band_in": band,
-            "band_out": max(2.5 * band, band + 1e-3),
-            "k_i": msg.get("k_i", 10.0),
-        }
-        if current in LQR_FAMILY:
-            settings.update({k: base[k] for k in ("q", "r", "at") if k in base})
-    if current not in SUPERVISORS.values():
-        session.pre_supervisor = (current, dict(session.controller_settings))
-    session.set_controller(name, settings)
-    return session.describe()

@@ -15,7 +15,7 @@ samples cost about 0.1 ms each, so ten sessions fit in a few per cent of one cor
 
 from __future__ import annotations
 
-import io
+import functools
 import math
 import time
 from dataclasses import dataclass, field
@@ -31,7 +31,6 @@ from ..pneumatics import delay_samples
 from ..sensors import N_MEAS, measure, measure_pressures
 from ..sim.model import A_FORCE_LIMIT, build_model
 from ..sim.model import advance as advance_rig
-from ..sim.result import SimResult
 from ..sim.sampled_data import MAX_ABS_ANGLE, Timing
 from ..units import DEG, MM
 from .protocol import TORQUE_LIMIT, ProtocolError
@@ -47,6 +46,7 @@ PUSH_DURATION = 0.1
 """Default push length [s]."""
 
 
+@functools.cache
 def fig11_sequence() -> tuple[tuple[tuple[float, float], ...], str]:
     """The Fig. 11 set points ((t [s], r [m]), ...) and summary, from the ``fig11`` experiment."""
     from ..experiments import load_experiment
@@ -101,6 +101,7 @@ class LabConfig:
             raise field_error("rig", self.default_rig, f"one of {', '.join(RIGS)}")
 
 
+@functools.cache
 def available_rigs() -> list[str]:
     """Lab rigs whose preset exists and builds in this install."""
     out = []
@@ -191,6 +192,7 @@ class Recording:
             "controller": self.controller,
             "rig": self.rig,
             "duration": self.duration,
+            "t_start": self._time(0) if self.count else None,  # session time of the CSV's t = 0
             "samples": self.count,
             "finished": self.finished,
         }
@@ -657,58 +659,6 @@ class LabSession:
             },
             "state": self.state(),
         }
-
-
-def recording_result(rec: Recording, session: LabSession) -> SimResult:
-    """A recording as a :class:`SimResult`, so it has exactly the columns of ``trace.csv``."""
-    table = rec.table()
-    na, nu, nl = len(rec.actuator_state_names), len(rec.input_names), len(rec.log_names)
-    c = 0
-
-    def take(n: int) -> np.ndarray:
-        nonlocal c
-        block = table[:, c : c + n]
-        c += n
-        return block
-
-    time_ = take(1)[:, 0]
-    states = take(4)
-    act = take(na)
-    force = take(1)[:, 0]
-    force_cmd = take(1)[:, 0]
-    inputs = take(nu)
-    reference = take(5)
-    disturbance = take(2)
-    meas = take(2)
-    est = take(4)
-    logs_block = take(nl)
-    return SimResult(
-        time=time_,
-        states=states,
-        actuator_states=act,
-        force=force,
-        force_cmd=force_cmd,
-        inputs=inputs,
-        reference=reference,
-        disturbance=disturbance,
-        measurements=meas,
-        estimates=est,
-        controller_log={name: logs_block[:, i] for i, name in enumerate(rec.log_names)},
-        actuator_state_names=rec.actuator_state_names,
-        input_names=rec.input_names,
-        params=session.rig,
-        info={"controller": rec.controller, "rig": rec.rig, "source": "cartseesaw lab"},
-    )
-
-
-def recording_csv(rec: Recording, session: LabSession) -> str:
-    """The recording as ``trace.csv`` text (same columns and number format)."""
-    from ..io.runfolder import TRACE_FORMAT, trace_table
-
-    names, table = trace_table(recording_result(rec, session))
-    buf = io.StringIO()
-    np.savetxt(buf, table, delimiter=",", header=",".join(names), comments="", fmt=TRACE_FORMAT)
-    return buf.getvalue()
 
 
 def _plain(value: Any) -> Any:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import sys
 
 from ._common import add_command
 
@@ -11,6 +10,7 @@ EXAMPLES = """  cartseesaw lab                      # http://127.0.0.1:8050, the
   cartseesaw lab --open               # and open it in the browser
   cartseesaw lab --rig pneumatic --port 8060
   cartseesaw lab --max-sessions 4
+  cartseesaw lab --classroom --host 192.168.1.20 --max-sessions 30   # a class on the room's network
 """
 LOCAL_HOSTS = ("127.0.0.1", "localhost", "::1")
 RIG_CHOICES = ("virtual", "pneumatic", "nidaq")
@@ -30,6 +30,38 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--max-sessions", type=int, default=12, help="browser sessions at once")
     p.add_argument("--open", action="store_true", help="open the lab in the web browser")
+    p.add_argument(
+        "--classroom",
+        action="store_true",
+        help="a class on one server: students join with a class code (shown as a link and a QR "
+        "code on the teacher's page, whose address is printed at start); required for any "
+        "--host other than this machine",
+    )
+    p.add_argument(
+        "--allow-host",
+        action="append",
+        default=[],
+        metavar="NAME",
+        help="another Host name the lab answers to (a DNS name of this machine); repeatable",
+    )
+    p.add_argument(
+        "--sessions-per-student",
+        type=int,
+        default=2,
+        help="classroom: tabs one join token may open",
+    )
+    p.add_argument(
+        "--token-hours", type=float, default=8.0, help="classroom: how long a join token lasts [h]"
+    )
+    p.add_argument(
+        "--experiment-slots",
+        type=int,
+        default=1,
+        help="runs of the paper's experiments at once, all sessions together (others queue)",
+    )
+    p.add_argument(
+        "--max-record-s", type=float, default=60.0, help="longest recording [s] (default 60)"
+    )
     p.set_defaults(func=run)
 
 
@@ -59,22 +91,59 @@ def run(args: argparse.Namespace) -> int:
         raise field_error(
             "--rig", args.rig, f"one of the rigs this build has: {', '.join(available_rigs())}"
         )
-    config = LabConfig(max_sessions=args.max_sessions, default_rig=rig)
-    if args.host not in LOCAL_HOSTS:
-        print(
-            f"cartseesaw: warning: the lab listens on {args.host}, not only on this machine: "
-            "anyone who can reach it can drive its rigs (it has no login)",
-            file=sys.stderr,
+    if args.host not in LOCAL_HOSTS and not args.classroom:
+        raise field_error(
+            "--host",
+            args.host,
+            "127.0.0.1 (this machine only), or --classroom for a room's network: the lab "
+            "refuses to serve other machines without its join tokens",
         )
-    url = f"http://{'127.0.0.1' if args.host in ('0.0.0.0', '::') else args.host}:{args.port}/"
+    for name, value, lo in (
+        ("--sessions-per-student", args.sessions_per_student, 1),
+        ("--experiment-slots", args.experiment_slots, 1),
+    ):
+        if value < lo:
+            raise field_error(name, value, f"an integer >= {lo}")
+    if not 0 < args.token_hours <= 24 * 7:
+        raise field_error("--token-hours", args.token_hours, "hours in (0, 168]")
+    if not 1 <= args.max_record_s <= 600:
+        raise field_error("--max-record-s", args.max_record_s, "seconds in [1, 600]")
+    from ..app.access import Access, Classroom, allowed_hosts
+
+    config = LabConfig(
+        max_sessions=args.max_sessions, default_rig=rig, max_record_s=args.max_record_s
+    )
+    shown = "127.0.0.1" if args.host in ("0.0.0.0", "::") else args.host
+    url = f"http://{'[' + shown + ']' if ':' in shown else shown}:{args.port}/"
+    classroom = None
+    if args.classroom:
+        classroom = Classroom(
+            config.rate_limit_per_s,
+            config.rate_burst,
+            token_ttl=args.token_hours * 3600.0,
+            sessions_per_token=args.sessions_per_student,
+        )
+    access = Access(
+        hosts=allowed_hosts(args.host, args.allow_host),
+        classroom=classroom,
+        public_url=url,
+        experiment_slots=args.experiment_slots,
+    )
     print(f"cartseesaw lab: serving {url} (Ctrl+C stops)", flush=True)
+    if classroom is not None:
+        print(
+            f"cartseesaw lab: classroom: students join at {url}?class={classroom.code}\n"
+            f"cartseesaw lab: the teacher's page (keep this link private): "
+            f"{url}teacher#key={classroom.teacher_key}",
+            flush=True,
+        )
     if args.open:
         import threading
         import webbrowser
 
         threading.Timer(1.0, webbrowser.open, args=(url,)).start()
     uvicorn.run(
-        create_app(config),
+        create_app(config, access),
         host=args.host,
         port=args.port,
         log_level="warning",

@@ -39,6 +39,11 @@ DEFAULT_DT = 1e-3
 """Sample period of the discrete design [s]: the rig's 1 ms (Sec. 5.1)."""
 PSD_RTOL = 1e-10
 """Relative tolerance on the smallest eigenvalue of Q and on its asymmetry."""
+Q_WEIGHT_MAX = 1e8
+"""Largest accepted entry of Q: the one range for the factory, the lab's designer and its schema."""
+R_WEIGHT_RANGE = (1e-6, 1e6)
+"""Accepted input weight R [1/N²], shared the same way (outside it the Riccati solution is
+ill-conditioned: K spans more than 12 decades)."""
 STABILITY_MARGIN = 1e-9
 """A continuous pole with Re(s) >= -margin [1/s] (or |z| >= 1 - margin) is not stable."""
 
@@ -73,6 +78,8 @@ def check_q(q: Any, field_name: str = "q") -> np.ndarray:
         )
     if not np.all(np.isfinite(arr)):
         raise field_error(field_name, q, "finite weights")
+    if np.max(np.abs(arr)) > Q_WEIGHT_MAX:
+        raise field_error(field_name, q, f"weights of at most {Q_WEIGHT_MAX:g}")
     scale = max(float(np.max(np.abs(arr))), 1.0)
     if np.max(np.abs(arr - arr.T)) > PSD_RTOL * scale:
         raise field_error(field_name, q, "a symmetric matrix")
@@ -96,6 +103,9 @@ def check_r(r: Any, field_name: str = "r") -> np.ndarray:
         raise field_error(field_name, r, "one number > 0 (the system has one input)")
     if not math.isfinite(arr[0]) or arr[0] <= 0:
         raise field_error(field_name, r, "a finite number > 0")
+    lo, hi = R_WEIGHT_RANGE
+    if not lo <= arr[0] <= hi:
+        raise field_error(field_name, r, f"a number in [{lo:g}, {hi:g}]")
     return arr.reshape(1, 1)
 
 

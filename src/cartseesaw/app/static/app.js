@@ -5,6 +5,7 @@
 const MM = 1e-3;
 const DEG = Math.PI / 180;
 const WINDOW_S = 10;
+const SHOWN_TILT = 4 * Math.PI / 180;  // the drawing always has room for a true tilt of 4 deg
 const COLORS = {
   r: "#38bdf8", ref: "#f59e0b", theta: "#a78bfa", force: "#34d399", cmd: "#64748b",
   pa: "#f472b6", pb: "#60a5fa", grid: "#1c2836", axis: "#8090a6", text: "#d8e1ec",
@@ -29,7 +30,11 @@ const lab = {
 window.lab = lab;
 const TRACE_CAP = 60000;
 
-// ---------------------------------------------------------------- strip charts
+// ---------------------------------------------------------------- strip charts (scopes)
+// Scope settings shared by every chart: the time window, freeze, fixed y-range, two cursors.
+const scope = { window: WINDOW_S, frozen: null, fixedY: false, cursors: false, a: null, b: null, active: null };
+const KEEP_S = 120;  // seconds of samples kept per chart (so a frozen scope can still be read)
+
 class StripChart {
   constructor(canvas, opts) {
     this.canvas = canvas;
@@ -38,6 +43,8 @@ class StripChart {
     this.t = [];
     this.data = opts.series.map(() => []);
     this.dirty = true;
+    this.range = { left: null, right: null };
+    this.geom = null;
   }
   clear() { this.t = []; this.data = this.opts.series.map(() => []); this.dirty = true; }
   push(ts, columns) {
@@ -50,12 +57,13 @@ class StripChart {
     }
     const tmax = this.t.length ? this.t[this.t.length - 1] : 0;
     let cut = 0;
-    while (cut < this.t.length && this.t[cut] < tmax - WINDOW_S) cut++;
-    if (cut > 500 || (cut > 0 && this.t.length > 4000)) {
+    const keep = scope.frozen === null ? Math.max(scope.window, 30) : KEEP_S;
+    while (cut < this.t.length && this.t[cut] < tmax - keep) cut++;
+    if (cut > 500) {
       this.t.splice(0, cut);
       this.data.forEach((d) => d.splice(0, cut));
     }
-    this.dirty = true;
+    if (scope.frozen === null) this.dirty = true;
   }
   resize() {
     const dpr = window.devicePixelRatio || 1;
@@ -66,6 +74,35 @@ class StripChart {
     }
     return dpr;
   }
+  // y-range of one axis over the visible window (or the fixed one)
+  yRange(axis, start, tEnd) {
+    const o = this.opts;
+    if (scope.fixedY && this.range[axis]) return this.range[axis];
+    let lo = Infinity, hi = -Infinity;
+    this.data.forEach((d, s) => {
+      const ser = o.series[s];
+      if ((ser.axis || "left") !== axis) return;
+      for (let i = start; i < d.length && this.t[i] <= tEnd; i++) {
+        const v = d[i] * ser.scale;
+        if (Number.isFinite(v)) { if (v < lo) lo = v; if (v > hi) hi = v; }
+      }
+    });
+    const span = axis === "right" ? o.rightMinSpan : o.minSpan;
+    if (!Number.isFinite(lo)) { lo = -span / 2; hi = span / 2; }
+    if (hi - lo < span) { const c = (hi + lo) / 2; lo = c - span / 2; hi = c + span / 2; }
+    const pad = (hi - lo) * 0.08;
+    this.range[axis] = [lo - pad, hi + pad];
+    return this.range[axis];
+  }
+  // value of series s at time t (nearest sample), for the cursors
+  valueAt(s, t) {
+    const ts = this.t;
+    if (!ts.length) return NaN;
+    let lo = 0, hi = ts.length - 1;
+    while (hi - lo > 1) { const m = (lo + hi) >> 1; if (ts[m] < t) lo = m; else hi = m; }
+    const i = Math.abs(ts[lo] - t) < Math.abs(ts[hi] - t) ? lo : hi;
+    return this.data[s][i] * this.opts.series[s].scale;
+  }
   draw() {
     if (!this.dirty) return false;
     this.dirty = false;
@@ -74,27 +111,21 @@ class StripChart {
     const o = this.opts;
     ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
     const w = W / dpr, h = H / dpr;
-    const L = 54, R = 10, T = 20, B = 20;
+    const hasRight = o.series.some((x) => x.axis === "right");
+    const L = 54, R = hasRight ? 60 : 14, T = 20, B = 18;
     ctx.clearRect(0, 0, w, h);
-    const tmax = this.t.length ? this.t[this.t.length - 1] : WINDOW_S;
-    const t0 = Math.max(0, tmax - WINDOW_S), t1 = Math.max(WINDOW_S, tmax);
-    const tlo = t1 - WINDOW_S;
-    // y range over the visible window
-    let lo = Infinity, hi = -Infinity;
+    const win = scope.window;
+    const newest = this.t.length ? this.t[this.t.length - 1] : win;
+    const tEnd = Math.max(win, scope.frozen === null ? newest : scope.frozen);
+    const tlo = tEnd - win;
     let start = 0;
     while (start < this.t.length && this.t[start] < tlo) start++;
-    this.data.forEach((d, s) => {
-      const k = o.series[s].scale;
-      for (let i = start; i < d.length; i++) {
-        const v = d[i] * k;
-        if (Number.isFinite(v)) { if (v < lo) lo = v; if (v > hi) hi = v; }
-      }
-    });
-    if (!Number.isFinite(lo)) { lo = -o.minSpan / 2; hi = o.minSpan / 2; }
-    if (hi - lo < o.minSpan) { const c = (hi + lo) / 2; lo = c - o.minSpan / 2; hi = c + o.minSpan / 2; }
-    const pad = (hi - lo) * 0.08; lo -= pad; hi += pad;
-    const X = (t) => L + ((t - tlo) / WINDOW_S) * (w - L - R);
+    const [lo, hi] = this.yRange("left", start, tEnd);
+    const [rlo, rhi] = hasRight ? this.yRange("right", start, tEnd) : [0, 1];
+    const X = (t) => L + ((t - tlo) / win) * (w - L - R);
     const Y = (v) => T + (1 - (v - lo) / (hi - lo)) * (h - T - B);
+    const YR = (v) => T + (1 - (v - rlo) / (rhi - rlo)) * (h - T - B);
+    this.geom = { L, R, T, B, w, h, tlo, win };
     // grid and ticks
     ctx.font = "10px ui-monospace, DejaVu Sans Mono, monospace";
     ctx.strokeStyle = COLORS.grid; ctx.fillStyle = COLORS.axis; ctx.lineWidth = 1;
@@ -105,11 +136,22 @@ class StripChart {
       ctx.beginPath(); ctx.moveTo(L, y); ctx.lineTo(w - R, y); ctx.stroke();
       ctx.fillText(fmtTick(v, step), L - 6, y);
     }
-    ctx.textAlign = "center"; ctx.textBaseline = "top";
-    for (let s = Math.ceil(tlo); s <= t1; s += 1) {
+    if (hasRight) {
+      const rs = niceStep((rhi - rlo) / 4);
+      ctx.textAlign = "left"; ctx.fillStyle = o.rightColor;
+      for (let v = Math.ceil(rlo / rs) * rs; v <= rhi; v += rs) ctx.fillText(fmtTick(v, rs), w - R + 6, YR(v));
+      ctx.fillStyle = COLORS.axis;
+    }
+    // time ticks: every 0.5 s, 2 s or 5 s; labels kept inside the plot (none clipped at its edges)
+    const tstep = win <= 2 ? 0.5 : win <= 10 ? 2 : 5;
+    ctx.textBaseline = "top";
+    for (let s = Math.ceil(tlo / tstep) * tstep; s <= tEnd + 1e-9; s += tstep) {
       const x = Math.round(X(s)) + 0.5;
       ctx.beginPath(); ctx.moveTo(x, T); ctx.lineTo(x, h - B); ctx.stroke();
-      if (s % 2 === 0) ctx.fillText(s + " s", x, h - B + 4);
+      const label = fmtTick(s, tstep) + " s";
+      const half = ctx.measureText(label).width / 2;
+      ctx.textAlign = "center";
+      ctx.fillText(label, Math.min(Math.max(x, L + half), w - R - half), h - B + 3);
     }
     if (lo < 0 && hi > 0) {
       ctx.strokeStyle = "#2c3d52"; const y = Math.round(Y(0)) + 0.5;
@@ -120,40 +162,64 @@ class StripChart {
     ctx.beginPath(); ctx.rect(L, T, w - L - R, h - T - B); ctx.clip();
     this.data.forEach((d, s) => {
       const ser = o.series[s];
+      const Yf = ser.axis === "right" ? YR : Y;
       ctx.strokeStyle = ser.color; ctx.lineWidth = ser.width || 1.6;
       ctx.setLineDash(ser.dash || []);
       ctx.beginPath();
       let pen = false;
       for (let i = Math.max(0, start - 1); i < d.length; i++) {
+        if (this.t[i] > tEnd) break;
         const v = d[i] * ser.scale;
         if (!Number.isFinite(v)) { pen = false; continue; }
-        const x = X(this.t[i]), y = Y(v);
+        const x = X(this.t[i]), y = Yf(v);
         if (pen) ctx.lineTo(x, y); else { ctx.moveTo(x, y); pen = true; }
       }
       ctx.stroke();
     });
-    ctx.restore();
     ctx.setLineDash([]);
+    // cursors
+    for (const [name, t] of [["A", scope.a], ["B", scope.b]]) {
+      if (t === null || t < tlo || t > tEnd) continue;
+      const x = Math.round(X(t)) + 0.5;
+      ctx.strokeStyle = name === "A" ? "#e2e8f0" : "#fb923c"; ctx.setLineDash([4, 3]);
+      ctx.beginPath(); ctx.moveTo(x, T); ctx.lineTo(x, h - B); ctx.stroke(); ctx.setLineDash([]);
+      ctx.fillStyle = ctx.strokeStyle; ctx.textAlign = "left"; ctx.textBaseline = "top";
+      ctx.fillText(name, x + 3, T + 2);
+    }
+    ctx.restore();
     // title and legend
     ctx.textAlign = "left"; ctx.textBaseline = "top"; ctx.font = "600 11px system-ui, DejaVu Sans, sans-serif";
     ctx.fillStyle = COLORS.text; ctx.fillText(o.title + " [" + o.unit + "]", L, 4);
-    let x = L + ctx.measureText(o.title + " [" + o.unit + "]").width + 16;
+    let x = L + ctx.measureText(o.title + " [" + o.unit + "]").width + 14;
     ctx.font = "11px system-ui, DejaVu Sans, sans-serif";
     o.series.forEach((ser, s) => {
       ctx.strokeStyle = ser.color; ctx.lineWidth = 2; ctx.setLineDash(ser.dash || []);
-      ctx.beginPath(); ctx.moveTo(x, 10); ctx.lineTo(x + 16, 10); ctx.stroke(); ctx.setLineDash([]);
-      ctx.fillStyle = COLORS.axis; ctx.fillText(ser.label, x + 20, 4);
-      const d = this.data[s];
-      const lastV = d.length ? d[d.length - 1] * ser.scale : NaN;
-      x += 20 + ctx.measureText(ser.label).width + 14;
-      if (s === 0 && Number.isFinite(lastV)) {
-        ctx.fillStyle = ser.color; ctx.textAlign = "right";
-        ctx.font = "600 11px ui-monospace, DejaVu Sans Mono, monospace";
-        ctx.fillText(fmtSigned(lastV, o.digits) + " " + o.unit, w - R, 4);
-        ctx.textAlign = "left"; ctx.font = "11px system-ui, DejaVu Sans, sans-serif";
-      }
+      ctx.beginPath(); ctx.moveTo(x, 10); ctx.lineTo(x + 14, 10); ctx.stroke(); ctx.setLineDash([]);
+      ctx.fillStyle = COLORS.axis; ctx.fillText(ser.label, x + 18, 4);
+      x += 18 + ctx.measureText(ser.label).width + 12;
     });
+    const d0 = this.data[0];
+    const lastV = d0.length ? d0[d0.length - 1] * o.series[0].scale : NaN;
+    if (Number.isFinite(lastV) && scope.frozen === null) {
+      ctx.fillStyle = o.series[0].color; ctx.textAlign = "right";
+      ctx.font = "600 11px ui-monospace, DejaVu Sans Mono, monospace";
+      ctx.fillText(fmtSigned(lastV, o.digits) + " " + o.unit, w - R, 4);
+    } else if (scope.frozen !== null) {
+      ctx.fillStyle = "#fde68a"; ctx.textAlign = "right"; ctx.fillText("FROZEN", w - R, 4);
+    }
+    if (hasRight) {  // the right axis's name, written up its edge
+      ctx.save(); ctx.translate(w - 6, T + (h - T - B) / 2); ctx.rotate(-Math.PI / 2);
+      ctx.fillStyle = o.rightColor; ctx.textAlign = "center"; ctx.textBaseline = "bottom";
+      ctx.font = "10px system-ui, DejaVu Sans, sans-serif"; ctx.fillText(o.rightUnit, 0, 0); ctx.restore();
+    }
     return true;
+  }
+  timeAt(clientX) {
+    const g = this.geom; if (!g) return null;
+    const rect = this.canvas.getBoundingClientRect();
+    const x = clientX - rect.left;
+    if (x < g.L || x > g.w - g.R) return null;
+    return g.tlo + ((x - g.L) / (g.w - g.L - g.R)) * g.win;
   }
 }
 
@@ -180,10 +246,11 @@ const charts = {
   }),
   force: new StripChart($("chart-force"), {
     title: "force on the cart F", unit: "N", minSpan: 0.2, digits: 3,
+    rightMinSpan: 0.1, rightUnit: "\u03c4_d [N\u00b7m]", rightColor: "#f87171",
     series: [
       { label: "F", color: COLORS.force, scale: 1 },
-      { label: "push", color: "#fbbf24", scale: 1, width: 1.2 },
-      { label: "\u03c4_d [N\u00b7m]", color: "#f87171", scale: 1, width: 1.2 },
+      { label: "push [N]", color: "#fbbf24", scale: 1, width: 1.2 },
+      { label: "\u03c4_d \u2192", color: "#f87171", scale: 1, width: 1.2, axis: "right" },
     ],
   }),
   p: new StripChart($("chart-p"), {
@@ -207,10 +274,16 @@ const seesaw = {
     ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
     const W = w / dpr, H = h / dpr;
     ctx.clearRect(0, 0, W, H);
-    const s = (W * 0.86) / this.beam;  // px per metre
-    this.scale = s; this.px = W / 2; this.py = H * 0.55;
+    // px per metre: the whole beam across 86 % of the width, unless an exaggerated tilt would
+    // put its end into the floor: then small enough that a true tilt of SHOWN_TILT fits.
+    this.py = H * 0.55; this.px = W / 2;
+    const floorY = H * 0.88, half0 = this.beam / 2;
+    const shown = Math.min(SHOWN_TILT * this.tilt(), 1.3);
+    const fit = (floorY - this.py - 6) / (half0 * Math.sin(shown) + this.thick);
+    const s = Math.min((W * 0.86) / this.beam, fit);
+    this.scale = s;
     const st = lab.last || { r: 0, theta: 0, r_ref: 0, force: 0, tau_d: 0, cart_push: 0 };
-    const th = st.theta * this.tilt();
+    const th = Math.max(-shown, Math.min(shown, st.theta * this.tilt()));
     const M = (x, y) => [this.px + s * (x * Math.cos(th) - y * Math.sin(th)), this.py - s * (x * Math.sin(th) + y * Math.cos(th))];
     // floor and stand
     ctx.fillStyle = "#0a0f15"; ctx.fillRect(0, H * 0.88, W, H * 0.12);
@@ -302,14 +375,18 @@ function arrow(ctx, a, b) {
 }
 
 // ---------------------------------------------------------------- messages to the operator
-function notify(text, kind) {
+const recentMessages = new Map();  // text -> time shown, so one error is never shown twice
+function notify(text, kind, ms) {
+  const now = performance.now();
+  if (recentMessages.has(text) && now - recentMessages.get(text) < 4000) return;
+  recentMessages.set(text, now);
   const box = $("messages");
   const div = document.createElement("div");
   div.className = "msg" + (kind ? " " + kind : "");
   div.textContent = text;
   box.appendChild(div);
   while (box.children.length > 4) box.removeChild(box.firstChild);
-  setTimeout(() => div.remove(), kind === "error" ? 7000 : 3000);
+  setTimeout(() => div.remove(), ms || (kind === "error" ? 7000 : 3000));
 }
 
 // ---------------------------------------------------------------- connection
@@ -317,12 +394,43 @@ function send(obj) {
   if (lab.ws && lab.ws.readyState === WebSocket.OPEN) lab.ws.send(JSON.stringify(obj));
 }
 
+// Classroom: the page exchanges the class code of its URL (?class=...) for a personal join token,
+// kept for this tab only; every websocket and API call then carries it.
+const access = { classroom: false, token: null };
+function withToken(url) {
+  return access.token ? url + (url.includes("?") ? "&" : "?") + "token=" + encodeURIComponent(access.token) : url;
+}
+async function joinClass() {
+  try { access.classroom = (await (await fetch("/api/mode")).json()).classroom; } catch (e) { access.classroom = false; }
+  if (!access.classroom) return true;
+  access.token = sessionStorage.getItem("cartseesaw-token");
+  if (access.token) return true;
+  const code = new URLSearchParams(location.search).get("class");
+  const refuse = (title, text) => {
+    lab.refused = true; $("refused-title").textContent = title; $("refused-text").textContent = text; $("refused").hidden = false;
+  };
+  if (!code) { refuse("Join the class", "Open the link (or scan the QR code) your teacher shows: it carries the class code."); return false; }
+  const resp = await fetch("/api/join", { method: "POST", headers: { "Content-Type": "application/json" }, body: JSON.stringify({ code }) });
+  if (!resp.ok) { refuse("Cannot join", "The class code was refused (" + resp.status + "). Ask your teacher for the current link."); return false; }
+  const body = await resp.json();
+  access.token = body.token;
+  sessionStorage.setItem("cartseesaw-token", access.token);
+  history.replaceState(null, "", location.pathname);  // the code leaves the address bar
+  return true;
+}
+
 function connect() {
-  const ws = new WebSocket((location.protocol === "https:" ? "wss://" : "ws://") + location.host + "/ws");
+  const ws = new WebSocket(withToken((location.protocol === "https:" ? "wss://" : "ws://") + location.host + "/ws"));
   lab.ws = ws;
   ws.onopen = () => { $("conn").textContent = "connected"; $("conn-lamp").className = "lamp on"; };
-  ws.onclose = () => {
+  ws.onclose = (ev) => {
     $("conn").textContent = "disconnected"; $("conn-lamp").className = "lamp off";
+    if (ev.code === 1008 && access.classroom) {
+      sessionStorage.removeItem("cartseesaw-token");
+      lab.refused = true; $("refused-title").textContent = "Not admitted";
+      $("refused-text").textContent = (ev.reason || "the join token was refused") + ". Open your teacher's link again.";
+      $("refused").hidden = false;
+    }
     if (!lab.refused) setTimeout(connect, 2000);
   };
   ws.onmessage = (ev) => {
@@ -349,6 +457,7 @@ const handlers = {
     if (firstConfig) loadInfo(msg);
     else { $("ctl-select").value = msg.controller; renderSettings(msg.controller, msg.settings); }
     renderRecordings(msg.recordings);
+    [0, 1, 2, 3].forEach((i) => { $("kc" + i).textContent = msg.gains ? msg.gains[i].toPrecision(4) : "\u2014"; });
     syncDesigner(msg);
     applyState(msg.state);
   },
@@ -376,9 +485,11 @@ const handlers = {
       for (const k of Object.keys(tr)) for (let j = 0; j < n; j++) tr[k].push(msg[k][j]);
       if (tr.t.length > TRACE_CAP) for (const k of Object.keys(tr)) tr[k].splice(0, tr.t.length - TRACE_CAP);
     }
+    if (msg.alarms) lab.alarms = msg.alarms;
     applyState(msg.state);
     st.updates = st.telemetry;
   },
+  metrics(msg) { lab.metrics = msg; renderMetrics(msg); },
   design(msg) { lab.design = msg; renderDesign(msg); },
   lqr(msg) { lab.lqr = msg; renderLqr(msg); },
   recordings(msg) { renderRecordings(msg.items); },
@@ -388,17 +499,25 @@ const handlers = {
     box.textContent = msg.message;
     if (msg.report && lab.config) {
       const a = document.createElement("a");
-      a.href = "/api/sessions/" + encodeURIComponent(lab.config.session) + "/report/" + msg.report;
+      a.href = withToken("/api/sessions/" + encodeURIComponent(lab.config.session) + "/report/" + msg.report);
       a.target = "_blank"; a.rel = "noopener"; a.textContent = " open the report \u2197"; a.id = "exp-link";
       box.appendChild(a);
     }
     $("exp-run").disabled = msg.state === "running";
   },
-  event(msg) { if (msg.state) applyState(msg.state); },
+  event(msg) {
+    if (msg.state) applyState(msg.state);
+    if (msg.kind === "recording_limit") {
+      lab.recordingLimit = msg.message;
+      $("rec-status").textContent = msg.message;
+      notify(msg.message, "warn", 10000);
+    }
+  },
   pong() {},
   error(msg) {
     lab.stats.errors++;
     lab.errors.push(msg.message);
+    highlightField(msg.field);
     notify(msg.message, "error");
   },
   refused(msg) {
@@ -427,12 +546,20 @@ function applyState(st) {
   lab.state = st;
   const badge = $("runstate");
   const kind = st.estop ? "estop" : st.paused ? "paused" : "running";
-  badge.className = "badge " + kind;
-  badge.textContent = st.estop ? "E-STOP" : st.paused ? "PAUSED" : "RUNNING";
+  const al = lab.alarms || { active: [], rtf: null };
+  const names = { end_stop: "END STOP", saturation: "FORCE SAT.", realtime: "RTF LOW" };
+  const lit = (al.active || []).filter((a) => names[a]);
+  badge.className = "badge " + kind + (lit.length && kind === "running" ? " alarm-badge" : "");
+  badge.textContent = (st.estop ? "E-STOP" : st.paused ? "PAUSED" : "RUNNING") + lit.map((a) => " \u00b7 " + names[a]).join("");
+  for (const a of Object.keys(names)) $("alarm-" + a).classList.toggle("lit", lit.includes(a));
+  $("rtf").textContent = al.rtf === null || al.rtf === undefined ? "\u2014" : al.rtf.toFixed(3);
+  $("rec-start").disabled = !!st.recording;
+  $("rec-stop").disabled = !st.recording;
   $("btn-estop").classList.toggle("latched", st.estop);
   $("simtime").textContent = st.t.toFixed(2) + " s";
   $("ro-rec").textContent = st.recording ? "\u25cf " + st.recording_s.toFixed(1) + " s" : "\u2014";
-  $("rec-status").textContent = st.recording ? "recording run " + st.recording + ": " + st.recording_s.toFixed(1) + " s" : "";
+  if (st.recording) { lab.recordingLimit = null; $("rec-status").textContent = "recording run " + st.recording + ": " + st.recording_s.toFixed(1) + " s"; }
+  else if (!lab.recordingLimit) $("rec-status").textContent = "";
   if (document.activeElement !== $("sp-slider") || st.sequence) {
     const v = Math.round(st.setpoint / MM);
     if (Number($("sp-slider").value) !== v) { $("sp-slider").value = v; $("sp-value").textContent = v + " mm"; }
@@ -443,8 +570,10 @@ function applyState(st) {
 let catalogue = [];
 async function loadInfo(cfg) {
   try {
-    const info = await (await fetch("/api/info")).json();
+    const info = await (await fetch(withToken("/api/info"))).json();
     catalogue = info.controllers;
+    labels = info.labels || {};
+    $("rec-limit").textContent = String(info.max_record_s);
     if (!info.experiments) {
       $("exp-run").disabled = true;
       $("exp-status").textContent = "needs 'cartseesaw reproduce' (not in this build)";
@@ -488,24 +617,76 @@ function fillRigSelect(cfg) {
   sel.value = cfg.rig;
 }
 
+// Settings editors. /api/info's `labels` say how each setting is shown: label, display unit and
+// the factor from SI (display = SI x scale), so `band` reads 2 mm, `dt` 1 ms. Whether an empty
+// field means "unlimited" comes from the controller's registered default (null = infinity), not
+// from the value now shown, so a limit once set can always be emptied again.
+let labels = {};
+function labelOf(key) { return labels[key] || { label: key, unit: "", scale: 1, parts: [], element: "", help: "", slider: null }; }
+function fmtNum(v) { return Number.isFinite(v) ? String(Number(v.toPrecision(12))) : ""; }
+
 function renderSettings(name, settings) {
   const spec = catalogue.find((c) => c.name === name);
   $("ctl-summary").textContent = spec ? spec.summary : "";
   const box = $("ctl-settings");
   box.innerHTML = "";
-  const values = settings || (spec ? spec.settings : {});
+  const defaults = spec ? spec.settings : {};
+  const values = settings || defaults;
   for (const [key, value] of Object.entries(values)) {
+    const meta = labelOf(key);
     const row = document.createElement("div"); row.className = "setting";
-    const lab_ = document.createElement("span"); lab_.textContent = key; lab_.title = key; row.appendChild(lab_);
-    row.appendChild(editorFor(key, value));
+    const name_ = document.createElement("span");
+    name_.textContent = meta.label + (meta.unit && !meta.parts.length && !meta.element ? " [" + meta.unit + "]" : "");
+    name_.title = key + (meta.help ? ": " + meta.help : "");
+    row.appendChild(name_);
+    row.appendChild(editorFor(key, value, meta, defaults[key] === null));
     box.appendChild(row);
+  }
+  if ("gains" in values) {
+    const note = document.createElement("div"); note.className = "setting-note";
+    note.textContent = "u = \u2212K (x \u2212 x*): the designer's law and signs.";
+    box.appendChild(note);
   }
 }
 
-function editorFor(key, value) {
+function numberInput(value, scale, attrs) {
+  const i = document.createElement("input"); i.type = "number"; i.step = "any";
+  i.value = value === null || value === undefined ? "" : fmtNum(value * scale);
+  Object.assign(i.dataset, attrs);
+  return i;
+}
+
+function withSlider(input, range) {
+  const wrap = document.createElement("div"); wrap.className = "field";
+  wrap.appendChild(input);
+  if (range) {
+    const sl = document.createElement("input"); sl.type = "range"; sl.className = "knob";
+    sl.min = range[0]; sl.max = range[1]; sl.step = (range[1] - range[0]) / 200;
+    sl.value = input.value === "" ? range[1] : input.value;
+    sl.title = "drag to set; the number is what is applied";
+    sl.addEventListener("input", () => { input.value = sl.value; input.dispatchEvent(new Event("input", { bubbles: true })); });
+    input.addEventListener("input", () => { if (input.value !== "") sl.value = input.value; });
+    wrap.appendChild(sl);
+  }
+  return wrap;
+}
+
+function editorFor(key, value, meta, optional) {
   if (typeof value === "boolean") {
     const i = document.createElement("input"); i.type = "checkbox"; i.checked = value; i.dataset.key = key; i.dataset.kind = "bool";
     return i;
+  }
+  if (Array.isArray(value) && meta.element) {  // poles: a list of [re, im] pairs
+    const wrap = document.createElement("div"); wrap.className = "poles"; wrap.dataset.key = key; wrap.dataset.kind = "pairs";
+    value.forEach((p, k) => {
+      const lab_ = document.createElement("label");
+      lab_.append(meta.element + " " + (k + 1) + " =");
+      const re = numberInput(p[0], 1, { index: k, part: 0 }); re.title = "real part [1/s]";
+      const im = numberInput(p[1], 1, { index: k, part: 1 }); im.title = "imaginary part [rad/s]";
+      lab_.append(re, "+ j", im, meta.unit);
+      wrap.appendChild(lab_);
+    });
+    return wrap;
   }
   if (Array.isArray(value)) {
     const wrap = document.createElement("div"); wrap.className = "vec"; wrap.dataset.key = key;
@@ -513,16 +694,19 @@ function editorFor(key, value) {
     const flat = wrap.dataset.kind === "matrix" ? value.flat() : value;
     wrap.dataset.cols = wrap.dataset.kind === "matrix" ? String(value[0].length) : "0";
     flat.forEach((v, i) => {
-      const inp = document.createElement("input"); inp.type = "number"; inp.step = "any"; inp.value = v; inp.dataset.index = i;
-      wrap.appendChild(inp);
+      const inp = numberInput(v, 1, { index: i });
+      const part = wrap.dataset.kind === "vector" && meta.parts[i];
+      if (part) {
+        const lab_ = document.createElement("label"); lab_.title = part[0] + " [" + part[1] + "]";
+        lab_.append(part[0] + " [" + part[1] + "]", inp); wrap.appendChild(lab_);
+      } else wrap.appendChild(inp);
     });
     return wrap;
   }
   if (typeof value === "number" || value === null) {
-    const i = document.createElement("input"); i.type = "number"; i.step = "any"; i.value = value === null ? "" : value;
-    i.dataset.key = key; i.dataset.kind = "number";
-    if (value === null) { i.placeholder = "\u221e"; i.dataset.optional = "1"; i.title = "empty: unlimited (the default)"; }
-    return i;
+    const i = numberInput(value, meta.scale, { key, kind: "number", scale: String(meta.scale) });
+    if (optional) { i.placeholder = "\u221e"; i.dataset.optional = "1"; i.title = "empty: unlimited (the default)"; }
+    return withSlider(i, meta.slider);
   }
   const i = document.createElement("input"); i.type = "text"; i.value = String(value);
   i.dataset.key = key; i.dataset.kind = "text";
@@ -532,20 +716,24 @@ function editorFor(key, value) {
 function readSettings() {
   const out = {};
   let ok = true;
+  const bad = (el, b) => { el.classList.toggle("invalid", b); if (b) ok = false; };
   for (const el of $("ctl-settings").querySelectorAll("[data-key]")) {
     const key = el.dataset.key, kind = el.dataset.kind;
     if (kind === "bool") out[key] = el.checked;
     else if (kind === "text") out[key] = el.value.trim();
     else if (kind === "number") {
       if (el.value === "" && el.dataset.optional) { el.classList.remove("invalid"); continue; }
-      const v = Number(el.value); el.classList.toggle("invalid", el.value === "" || !Number.isFinite(v));
-      if (el.value === "" || !Number.isFinite(v)) ok = false; else out[key] = v;
-    } else if (kind === "vector" || kind === "matrix") {
-      const vals = [...el.querySelectorAll("input")].map((i) => {
-        const v = Number(i.value); const bad = i.value === "" || !Number.isFinite(v);
-        i.classList.toggle("invalid", bad); if (bad) ok = false; return v;
-      });
-      if (kind === "matrix") {
+      const v = Number(el.value);
+      bad(el, el.value === "" || !Number.isFinite(v));
+      if (el.value !== "" && Number.isFinite(v)) out[key] = v / Number(el.dataset.scale || 1);
+    } else {
+      const inputs = [...el.querySelectorAll("input")];
+      const vals = inputs.map((i) => { const v = Number(i.value); bad(i, i.value === "" || !Number.isFinite(v)); return v; });
+      if (kind === "pairs") {
+        const m = [];
+        for (let k = 0; k < vals.length; k += 2) m.push([vals[k], vals[k + 1]]);
+        out[key] = m;
+      } else if (kind === "matrix") {
         const cols = Number(el.dataset.cols); const m = [];
         for (let r = 0; r < vals.length / cols; r++) m.push(vals.slice(r * cols, (r + 1) * cols));
         out[key] = m;
@@ -555,15 +743,34 @@ function readSettings() {
   return ok ? out : null;
 }
 
+// A server error names its field ("controller.q: got ..."): mark that field's editor.
+function highlightField(field) {
+  if (!field) return;
+  const key = field.split(".").pop();
+  const scopes = [$("ctl-settings"), $("tab-control")];
+  for (const root of scopes) {
+    const els = root.querySelectorAll('[data-key="' + CSS.escape(key) + '"]');
+    if (!els.length) continue;
+    for (const el of els) {
+      const targets = el.tagName === "INPUT" ? [el] : [...el.querySelectorAll("input")];
+      targets.forEach((t) => t.classList.add("invalid-server"));  // until the user edits it
+    }
+    return;
+  }
+}
+
 function debounce(fn, ms) { let h = null; return (...a) => { clearTimeout(h); h = setTimeout(() => fn(...a), ms); }; }
 
+// The designer's fields: an empty one is an error (not 0); the ranges are the factory's.
 function readQ() {
-  const q = [0, 1, 2, 3].map((i) => Number($("q" + i).value));
-  const r = Number($("q-r").value);
-  const bad = q.some((v) => !Number.isFinite(v) || v < 0) || !(r > 0);
-  [0, 1, 2, 3].forEach((i) => $("q" + i).classList.toggle("invalid", !(Number($("q" + i).value) >= 0)));
-  $("q-r").classList.toggle("invalid", !(r > 0));
-  return bad ? null : { q, r };
+  const val = (el) => (el.value.trim() === "" ? NaN : Number(el.value));
+  const qOk = (v) => Number.isFinite(v) && v >= 0 && v <= Number($("q0").max);
+  const q = [0, 1, 2, 3].map((i) => val($("q" + i)));
+  const r = val($("q-r"));
+  const rOk = Number.isFinite(r) && r >= Number($("q-r").min) && r <= Number($("q-r").max);
+  [0, 1, 2, 3].forEach((i) => $("q" + i).classList.toggle("invalid", !qOk(q[i])));
+  $("q-r").classList.toggle("invalid", !rOk);
+  return q.every(qOk) && rOk ? { q, r } : null;
 }
 const requestLqr = debounce(() => {
   const v = readQ(); if (!v) return;
@@ -618,8 +825,11 @@ function renderDesign(msg) {
 function fit(canvas) {
   if (!canvas.dataset.aspect) canvas.dataset.aspect = String(canvas.height / canvas.width);
   const dpr = window.devicePixelRatio || 1;
-  const W = Math.max(100, canvas.clientWidth || canvas.width), H = Math.round(W * Number(canvas.dataset.aspect));
-  if (canvas.width !== Math.round(W * dpr)) { canvas.width = Math.round(W * dpr); canvas.height = Math.round(H * dpr); }
+  // Canvases of class "byheight" take their height from the layout (the Design view fits the
+  // window's height); the others keep their aspect ratio.
+  const W = Math.max(100, canvas.clientWidth || canvas.width);
+  const H = canvas.classList.contains("byheight") && canvas.clientHeight ? canvas.clientHeight : Math.round(W * Number(canvas.dataset.aspect));
+  if (canvas.width !== Math.round(W * dpr) || canvas.height !== Math.round(H * dpr)) { canvas.width = Math.round(W * dpr); canvas.height = Math.round(H * dpr); }
   const ctx = canvas.getContext("2d");
   ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
   ctx.clearRect(0, 0, W, H);
@@ -695,6 +905,26 @@ function drawPreview(p) {
   ], { unit: "mm" });
 }
 
+// ---------------------------------------------------------------- live step metrics
+// The server scores each set-point step with analysis.metrics; this only formats the numbers.
+function fmtMetric(v, kind, digits) {
+  if (v === null || v === undefined) return "\u2014";
+  if (v === "inf") return kind === "settling" ? "not yet" : kind === "rise" ? "not yet" : "\u221e";
+  return v.toFixed(digits);
+}
+function renderMetrics(m) {
+  const ago = m.elapsed;
+  $("step-desc").textContent = (m.from === null ? "?" : fmtSigned(m.from / MM, 0)) + " \u2192 " + fmtSigned(m.to / MM, 0) +
+    " mm at t = " + m.t0.toFixed(2) + " s, " + ago.toFixed(1) + " s scored" + (m.final ? " (final)" : "");
+  for (const [kind, scale, unit, d] of [["r", 1 / MM, " mm", 2], ["theta", 1 / DEG, "\u00b0", 4]]) {
+    const x = m[kind];
+    $("m-" + kind + "-overshoot").textContent = x.overshoot === null ? "\u2014" : x.overshoot.toFixed(1) + " %";
+    $("m-" + kind + "-rise_time").textContent = fmtMetric(x.rise_time, "rise", 3) + (typeof x.rise_time === "number" ? " s" : "");
+    $("m-" + kind + "-settling_time").textContent = fmtMetric(x.settling_time, "settling", 3) + (typeof x.settling_time === "number" ? " s" : "");
+    $("m-" + kind + "-steady_state_error").textContent = x.steady_state_error === null ? "\u2014" : fmtSigned(x.steady_state_error * scale, d) + unit;
+  }
+}
+
 // ---------------------------------------------------------------- recordings
 const overlaySel = new Set();
 function renderRecordings(items) {
@@ -704,7 +934,7 @@ function renderRecordings(items) {
   for (const it of items.slice().reverse()) {
     const tr = document.createElement("tr");
     const sid = lab.config ? lab.config.session : "";
-    const href = "/api/sessions/" + encodeURIComponent(sid) + "/recordings/" + it.id + ".csv";
+    const href = withToken("/api/sessions/" + encodeURIComponent(sid) + "/recordings/" + it.id + ".csv");
     tr.innerHTML =
       '<td><input type="checkbox" data-rec="' + it.id + '"' + (overlaySel.has(it.id) ? " checked" : "") + "></td>" +
       "<td>run " + it.id + "</td><td>" + escapeHtml(it.controller) + " \u00b7 " + escapeHtml(it.rig) + "</td>" +
@@ -731,7 +961,7 @@ async function drawOverlay() {
   let i = 0;
   for (const id of overlaySel) {
     try {
-      const d = await (await fetch("/api/sessions/" + encodeURIComponent(sid) + "/recordings/" + id + ".json")).json();
+      const d = await (await fetch(withToken("/api/sessions/" + encodeURIComponent(sid) + "/recordings/" + id + ".json"))).json();
       curves.push({ t: d.t, y: d.r, scale: 1 / MM, color: colors[i % 2], label: "run " + id + " (" + d.controller + ")" });
       curves.push({ t: d.t, y: d.r_ref, scale: 1 / MM, color: colors[i % 2], label: "", dash: [4, 4], width: 1 });
     } catch (e) { /* a recording dropped meanwhile */ }
@@ -765,7 +995,8 @@ function wire() {
     renderSettings($("ctl-select").value, spec ? spec.settings : {});
     requestDesign();
   };
-  $("ctl-settings").addEventListener("input", requestDesign);
+  $("ctl-settings").addEventListener("input", (ev) => { ev.target.classList.remove("invalid-server"); requestDesign(); });
+  $("tab-control").addEventListener("input", (ev) => ev.target.classList.remove("invalid-server"));
   $("ctl-apply").onclick = () => {
     const settings = readSettings();
     if (!settings) { notify("fix the highlighted settings first", "error"); return; }
@@ -773,7 +1004,7 @@ function wire() {
   };
   for (const id of ["q0", "q1", "q2", "q3", "q-r"]) $(id).addEventListener("input", requestLqr);
   $("lqr-use").onclick = () => {
-    const v = readQ(); if (!v) { notify("Q and R must be >= 0 and > 0", "error"); return; }
+    const v = readQ(); if (!v) { notify("fix the highlighted weights first: q in [0, 1e8], R in [1e-6, 1e6]", "error"); return; }
     send({ type: "controller", name: "lqr-ff", settings: { q: v.q, r: v.r, at: (Number($("des-r").value) || 0) * MM } });
   };
   const sup = () => send({
@@ -781,12 +1012,16 @@ function wire() {
     band_mm: Number($("sup-band").value) || 0, k_i: Number($("sup-ki").value) || 0,
   });
   $("sup-on").onchange = sup;
+  $("sup-band-slider").oninput = () => { $("sup-band").value = $("sup-band-slider").value; };
+  $("sup-band-slider").onchange = () => { if ($("sup-on").checked) sup(); };
+  $("sup-band").addEventListener("input", () => { $("sup-band-slider").value = $("sup-band").value; });
   $("sup-band").onchange = () => { if ($("sup-on").checked) sup(); };
   $("sup-ki").onchange = () => { if ($("sup-on").checked) sup(); };
   $("sup-variant").onchange = () => {
     const paper = $("sup-variant").value === "paper";
     $("sup-ki").value = paper ? 1 : 10;
     $("sup-band").value = paper ? 2 : 20;
+    $("sup-band-slider").value = $("sup-band").value;
     if ($("sup-on").checked) sup();
   };
   $("rig-select").onchange = () => send({ type: "rig", name: $("rig-select").value });
@@ -806,11 +1041,66 @@ function wire() {
   $("rec-stop").onclick = () => send({ type: "record", action: "stop" });
   $("exp-run").onclick = () => send({ type: "experiments", action: "run" });
   $("tilt-scale").onchange = () => seesaw.draw();
-  // Esc is the keyboard e-stop, wherever the focus is.
+  // Space is the keyboard e-stop, unless a field is being edited. Esc keeps its everyday
+  // meaning: it cancels the edit of a field (the value it had when it got the focus comes back).
+  const editing = (el) => el && (el.tagName === "TEXTAREA" || el.tagName === "SELECT" || el.isContentEditable ||
+    (el.tagName === "INPUT" && !["checkbox", "radio", "range", "button"].includes(el.type)));
+  document.addEventListener("focusin", (ev) => { if (editing(ev.target)) ev.target.dataset.before = ev.target.value; });
   window.addEventListener("keydown", (ev) => {
-    if (ev.key === "Escape") { send({ type: "run", action: "estop" }); ev.preventDefault(); }
+    const el = document.activeElement;
+    if (ev.key === "Escape" && editing(el)) {
+      if (el.dataset.before !== undefined) { el.value = el.dataset.before; el.dispatchEvent(new Event("input", { bubbles: true })); }
+      el.blur(); ev.preventDefault();
+    } else if (ev.code === "Space" && !editing(el) && !ev.repeat) {
+      send({ type: "run", action: "estop" }); ev.preventDefault();
+    }
   });
+  // scope tools
+  $("scope-freeze").onclick = () => {
+    const newest = charts.r.t.length ? charts.r.t[charts.r.t.length - 1] : 0;
+    scope.frozen = scope.frozen === null ? newest : null;
+    $("scope-freeze").classList.toggle("on", scope.frozen !== null);
+    $("scope-freeze").textContent = scope.frozen === null ? "Freeze" : "Run";
+    redrawCharts();
+  };
+  $("scope-window").onchange = () => { scope.window = Number($("scope-window").value); redrawCharts(); };
+  $("scope-y").onchange = () => { scope.fixedY = $("scope-y").value === "fixed"; redrawCharts(); };
+  $("scope-cursors").onchange = () => {
+    scope.cursors = $("scope-cursors").checked; scope.a = scope.b = null;
+    $("cursor-readout").hidden = !scope.cursors;
+    $("cursor-readout").textContent = "click a scope: cursor A, then B";
+    Object.values(charts).forEach((c) => c.canvas.parentElement.classList.toggle("cursoring", scope.cursors));
+    redrawCharts();
+  };
+  for (const [name, chart] of Object.entries(charts)) {
+    chart.canvas.addEventListener("click", (ev) => {
+      if (!scope.cursors) return;
+      const t = chart.timeAt(ev.clientX);
+      if (t === null) return;
+      if (scope.a === null || scope.b !== null) { scope.a = t; scope.b = null; } else scope.b = t;
+      scope.active = name;
+      cursorReadout();
+      redrawCharts();
+    });
+  }
   window.addEventListener("resize", () => Object.values(charts).forEach((c) => { c.dirty = true; }));
+}
+
+function redrawCharts() { Object.values(charts).forEach((c) => { c.dirty = true; }); }
+// Cursor readout: the values of the clicked scope's series at A and B, and their differences.
+function cursorReadout() {
+  const c = charts[scope.active];
+  if (!c || scope.a === null) return;
+  const o = c.opts;
+  const line = (t) => o.series.map((ser, s) => ser.label + " " + fmtSigned(c.valueAt(s, t), o.digits)).join("  ");
+  let text = "A  t = " + scope.a.toFixed(3) + " s   " + line(scope.a);
+  if (scope.b !== null) {
+    text += "\nB  t = " + scope.b.toFixed(3) + " s   " + line(scope.b);
+    const dy = o.series.map((ser, s) => "\u0394" + ser.label + " " + fmtSigned(c.valueAt(s, scope.b) - c.valueAt(s, scope.a), o.digits)).join("  ");
+    text += "\n\u0394t = " + (scope.b - scope.a).toFixed(3) + " s   " + dy + "   [" + o.unit + (o.rightUnit ? "; " + o.rightUnit : "") + "]";
+  } else text += "\n(click again for cursor B)";
+  $("cursor-readout").textContent = text;
+  lab.cursor = { a: scope.a, b: scope.b, chart: scope.active, text };
 }
 
 // ---------------------------------------------------------------- animation loop
@@ -841,5 +1131,5 @@ function frame() {
 }
 
 wire();
-connect();
+joinClass().then((ok) => { if (ok) connect(); });
 requestAnimationFrame(frame);
