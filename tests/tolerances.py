@@ -121,3 +121,11 @@ through a stable closed loop for 2e3-1e4 samples, stay near 1e-12 relative; 1e-9
 for sums of many terms and still catches any wrong equation (those differ by > 1e-4)."""
 FAST_KERNEL_ATOL = 1e-12
 """Absolute floor for fast-kernel metrics near zero (steady-state errors) [SI]."""
+LAB_STEP_TIME_ATOL = 5.5e-3
+"""Live step metrics use the streamed samples (every 5th 1 ms sample): a time they find (rise,
+settling) is within one stream interval (5 ms) of the full-rate run's, plus round-off."""
+LAB_STEP_OVERSHOOT_ATOL = 0.2
+"""Overshoot [% of the step] from 5 ms samples vs 1 ms: the peak of a ~1 s response moves by
+< 0.1 % of the step between samples 5 ms apart."""
+LAB_STEP_SSE_ATOL = 2e-5
+"""Steady-state error [m] over whole seesaw periods, 5 ms vs 1 ms sampling of a settled tail."""

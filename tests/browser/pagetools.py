@@ -45,5 +45,3 @@ class Page:
     def shot(self, name):
         ARTIFACTS.mkdir(exist_ok=True)
         self.page.screenshot(path=str(ARTIFACTS / name))
-
-

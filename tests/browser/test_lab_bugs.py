@@ -81,9 +81,7 @@ def test_bug3_a_discrete_lqr_runs_at_the_loop_period_or_is_refused(lab):
 
 def test_bug4_one_range_table_empty_fields_and_errors_shown_once_on_their_field(lab):
     # The controller factory now refuses what the designer refuses.
-    lab.js(
-        "lab.ws.send(JSON.stringify({type: 'controller', name: 'lqr', settings: {r: 1e-12}}))"
-    )
+    lab.js("lab.ws.send(JSON.stringify({type: 'controller', name: 'lqr', settings: {r: 1e-12}}))")
     lab.wait("lab.errors.some((e) => e.startsWith('r: got 1e-12'))", timeout=5000)
     lab.js(
         "lab.ws.send(JSON.stringify({type: 'controller', name: 'lqr', "

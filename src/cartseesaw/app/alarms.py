@@ -69,7 +69,7 @@ class Alarms:
         self.last_t = -math.inf
 
     def _raise(self, name: str, t: float) -> None:
-        if not self.active[name]:
+        if t > self.until[name]:  # a new alarm, not the continuation of a lit one
             self.counts[name] += 1
         self.until[name] = t + ALARM_HOLD
 
