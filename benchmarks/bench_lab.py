@@ -1,12 +1,14 @@
 """Load benchmark of the web lab: N concurrent websocket sessions against a real server.
 
 Starts ``cartseesaw lab`` on 127.0.0.1, then in one run measures a single session and N
-concurrent ones (no browser: plain websocket clients that also move the set point every 2 s).
-Per phase it reports telemetry messages per second per session (the target is 50), the
-real-time factor (simulated seconds per wall second), and the server's CPU use from
-/proc/<pid>/stat, as a share of one core.
+concurrent ones (no browser: plain websocket clients that also move the set point every 2 s,
+so the live step metrics are scored too). Per phase it reports telemetry messages per second
+per session (the target is 50), the real-time factor (simulated seconds per wall second; the
+clients' view and the server's own meter, which lights the panel's lamp below 0.95), and the
+server's CPU use from /proc/<pid>/stat, as a share of one core. The last line compares the N
+sessions with issue #13's target: 50 updates/s and a real-time factor >= 0.99.
 
-    PYTHONPATH=src python3 benchmarks/bench_lab.py --sessions 10 --duration 30
+    PYTHONPATH=src python3 benchmarks/bench_lab.py --sessions 30 --duration 30
 """
 
 from __future__ import annotations
@@ -34,6 +36,10 @@ WARMUP = 2.0
 
 
 RIG = "ideal"
+TARGET_RATE = 49.5
+"""Telemetry messages per second per session that count as 50/s (one message of slack)."""
+TARGET_RTF = 0.99
+"""Issue #13's real-time factor target."""
 
 
 async def client(url: str, duration: float, index: int) -> dict:
@@ -99,7 +105,8 @@ async def phase_with_stats(url: str, http_url: str, sessions: int, duration: flo
     sent = sorted(s["messages_sent"] for s in last)
     sent0 = sorted(s["messages_sent"] for s in first)
     sent_rates = [(b - a) / wall for a, b in zip(sent0, sent, strict=True)]
-    return results, cpu, client_cpu, sent_rates
+    server_rtf = [s["rtf"] for s in last if s.get("rtf") is not None]
+    return results, cpu, client_cpu, sent_rates, server_rtf
 
 
 PID = 0
@@ -110,7 +117,7 @@ def run_phase(url: str, pid: int, sessions: int, duration: float) -> dict:
     PID = pid
     load0 = os.getloadavg()[0]
     http_url = url.replace("ws://", "http://")[: -len("ws")]
-    results, cpu, client_cpu, sent_rates = asyncio.run(
+    results, cpu, client_cpu, sent_rates, server_rtf = asyncio.run(
         phase_with_stats(url, http_url, sessions, duration)
     )
     rates = [r["rate"] for r in results]
@@ -120,6 +127,7 @@ def run_phase(url: str, pid: int, sessions: int, duration: float) -> dict:
         "min_rate": min(rates),
         "mean_rate": statistics.mean(rates),
         "min_realtime": min(r["realtime"] for r in results),
+        "server_rtf": min(server_rtf) if server_rtf else float("nan"),
         "samples_per_s": statistics.mean(r["samples_per_s"] for r in results),
         "cpu": cpu,
         "client_cpu": client_cpu,
@@ -159,7 +167,7 @@ def main() -> int:
     )
     print(
         "| sessions | sent by server, msg/s per session (min) "
-        "| received, msg/s per session (min / mean) | real-time factor (min) "
+        "| received, msg/s per session (min / mean) | real-time factor (min: clients / server) "
         "| samples/s streamed per session | server CPU (one core = 100 %) | CPU vs 1 session "
         "| client CPU | load average |"
     )
@@ -167,9 +175,17 @@ def main() -> int:
     for r in rows:
         print(
             f"| {r['sessions']} | {r['sent_min']:.1f} | {r['min_rate']:.1f} / {r['mean_rate']:.1f} "
-            f"| {r['min_realtime']:.3f} | {r['samples_per_s']:.0f} | {100 * r['cpu']:.1f} % "
+            f"| {r['min_realtime']:.3f} / {r['server_rtf']:.3f} | {r['samples_per_s']:.0f} "
+            f"| {100 * r['cpu']:.1f} % "
             f"| {r['cpu'] / base:.1f}x | {100 * r['client_cpu']:.0f} % | {r['load']:.1f} |"
         )
+    last = rows[-1]
+    ok = last["min_rate"] >= TARGET_RATE and last["min_realtime"] >= TARGET_RTF
+    print(
+        f"target ({args.sessions} sessions, >= {TARGET_RATE:g} msg/s and real-time factor >= "
+        f"{TARGET_RTF:g} for every session): {'met' if ok else 'NOT met'}; load average "
+        f"{last['load']:.1f} on {os.cpu_count()} cores"
+    )
     return 0
 
 

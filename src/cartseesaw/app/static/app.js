@@ -649,7 +649,7 @@ function frame() {
   while (rateWindow.length && rateWindow[0][0] < now - 2000) rateWindow.shift();
   if (rateWindow.length > 1) {
     const a = rateWindow[0], b = rateWindow[rateWindow.length - 1];
-    if (b[0] > a[0]) $("rate").textContent = ((b[1] - a[1]) / ((b[0] - a[0]) / 1000)).toFixed(0) + " msg/s";
+    if (b[0] > a[0]) $("rate").textContent = ((b[1] - a[1]) / ((b[0] - a[0]) / 1000)).toFixed(0) + "/s";
   }
   requestAnimationFrame(frame);
 }

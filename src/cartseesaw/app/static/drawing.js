@@ -114,7 +114,9 @@ class StripChart {
     ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
     const w = W / dpr, h = H / dpr;
     const hasRight = o.series.some((x) => x.axis === "right");
-    const L = 54, R = hasRight ? 60 : 14, T = 20, B = 18;
+    // One margin for every scope, with or without a right axis, so their time axes (and the
+    // cursors) line up.
+    const L = 54, R = 60, T = 20, B = 18;
     ctx.clearRect(0, 0, w, h);
     const win = scope.window;
     const newest = this.t.length ? this.t[this.t.length - 1] : win;
@@ -478,8 +480,13 @@ function renderMetrics(m) {
   for (const [kind, scale, unit, d] of [["r", 1 / MM, " mm", 2], ["theta", 1 / DEG, "\u00b0", 4]]) {
     const x = m[kind];
     $("m-" + kind + "-overshoot").textContent = x.overshoot === null ? "\u2014" : x.overshoot.toFixed(1) + " %";
-    $("m-" + kind + "-rise_time").textContent = fmtMetric(x.rise_time, "rise", 3) + (typeof x.rise_time === "number" ? " s" : "");
-    $("m-" + kind + "-settling_time").textContent = fmtMetric(x.settling_time, "settling", 3) + (typeof x.settling_time === "number" ? " s" : "");
-    $("m-" + kind + "-steady_state_error").textContent = x.steady_state_error === null ? "\u2014" : fmtSigned(x.steady_state_error * scale, d) + unit;
+    // Not reached yet: at least as long as the step has been scored ("> 4.2 s").
+    const time = (v) => (v === "inf" ? "> " + ago.toFixed(1) + " s" : fmtMetric(v, "", 3) + (typeof v === "number" ? " s" : ""));
+    $("m-" + kind + "-rise_time").textContent = time(x.rise_time);
+    $("m-" + kind + "-settling_time").textContent = time(x.settling_time);
+    // Before the step has settled, the mean error so far is shown in brackets.
+    const settled = typeof x.settling_time === "number";
+    const sse = x.steady_state_error === null ? "\u2014" : fmtSigned(x.steady_state_error * scale, d) + unit;
+    $("m-" + kind + "-steady_state_error").textContent = settled || sse === "\u2014" ? sse : "(" + sse + ")";
   }
 }
