@@ -102,10 +102,12 @@ async def phase_with_stats(url: str, http_url: str, sessions: int, duration: flo
     cpu = (cpu_seconds(PID) - c0) / wall
     client_cpu = (time.process_time() - p0) / wall
     results = await asyncio.gather(*tasks)
-    sent = sorted(s["messages_sent"] for s in last)
-    sent0 = sorted(s["messages_sent"] for s in first)
-    sent_rates = [(b - a) / wall for a, b in zip(sent0, sent, strict=True)]
-    server_rtf = [s["rtf"] for s in last if s.get("rtf") is not None]
+    before = {s["label"]: s["messages_sent"] for s in first}
+    # sessions present at both snapshots (a session of the previous phase may still be closing)
+    sent_rates = [
+        (s["messages_sent"] - before[s["label"]]) / wall for s in last if s["label"] in before
+    ]
+    server_rtf = [s["rtf"] for s in last if s.get("rtf") is not None and s["label"] in before]
     return results, cpu, client_cpu, sent_rates, server_rtf
 
 

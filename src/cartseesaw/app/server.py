@@ -245,6 +245,7 @@ def create_app(config: LabConfig | None = None, access: Access | None = None) ->
                         "uptime": now - s.opened,
                         "t": s.t,
                         "samples": s.samples_total,
+                        "label": manager.extras[s.id].label if s.id in manager.extras else "",
                         "rtf": manager.extras[s.id].meter.value if s.id in manager.extras else None,
                     }
                     for s in manager.sessions.values()
