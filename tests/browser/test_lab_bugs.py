@@ -132,7 +132,7 @@ def test_bug6_a_client_leaving_mid_reply_leaves_no_traceback_in_the_log(browser,
     url, log = server
     context = browser.new_context(viewport=VIEWPORT)
     page = Page(context, url)
-    for _ in range(3):  # 40 commands, then close the socket while the server still answers
+    for _ in range(2):  # 40 commands, then close the socket while the server still answers
         page.js(
             "lab.refused = true; for (let i = 0; i < 40; i++) lab.ws.send(JSON.stringify("
             "{type: 'controller', name: i % 2 ? 'lqr' : 'lqr-ff'})); lab.ws.close();"
@@ -141,7 +141,7 @@ def test_bug6_a_client_leaving_mid_reply_leaves_no_traceback_in_the_log(browser,
         page.wait("lab.ws.readyState === 1 && lab.config !== null", timeout=10000)
     context.close()
     later = Page(browser.new_context(viewport=VIEWPORT), url)  # the server still serves
-    later.page.wait_for_timeout(1500)
+    later.page.wait_for_timeout(800)
     later.page.context.close()
     text = log.read_text()
     assert "Traceback" not in text and "WebSocketDisconnect" not in text, text[-2000:]

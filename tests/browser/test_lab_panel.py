@@ -47,7 +47,7 @@ def test_scopes_rig_and_controls_are_visible_together(browser, server, viewport)
         lab.page.wait_for_timeout(500)
         assert lab.page.locator("#chart-r").bounding_box() == before  # Apply scrolls nothing
         lab.page.locator("#sp-slider").fill("60")
-        lab.page.wait_for_timeout(2500)
+        lab.page.wait_for_timeout(1200)
         name = f"lab-{viewport['width']}x{viewport['height']}.png"
         ARTIFACTS.mkdir(exist_ok=True)
         lab.page.screenshot(path=str(ARTIFACTS / name))
@@ -55,7 +55,7 @@ def test_scopes_rig_and_controls_are_visible_together(browser, server, viewport)
         lab.wait("lab.design !== null")
         for sel in ("#polemap", "#preview", "#des-apply"):  # the Design view fits the height
             assert inside(lab.page.locator(sel).bounding_box(), viewport), sel
-        lab.page.wait_for_timeout(600)
+        lab.page.wait_for_timeout(300)
         lab.page.screenshot(path=str(ARTIFACTS / name.replace("lab-", "lab-design-")))
         assert lab.errors == []
     finally:
@@ -82,7 +82,7 @@ def test_scope_tools_freeze_window_cursors_and_tilt(browser, server):
     try:
         lab.page.locator("#sp-slider").fill("110")
         lab.page.select_option("#scope-window", "2")
-        lab.page.wait_for_timeout(1500)
+        lab.page.wait_for_timeout(700)
         assert lab.js("lab.charts.r.geom.win") == 2
         lab.page.click("#scope-freeze")
         lab.page.wait_for_timeout(200)
@@ -112,8 +112,8 @@ def test_scope_tools_freeze_window_cursors_and_tilt(browser, server):
         ]
         # the ×10 tilt drawing stays above the floor at the end of the stroke
         lab.page.select_option("#tilt-scale", "10")
-        lab.page.wait_for_timeout(2500)
-        assert abs(lab.js("lab.last.theta")) > 0.04  # about 2.6 deg at 110 mm
+        lab.wait("Math.abs(lab.last.theta) > 0.04", 5000)  # about 2.6 deg at 110 mm
+        lab.page.wait_for_timeout(100)
         assert lab.js("lab.seesaw.lowest < lab.seesaw.floorY")
         assert lab.errors == []
     finally:

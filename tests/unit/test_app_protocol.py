@@ -141,3 +141,19 @@ def test_arbitrary_json_never_crashes_the_validator(value):
         validate_message(value)
     except ProtocolError:
         pass
+
+
+def test_the_designer_schema_and_the_controller_factory_share_one_range_table():
+    from cartseesaw.app.protocol import SCHEMA
+    from cartseesaw.controllers.lqr import Q_WEIGHT_MAX, R_WEIGHT_RANGE, design_lqr
+    from cartseesaw.errors import ParameterError
+    from cartseesaw.params import preset
+
+    assert SCHEMA["lqr"]["q"].hi == Q_WEIGHT_MAX
+    assert (SCHEMA["lqr"]["r"].lo, SCHEMA["lqr"]["r"].hi) == R_WEIGHT_RANGE
+    rig = preset("paper")
+    with pytest.raises(ParameterError, match="r: got 1e-12"):
+        design_lqr(rig, [100, 1, 10, 100], 1e-12)
+    with pytest.raises(ParameterError, match="at most 1e"):
+        design_lqr(rig, [1e300, 1, 10, 100], 1.0)
+    design_lqr(rig, [Q_WEIGHT_MAX, 1, 10, 100], R_WEIGHT_RANGE[0])  # the edges are accepted
