@@ -423,12 +423,11 @@ async def _serve(
         session.messages_sent += 1
 
     session.notify = send
-    session.slots = manager.experiment_slots
     await send(session.describe())
     ticker = asyncio.create_task(_tick(session, extras, config, send))
     bucket = student.bucket if student is not None else None
     try:
-        await _read(ws, session, config, send, bucket, lambda: gone)
+        await _read(ws, session, config, send, bucket, lambda: gone, manager.experiment_slots)
     finally:
         ticker.cancel()
         if session.design_task is not None:
@@ -521,6 +520,7 @@ async def _read(
     send,
     bucket: TokenBucket | None,
     gone=lambda: False,
+    slots: asyncio.Semaphore | None = None,
 ) -> None:
     bucket = bucket or TokenBucket(config.rate_limit_per_s, config.rate_burst)
     last_limit_error = -math.inf
@@ -556,7 +556,7 @@ async def _read(
             continue
         try:
             msg = parse_message(raw)
-            reply = await handle(session, msg)
+            reply = await handle(session, msg, slots)
         except ProtocolError as exc:
             await send({"type": "error", "field": exc.field, "message": str(exc)})
             continue
@@ -624,8 +624,13 @@ async def _design_worker(session: LabSession) -> None:
             await session.notify(reply)
 
 
-async def handle(session: LabSession, msg: dict[str, Any]) -> list[dict[str, Any]]:
-    """Apply one validated message to the session; return the replies to send."""
+async def handle(
+    session: LabSession, msg: dict[str, Any], slots: asyncio.Semaphore | None = None
+) -> list[dict[str, Any]]:
+    """Apply one validated message to the session; return the replies to send.
+
+    ``slots`` caps the experiment children of the whole server (see ``Access``).
+    """
     kind = msg["type"]
     if kind == "ping":
         return [{"type": "pong", "state": session.state()}]
@@ -679,6 +684,6 @@ async def handle(session: LabSession, msg: dict[str, Any]) -> list[dict[str, Any
         if session.experiments is None:
             session.experiments = experiments.ExperimentJob(session.config.experiments_only)
         if msg["action"] == "run":
-            session.experiments.start(session.notify, getattr(session, "slots", None))
+            session.experiments.start(session.notify, slots)
         return [session.experiments.status()]
     raise ProtocolError(f"type: got {kind!r}, expected a known message type", "type")

@@ -65,6 +65,18 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+def _own_address() -> str:
+    """The machine's address on its network (its host name if it has none but loopback)."""
+    import socket
+
+    name = socket.gethostname()
+    try:
+        address = socket.gethostbyname(name)
+    except OSError:
+        return name
+    return name if address.startswith("127.") else address
+
+
 def run(args: argparse.Namespace) -> int:
     """Serve until interrupted."""
     from ..errors import DependencyNotInstalled, field_error, require_extra
@@ -113,7 +125,10 @@ def run(args: argparse.Namespace) -> int:
     config = LabConfig(
         max_sessions=args.max_sessions, default_rig=rig, max_record_s=args.max_record_s
     )
-    shown = "127.0.0.1" if args.host in ("0.0.0.0", "::") else args.host
+    shown = args.host
+    if args.host in ("0.0.0.0", "::"):
+        # A wildcard bind: students need this machine's address, not loopback.
+        shown = _own_address() if args.classroom else "127.0.0.1"
     url = f"http://{'[' + shown + ']' if ':' in shown else shown}:{args.port}/"
     classroom = None
     if args.classroom:
