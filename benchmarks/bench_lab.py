@@ -42,7 +42,8 @@ TARGET_RTF = 0.99
 """Issue #13's real-time factor target."""
 
 
-async def client(url: str, duration: float, index: int) -> dict:
+async def client(url: str, index: int, window: dict) -> dict:
+    """One session: counts telemetry between ``window['start']`` and ``window['stop']``."""
     import websockets
 
     async with websockets.connect(url, max_size=2**22) as ws:
@@ -53,35 +54,30 @@ async def client(url: str, duration: float, index: int) -> dict:
         n_msgs = n_samples = 0
         t_first = t_last = None
         sim_first = sim_last = 0.0
-        start = time.monotonic()
-        next_cmd = start + 2.0
+        next_cmd = time.monotonic() + 2.0
         sign = 1
-        while time.monotonic() - start < duration + WARMUP:
+        while not window["stop"].is_set():
             msg = json.loads(await ws.recv())
             if msg["type"] != "telemetry":
                 continue
             now = time.monotonic()
-            if now - start < WARMUP:
+            if now >= next_cmd:
+                sign = -sign
+                await ws.send(json.dumps({"type": "setpoint", "r_mm": sign * (20 + index)}))
+                next_cmd += 2.0
+            if not window["start"].is_set():
                 continue
             if t_first is None:
                 t_first, sim_first = now, msg["state"]["t"]
             t_last, sim_last = now, msg["state"]["t"]
             n_msgs += 1
             n_samples += len(msg["t"])
-            if now >= next_cmd:
-                sign = -sign
-                await ws.send(json.dumps({"type": "setpoint", "r_mm": sign * (20 + index)}))
-                next_cmd += 2.0
         wall = t_last - t_first
         return {
             "rate": (n_msgs - 1) / wall,
             "samples_per_s": n_samples / wall,
             "realtime": (sim_last - sim_first) / wall,
         }
-
-
-async def phase(url: str, sessions: int, duration: float) -> list[dict]:
-    return await asyncio.gather(*(client(url, duration, i) for i in range(sessions)))
 
 
 def server_stats(http_url: str) -> list[dict]:
@@ -92,13 +88,20 @@ def server_stats(http_url: str) -> list[dict]:
 
 
 async def phase_with_stats(url: str, http_url: str, sessions: int, duration: float):
-    tasks = [asyncio.create_task(client(url, duration, i)) for i in range(sessions)]
+    window = {"start": asyncio.Event(), "stop": asyncio.Event()}
+    tasks = [asyncio.create_task(client(url, i, window)) for i in range(sessions)]
     await asyncio.sleep(WARMUP)
     first = await asyncio.to_thread(server_stats, http_url)
+    deadline = time.monotonic() + 60.0
+    while len(first) < sessions and time.monotonic() < deadline:  # a loaded machine connects slowly
+        await asyncio.sleep(0.5)
+        first = await asyncio.to_thread(server_stats, http_url)
+    window["start"].set()
     c0, w0, p0 = cpu_seconds(PID), time.monotonic(), time.process_time()
     await asyncio.sleep(duration)
     last = await asyncio.to_thread(server_stats, http_url)
     wall = time.monotonic() - w0
+    window["stop"].set()
     cpu = (cpu_seconds(PID) - c0) / wall
     client_cpu = (time.process_time() - p0) / wall
     results = await asyncio.gather(*tasks)
@@ -135,6 +138,27 @@ def run_phase(url: str, pid: int, sessions: int, duration: float) -> dict:
         "client_cpu": client_cpu,
         "load": max(load0, os.getloadavg()[0]),
     }
+
+
+def controller_switch_ms(repeats: int = 10) -> tuple[float, float]:
+    """Time [ms] of one controller change (an LQR design, in the event loop), with OpenBLAS's
+    default threads and then with one thread (what ``cartseesaw lab`` sets, app/blas.py)."""
+    from cartseesaw.app.blas import limit_blas_threads
+    from cartseesaw.controllers.registry import make_controller
+    from cartseesaw.params import preset
+
+    rig = preset("paper")
+    make_controller("lqr", rig, {})
+
+    def timed() -> float:
+        t0 = time.perf_counter()
+        for _ in range(repeats):
+            make_controller("lqr", rig, {})
+        return (time.perf_counter() - t0) / repeats * 1e3
+
+    default = timed()
+    limit_blas_threads(1)
+    return default, timed()
 
 
 def main() -> int:
@@ -181,6 +205,12 @@ def main() -> int:
             f"| {100 * r['cpu']:.1f} % "
             f"| {r['cpu'] / base:.1f}x | {100 * r['client_cpu']:.0f} % | {r['load']:.1f} |"
         )
+    default_ms, single_ms = controller_switch_ms()
+    print(
+        f"controller change (LQR design, in the event loop): {default_ms:.1f} ms with OpenBLAS's "
+        f"default threads, {single_ms:.1f} ms with one thread "
+        f"({os.environ.get('OPENBLAS_NUM_THREADS', 'unset')} in the environment)"
+    )
     last = rows[-1]
     ok = last["min_rate"] >= TARGET_RATE and last["min_realtime"] >= TARGET_RTF
     print(

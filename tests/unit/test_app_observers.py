@@ -123,3 +123,10 @@ def test_the_real_time_meter():
         value = meter.tick(0.02 * k, 0.02 * 0.9, True)
     assert value == pytest.approx(0.9)
     assert meter.tick(4.0, 0.0, False) is None
+
+
+def test_the_lab_can_limit_every_loaded_openblas_to_one_thread():
+    from cartseesaw.app.blas import limit_blas_threads, loaded_openblas
+
+    done = limit_blas_threads(1)
+    assert done == (len(loaded_openblas()) if loaded_openblas() else 0)

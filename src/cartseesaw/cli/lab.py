@@ -95,7 +95,10 @@ def run(args: argparse.Namespace) -> int:
         )
     import uvicorn
 
+    from ..app.blas import limit_blas_threads
     from ..app.server import create_app
+
+    limit_blas_threads(1)  # 4x4 matrices: BLAS threads only spin (see app/blas.py)
     from ..app.session import LabConfig, available_rigs
 
     rig = {"virtual": "ideal", "pneumatic": "pneumatic"}[args.rig]
