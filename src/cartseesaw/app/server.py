@@ -497,6 +497,7 @@ async def _tick(session: LabSession, extras: SessionExtras, config: LabConfig, s
         if now - next_tick > MAX_TICK_BACKLOG * period:
             next_tick = now + period
         running = not session.paused
+        samples_before = session.samples_total
         try:
             batch = session.advance(per_tick)
         except Exception as exc:  # a controller that raises: safe state, tell the operator
@@ -506,7 +507,7 @@ async def _tick(session: LabSession, extras: SessionExtras, config: LabConfig, s
             await send({"type": "error", "field": "controller", "message": session.status})
         extras.meter.tick(
             loop.time(),
-            len(batch["t"]) * config.decimation * session.timing.dt if running else 0.0,
+            (session.samples_total - samples_before) * session.timing.dt,
             running and not session.paused,
         )
         await _observe(session, extras, batch, send)
