@@ -127,3 +127,11 @@ kernel's parent-death signal acts at once; 5 s leaves room for a loaded 2-core m
 INTERRUPT_STOP_S = 3.0
 """Ctrl-C of montecarlo must end the process within this (issue #12 asks for about a second;
 the margin covers process teardown on a loaded 2-core machine)."""
+LAB_STEP_TIME_ATOL = 5.5e-3
+"""Live step metrics use the streamed samples (every 5th 1 ms sample): a time they find (rise,
+settling) is within one stream interval (5 ms) of the full-rate run's, plus round-off."""
+LAB_STEP_OVERSHOOT_ATOL = 0.2
+"""Overshoot [% of the step] from 5 ms samples vs 1 ms: the peak of a ~1 s response moves by
+< 0.1 % of the step between samples 5 ms apart."""
+LAB_STEP_SSE_ATOL = 2e-5
+"""Steady-state error [m] over whole seesaw periods, 5 ms vs 1 ms sampling of a settled tail."""

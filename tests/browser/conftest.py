@@ -1,6 +1,9 @@
+"""The browser tests' shared fixtures: the Chromium gate and one headless Chromium per module."""
+
 import pytest
 
 from tests.browser.chromium import browser_gate
+from tests.browser.pagetools import CHROMIUM, CHROMIUM_ARGS
 
 
 @pytest.fixture(scope="session", autouse=True)
@@ -13,3 +16,13 @@ def _chromium_present():
     verdict, reason = browser_gate()
     if verdict == "fail":
         pytest.fail(reason, pytrace=False)
+
+
+@pytest.fixture(scope="module")
+def browser():
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=CHROMIUM_ARGS)
+        yield b
+        b.close()

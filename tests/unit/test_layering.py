@@ -11,7 +11,8 @@ read with ``ast`` from the source files. A new top-level module must be given a 
 3. Control: ``controllers``, ``estimators``, ``trajectories``.
 4. ``sim``: the sampled-data engine.
 5. What defines and scores a run: ``scenario`` (a run as data, built on the engine),
-   ``experiments`` (named scenarios) and ``analysis.metrics`` (the metrics an experiment reports),
+   ``experiments`` (named scenarios), ``analysis.metrics`` (the metrics an experiment reports)
+   and ``analysis.verdict`` (the condition a run ends in, part of its metrics),
    and the package root ``cartseesaw`` (it re-exports the core, up to ``scenario``).
 6. Edges, in their own order, lowest first; an edge imports only the core and the edges before it,
    never a sibling of its own rank:
@@ -50,6 +51,8 @@ LAYERS: dict[str, float] = {
     "scenario": 5,
     "experiments": 5,
     "analysis.metrics": 5,
+    "analysis.verdict": 5,
+    "analysis.windows": 5,
     "": 5,  # the package root, cartseesaw/__init__.py
     "analysis": 6.0,
     "io": 6.1,

@@ -22,34 +22,11 @@ from ..metric_rules import SETTLING_BAND as SETTLING_BAND
 from ..metric_rules import STEADY_WINDOW as STEADY_WINDOW
 from ..plant import mode_period as mode_period
 from ..sim.result import SimResult
-
-
-def seesaw_period(result: SimResult) -> float:
-    """Period [s] of the undamped seesaw mode at the origin (about 0.62 s on Table I)."""
-    return mode_period(result.params.seesaw)
-
-
-def steady_span(duration: float, period: float) -> float:
-    """Length [s] of the steady window: whole seesaw periods within the last 2 s (or all)."""
-    window = min(STEADY_WINDOW, duration)
-    n_periods = math.floor(window / period)
-    return n_periods * period if n_periods >= 1 else window
-
-
-def steady_mask(time: np.ndarray, ref: np.ndarray, period: float) -> np.ndarray:
-    """The samples of the steady window after the reference's last change (finite rows only)."""
-    i0 = _last_change(ref)
-    mask = np.zeros(time.size, dtype=bool)
-    if i0 >= time.size - 1:
-        return mask
-    span = steady_span(float(time[-1] - time[i0]), period)
-    mask[i0:] = time[i0:] >= time[-1] - span
-    return mask
-
-
-def _last_change(ref: np.ndarray) -> int:
-    changes = np.flatnonzero(np.abs(np.diff(ref)) > 0)
-    return int(changes[-1] + 1) if changes.size else 0
+from .verdict import judge
+from .windows import last_change as _last_change
+from .windows import seesaw_period as seesaw_period
+from .windows import steady_mask as steady_mask
+from .windows import steady_span
 
 
 def step_metrics(
@@ -101,6 +78,27 @@ def step_metrics(
     tail = seg_t >= seg_t[-1] - steady_span(float(seg_t[-1] - seg_t[0]), period)
     out[f"steady_state_error_{kind}"] = float(np.mean(seg_e[tail]))
     return out
+
+
+RISE_FROM, RISE_TO = 0.1, 0.9
+"""Rise time: from 10 % to 90 % of the step."""
+
+
+def rise_time(time: np.ndarray, y: np.ndarray, final: float, kind: str) -> float:
+    """10–90 % rise time [s] of a step from ``y[0]`` to ``final``.
+
+    NaN for a step smaller than :data:`MIN_STEP` (no meaningful rise), inf while y has not yet
+    reached 90 % of the step.
+    """
+    step = final - y[0]
+    if y.size < 2 or not abs(step) >= MIN_STEP[kind]:
+        return math.nan
+    progress = (y - y[0]) / step
+    lo = np.flatnonzero(progress >= RISE_FROM)
+    hi = np.flatnonzero(progress >= RISE_TO)
+    if hi.size == 0:
+        return math.inf
+    return float(time[hi[0]] - time[lo[0]])
 
 
 def step_segments(ref: np.ndarray) -> list[tuple[int, int]]:
@@ -235,7 +233,6 @@ def compute_metrics(result: SimResult) -> dict[str, Any]:
     if integral is not None and np.any(np.isfinite(integral)):
         m["integral_force_max"] = float(np.nanmax(np.abs(integral)))
         m["integral_force_final"] = float(integral[np.isfinite(integral)][-1])
-    from .verdict import judge  # verdict builds on this module's windows
 
     verdict = judge(result)
     m["verdict"] = verdict.text

@@ -29,7 +29,8 @@ from typing import Any
 
 import numpy as np
 
-from .metrics import MIN_BAND, SETTLING_BAND, seesaw_period, steady_mask
+from ..metric_rules import MIN_BAND, SETTLING_BAND
+from .windows import last_change, seesaw_period, steady_mask
 
 OK = "ok"
 END_STOP = "end stop"
@@ -177,7 +178,7 @@ def judge(result: Any) -> Verdict:
         for kind, col, unit in (("r", 0, ("mm", 1e3)), ("theta", 2, ("deg", 180 / math.pi))):
             ref = result.reference[:, col]
             y = result.states[:, col]
-            i0 = _last_change(ref)
+            i0 = last_change(ref)
             band = max(SETTLING_BAND * abs(ref[-1] - y[i0]), MIN_BAND[kind])
             name = "θ" if kind == "theta" else kind
             got = _signal_condition(time[tail], y[tail], band, name, unit)
@@ -190,11 +191,6 @@ def judge(result: Any) -> Verdict:
                 details.extend(found[cond])
         return Verdict(tuple(conditions), tuple(details), tuple(unsettled))
     return Verdict(tuple(conditions), tuple(details))
-
-
-def _last_change(ref: np.ndarray) -> int:
-    changes = np.flatnonzero(np.abs(np.diff(ref)) > 0)
-    return int(changes[-1] + 1) if changes.size else 0
 
 
 def judge_metrics(metrics: dict[str, Any], i: int | None = None) -> Verdict:
