@@ -121,3 +121,8 @@ through a stable closed loop for 2e3-1e4 samples, stay near 1e-12 relative; 1e-9
 for sums of many terms and still catches any wrong equation (those differ by > 1e-4)."""
 FAST_KERNEL_ATOL = 1e-12
 """Absolute floor for fast-kernel metrics near zero (steady-state errors) [SI]."""
+
+# -- modal analysis (issue 17) -----------------------------------------------------------------
+EIGEN_RTOL = 1e-10
+"""Eigenpairs from LAPACK on a 4x4 matrix with entries of order 1e2: residuals are ~1e-14
+relative; 1e-10 leaves margin and still catches a wrong scaling or a swapped component."""

@@ -1,4 +1,4 @@
-"""``cartseesaw equilibrium``, ``linearize`` and ``info``: the model, without simulating."""
+"""``cartseesaw equilibrium``, ``linearize``, ``modes`` and ``info``: the model, no simulation."""
 
 from __future__ import annotations
 
@@ -27,6 +27,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     _model_args(p)
     p.set_defaults(func=run_linearize)
+
+    p = add_command(
+        sub,
+        "modes",
+        "eigenvalues, frequencies, damping and mode shapes of the linearisation",
+        "  cartseesaw modes --r 0\n  cartseesaw modes --r 0.1 --json\n",
+    )
+    _model_args(p)
+    p.set_defaults(func=run_modes)
 
     p = add_command(
         sub,
@@ -122,6 +131,33 @@ def run_linearize(args: argparse.Namespace) -> int:
         f"controllable: {is_controllable(a, b)}; observable from r: {is_observable(a, c_r)}, "
         f"from theta: {is_observable(a, c_th)}"
     )
+    return 0
+
+
+def run_modes(args: argparse.Namespace) -> int:
+    """Print the modal analysis in display units (mm, deg, Hz)."""
+    from ..modal import modal_analysis
+
+    plant = _plant(args)
+    _check_r(plant, args.r)
+    result = modal_analysis(plant, args.r)
+    if args.json:
+        print_json(result.to_dict())
+        return 0
+    print(
+        f"modes at r* = {fmt_mm(result.r_star)} (theta* = {fmt_deg(result.theta_star)}, "
+        f"tau* = {result.tau_star:+.4f} N)"
+    )
+    print("  eigenvalue [1/s]        kind         f [Hz]  zeta     shape: theta per r, phase")
+    for mode in result.modes:
+        ev = mode.eigenvalue
+        re_part = 0.0 if abs(ev.real) < 1e-9 else ev.real  # no "-0.0000" for undamped modes
+        zeta = 0.0 if abs(re_part) == 0.0 else mode.damping
+        print(
+            f"  {re_part:+8.4f} {ev.imag:+9.4f}j   {mode.kind:<11}  {mode.frequency_hz:6.3f}  "
+            f"{zeta:+.4f}  {mode.theta_per_r:+.4f} deg/mm at {mode.theta_phase_deg:+6.1f} deg"
+        )
+    print("(shape: seesaw amplitude per 1 mm of cart amplitude; phase 180 deg = opposite sense)")
     return 0
 
 
