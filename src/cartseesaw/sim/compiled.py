@@ -21,6 +21,7 @@ Adding a controller family
    row (5,), ``lg`` the log values to write (one per ``log_names`` of the Python controller).
 2. Give it a code and a branch in :func:`controller_step`.
 3. :func:`register_twin` the Python class with a ``pack(controller) -> (pc, cs0)`` function.
+
 The equivalence test then runs the family through both engines.
 """
 
