@@ -16,6 +16,7 @@ import importlib
 import re
 import shutil
 import sys
+import types
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
@@ -23,6 +24,10 @@ ROOT = HERE.parent
 sys.path.insert(0, str(ROOT / "src"))
 
 import cartseesaw
+
+# ``cartseesaw.__main__`` runs the command line when imported; autosummary's recursive scan
+# imports every submodule, so give it an inert stand-in (the page skips it anyway).
+sys.modules.setdefault("cartseesaw.__main__", types.ModuleType("cartseesaw.__main__"))
 
 
 def _sync_labs() -> None:
