@@ -37,7 +37,8 @@ def main() -> int:
     """Run the two timings and print them."""
     print(f"load average before: {os.getloadavg()}")
     sheets = timed([sys.executable, "courseware/run_sheets.py", "--limit", "60"])
-    print(f"lab sheets (run_sheets.py): wall {sheets[0]:.1f} s, CPU {sheets[1]:.1f} s, rc {sheets[2]}")
+    wall, cpu, code = sheets
+    print(f"lab sheets (run_sheets.py): wall {wall:.1f} s, CPU {cpu:.1f} s, rc {code}")
     for generated in ("docs/_build", "docs/labs", "docs/api/generated"):
         shutil.rmtree(ROOT / generated, ignore_errors=True)
     build = [sys.executable, "-m", "sphinx", "-j", "2", "-W", "--keep-going", "-q", "-b", "html"]

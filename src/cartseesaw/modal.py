@@ -61,7 +61,7 @@ class Mode:
 
     @property
     def time_constant(self) -> float:
-        """1/|Re λ| [s]: the e-folding time of growth or decay; inf if undamped."""
+        """The e-folding time 1/|Re λ| [s] of growth or decay; inf if undamped."""
         re = abs(self.eigenvalue.real)
         return float(1.0 / re) if re > _ZERO_REAL else math.inf
 
