@@ -131,10 +131,32 @@ def _check_lab_times(app, env) -> None:
         logger.info(f"lab sheets: {total:.1f} s in all")
 
 
+_REMOTE = re.compile(
+    r"<(?:script|link|img|iframe|source|audio|video)\b[^>]*?\b(?:src|href)=[\"'](?:https?:)?//",
+    re.IGNORECASE,
+)
+"""A tag that would load something from the network (plain ``<a href>`` links are fine)."""
+
+
+def _check_offline(app, exception) -> None:
+    """Warn (an error under -W) for every page that loads a resource from the network."""
+    from sphinx.util import logging
+
+    if exception is not None or app.builder.format != "html":
+        return
+    logger = logging.getLogger("cartseesaw.offline")
+    for page in sorted(Path(app.outdir).rglob("*.html")):
+        hits = _REMOTE.findall(page.read_text(encoding="utf-8", errors="replace"))
+        if hits:
+            name = page.relative_to(app.outdir)
+            logger.warning(f"{name} loads {len(hits)} resource(s) from the network: {hits[0]}...")
+
+
 def setup(app) -> None:
-    """Connect the docstring hook and the lab-sheet time check."""
+    """Connect the docstring hook, the lab-sheet time check and the offline check."""
     app.connect("autodoc-process-docstring", _escape_bars)
     app.connect("env-check-consistency", _check_lab_times)
+    app.connect("build-finished", _check_offline)
 
 
 project = "cartseesaw"
