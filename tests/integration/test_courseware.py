@@ -65,12 +65,14 @@ def test_check_flags_a_teacher_folder():
 
 
 @pytest.mark.slow
-def test_student_sheet_runs_up_to_its_first_unanswered_checkpoint(tmp_path):
-    make_student.make_student(tmp_path, [COURSEWARE / "01_modelling.md"])
-    ok, _, error = run_sheets.run_sheet(tmp_path / "01_modelling.md")
+@pytest.mark.parametrize("sheet", SHEETS, ids=lambda p: p.stem)
+def test_student_sheet_runs_up_to_its_first_unanswered_checkpoint(sheet, tmp_path):
+    make_student.make_student(tmp_path, [sheet])
+    ok, _, error = run_sheets.run_sheet(tmp_path / sheet.name)
     assert not ok
-    assert "TaskNotDone" in error and "task 1.1 is not done yet" in error
-    assert "k_per_rad" in error
+    number = int(sheet.name[:2])
+    # everything before the first checkpoint ran; it stopped there, naming the task
+    assert "TaskNotDone" in error and f"task {number}.1 is not done yet" in error, error[-500:]
 
 
 @pytest.mark.slow
