@@ -135,3 +135,7 @@ LAB_STEP_OVERSHOOT_ATOL = 0.2
 < 0.1 % of the step between samples 5 ms apart."""
 LAB_STEP_SSE_ATOL = 2e-5
 """Steady-state error [m] over whole seesaw periods, 5 ms vs 1 ms sampling of a settled tail."""
+# -- modal analysis (issue 17) -----------------------------------------------------------------
+EIGEN_RTOL = 1e-10
+"""Eigenpairs from LAPACK on a 4x4 matrix with entries of order 1e2: residuals are ~1e-14
+relative; 1e-10 leaves margin and still catches a wrong scaling or a swapped component."""
