@@ -33,7 +33,7 @@ SPEC_KEYS = ("name", "title", "paper_figure", "summary", "controllers", "scenari
 PAPER_CONTROLLERS = ("paper-lqr", "paper-supervisory")
 """The paper's two controllers; every other entry is a baseline or an improvement."""
 
-_SHIPPED = ("fig9", "fig10", "fig11", "transfer", "saturation")
+_SHIPPED = ("fig9", "fig10", "fig11", "transfer", "saturation", "constrained")
 """Specs shipped as package data, in presentation order."""
 
 
