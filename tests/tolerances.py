@@ -121,3 +121,9 @@ through a stable closed loop for 2e3-1e4 samples, stay near 1e-12 relative; 1e-9
 for sums of many terms and still catches any wrong equation (those differ by > 1e-4)."""
 FAST_KERNEL_ATOL = 1e-12
 """Absolute floor for fast-kernel metrics near zero (steady-state errors) [SI]."""
+
+QP_AGREEMENT = 1e-6
+"""MPC QP: DAQP (active set, exact to round-off on the final active set) against PIQP at 1e-10
+(interior point) on the same problem; the issue asks for 1e-6, both reach ~1e-9."""
+MPC_STEADY_STATE = 1e-4
+"""|steady-state r error| [m] after a load torque: the issue's floor of 0.1 mm."""

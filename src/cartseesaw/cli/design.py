@@ -1,4 +1,4 @@
-"""``cartseesaw design lqr|place|check``: state-feedback gains and their closed loop."""
+"""``cartseesaw design lqr|place|check|mpc``: state-feedback gains and their closed loop."""
 
 from __future__ import annotations
 
@@ -12,6 +12,7 @@ EXAMPLES = """  cartseesaw design lqr --q 100,1,10,100 --r 1
   cartseesaw design place --poles=-3+3j,-3-3j,-4+10j,-4-10j
   cartseesaw design place --gamma 2088,840,182,14
   cartseesaw design check --gains 6.73,2.23,-0.38,-0.16
+  cartseesaw design mpc --set horizon=50 --set moves=12
 """
 
 
@@ -54,6 +55,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     cp.add_argument("--dt", type=float, default=1e-3, metavar="S", help="sample period [s]")
     cp.set_defaults(func=run_check)
 
+    from .design_mpc import register as register_mpc
+
+    register_mpc(dsub, _common)
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
 
 

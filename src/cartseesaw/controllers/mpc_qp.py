@@ -45,9 +45,9 @@ INSTALL = {
 """How to install each solver."""
 BIG = 1e20
 """Stand-in for an infinite bound, for the solvers that refuse inf."""
-SLACK_QUADRATIC = 1e6
+SLACK_QUADRATIC = 1e4
 """ρ₂: quadratic weight of a constraint slack [1/m² or 1/rad²], far above Q's entries."""
-SLACK_LINEAR = 1e4
+SLACK_LINEAR = 1e3
 """ρ₁: linear weight of a slack: large enough that the soft constraint is exact when feasible."""
 
 
@@ -411,7 +411,7 @@ class ProxsuiteSolver(QPSolver):
         if warm_w is not None and warm_y is not None:
             self._qp.settings.initial_guess = self._px.InitialGuess.WARM_START
             n = self.qp.n_vars
-            self._qp.solve(warm_w, None, np.concatenate([warm_y[n:], warm_y[:n]]))
+            self._qp.solve(warm_w, None, warm_y[n:])
         else:
             self._qp.settings.initial_guess = self._px.InitialGuess.NO_INITIAL_GUESS
             self._qp.solve()
@@ -450,6 +450,12 @@ def check_solver(name: Any) -> str:
     return str(name)
 
 
-def make_solver(name: str, qp: MpcQP, tol: float = 1e-9) -> QPSolver:
-    """A solver named ``name`` set up for ``qp`` with tolerance ``tol``."""
-    return _SOLVER_CLASSES[check_solver(name)](qp, tol)
+DEFAULT_TOL = {"daqp": 1e-9, "osqp": 1e-6, "piqp": 1e-9, "proxsuite": 1e-9}
+"""Default tolerance per solver: tight for the active-set and interior-point solvers; OSQP's ADMM
+stops at 1e-6 and then polishes (solves the KKT system of the guessed active set)."""
+
+
+def make_solver(name: str, qp: MpcQP, tol: float | None = None) -> QPSolver:
+    """A solver named ``name`` set up for ``qp`` with tolerance ``tol`` (default per solver)."""
+    name = check_solver(name)
+    return _SOLVER_CLASSES[name](qp, DEFAULT_TOL[name] if tol is None else tol)
