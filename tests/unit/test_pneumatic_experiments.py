@@ -15,7 +15,8 @@ def test_on_rig_moves_the_scenario_and_adds_the_retuned_controllers():
     assert spec.scenario.preset == "pneumatic" and spec.scenario.estimator == "kalman"
     assert spec.scenario.reference == ideal.scenario.reference
     assert spec.labels()[: len(ideal.labels())] == ideal.labels()
-    assert spec.labels()[-1] == PNEUMATIC_RETUNED[0].label
+    assert spec.labels()[len(ideal.labels())] == PNEUMATIC_RETUNED[0].label
+    assert spec.labels()[-1] == "mpc"  # PNEUMATIC_ADDED: every experiment on the rig runs mpc
     assert spec.source.startswith("# Run on the 'pneumatic' rig")
     assert ideal.scenario.preset == "paper"  # the shipped spec is untouched
 

@@ -55,6 +55,16 @@ def register(dsub: argparse._SubParsersAction, common) -> None:
     mp.add_argument(
         "--duration", type=float, default=4.0, metavar="S", help="closed-loop run timed [s]"
     )
+    mp.add_argument(
+        "--pulse-limit",
+        type=float,
+        metavar="R_STAR",
+        help="also compute the largest 0.3 s load-torque pulse at r* [m] that any admissible "
+        "input, and this mpc, keep inside the stroke (docs/mpc.md)",
+    )
+    mp.add_argument(
+        "--pulse-duration", type=float, default=0.3, metavar="S", help="pulse length [s]"
+    )
     common(mp)
     mp.set_defaults(func=run_mpc)
 
@@ -102,6 +112,8 @@ def run_mpc(args: argparse.Namespace) -> int:
         "fallbacks": int(np.sum(status == 1)),
         "max_abs_r": float(np.nanmax(np.abs(res.states[:, 0]))),
     }
+    if args.pulse_limit is not None:
+        out["pulse_limit"] = _pulse_limit(rig, settings, ctl, args)
     if args.json:
         print_json(out)
         return 0
@@ -127,4 +139,32 @@ def run_mpc(args: argparse.Namespace) -> int:
         f"max {out['iterations_max']}; fallbacks {out['fallbacks']}"
     )
     print("  (one run on this machine, as loaded as it is now; benchmarks/bench_mpc.py compares)")
+    if "pulse_limit" in out:
+        lim = out["pulse_limit"]
+        print(
+            f"  largest {lim['duration']:g} s load-torque pulse at r* = {lim['r_star'] * 1e3:g} mm "
+            f"with |F| <= {lim['force_max']:g} N:"
+        )
+        print(f"    some admissible input exists (pulse known at onset): {lim['feasible']:.3f} N*m")
+        print(f"    this mpc keeps the cart off the stops:              {lim['mpc']:.3f} N*m")
     return 0
+
+
+def _pulse_limit(rig, settings, ctl, args) -> dict[str, float]:
+    from ..analysis.constrained import largest_feasible_pulse, largest_pulse_held
+    from ..controllers.registry import make_controller
+    from ..errors import field_error
+
+    half = rig.seesaw.half_stroke
+    if not abs(args.pulse_limit) < half:
+        raise field_error("--pulse-limit", args.pulse_limit, f"a cart position |r*| < {half:g} m")
+    if not args.pulse_duration > 0:
+        raise field_error("--pulse-duration", args.pulse_duration, "a duration > 0 [s]")
+    kw = {"r_star": args.pulse_limit, "duration": args.pulse_duration}
+    fresh = make_controller("mpc", rig, settings)
+    return {
+        **kw,
+        "force_max": ctl.force_max,
+        "feasible": largest_feasible_pulse(rig, force_max=ctl.force_max, **kw),
+        "mpc": largest_pulse_held(rig, fresh, **kw),
+    }

@@ -45,9 +45,9 @@ INSTALL = {
 """How to install each solver."""
 BIG = 1e20
 """Stand-in for an infinite bound, for the solvers that refuse inf."""
-SLACK_QUADRATIC = 1e4
+SLACK_QUADRATIC = 1e6
 """ρ₂: quadratic weight of a constraint slack [1/m² or 1/rad²], far above Q's entries."""
-SLACK_LINEAR = 1e3
+SLACK_LINEAR = 1e5
 """ρ₁: linear weight of a slack: large enough that the soft constraint is exact when feasible."""
 
 
@@ -397,6 +397,7 @@ class ProxsuiteSolver(QPSolver):
         self._qp = proxsuite.proxqp.dense.QP(qp.n_vars, 0, qp.n_rows, True)
         self._qp.settings.eps_abs = tol
         self._qp.settings.eps_rel = 0.0
+        self._qp.settings.max_iter = 2000
         self._qp.settings.verbose = False
         self._init = False
 

@@ -30,6 +30,10 @@ PNEUMATIC_RETUNED: tuple[ControllerEntry, ...] = (
 k_I ∈ {5, 10, 20} and hold = blend time ∈ {0.5, 1, 2} s on fig9, fig10 and fig11 with the Kalman
 filter; the fastest-settling setting that beats both paper controllers on overshoot, settling and
 steady-state error in all three."""
+PNEUMATIC_ADDED: tuple[ControllerEntry, ...] = (ControllerEntry("mpc", "mpc", {}),)
+"""Controllers every experiment also runs on the realistic rig: ``mpc``, whose disturbance
+observer turns seal friction and valve dead band into a force bias it compensates (docs/mpc.md,
+"The pneumatic rig")."""
 RIG_ESTIMATOR = "kalman"
 """Estimator of the realistic rig: it measures only r and θ."""
 
@@ -39,10 +43,12 @@ def on_rig(
     preset: str = "pneumatic",
     estimator: str = RIG_ESTIMATOR,
     extra: Sequence[ControllerEntry] = PNEUMATIC_RETUNED,
+    always: Sequence[ControllerEntry] = PNEUMATIC_ADDED,
 ) -> ExperimentSpec:
     """The experiment ``spec`` moved to the rig ``preset`` and the estimator ``estimator``.
 
-    The ``extra`` controllers are appended when the spec already runs a controller of that name.
+    The ``extra`` controllers are appended when the spec already runs a controller of that name,
+    the ``always`` ones whenever the spec has no controller of that label.
     """
     if isinstance(spec, str):
         spec = load_experiment(spec)
@@ -54,6 +60,7 @@ def on_rig(
     names = {c.name for c in spec.controllers}
     labels = {c.label for c in spec.controllers}
     added = tuple(c for c in extra if c.name in names and c.label not in labels)
+    added += tuple(c for c in always if c.label not in labels)
     header = (
         f"# Run on the '{preset}' rig by `cartseesaw reproduce --rig {preset}`: the scenario "
         f'below with\n# preset = "{preset}" and estimator = "{estimator}"'
