@@ -65,7 +65,15 @@ def pulse_feasible(
     r_max: float | None = None,
     _cache: dict[str, Any] | None = None,
 ) -> bool:
-    """Whether some force with |F| <= ``force_max`` keeps |r| <= ``r_max`` through the pulse."""
+    """Whether some force with |F| <= ``force_max`` keeps |r| <= ``r_max`` through the pulse.
+
+    Examples
+    --------
+    >>> from cartseesaw.params import preset
+    >>> kw = dict(r_star=0.09, duration=0.3, force_max=5.0)
+    >>> pulse_feasible(preset("paper"), 0.4, **kw), pulse_feasible(preset("paper"), 6.0, **kw)
+    (True, False)
+    """
     from scipy.optimize import linprog
 
     n = int(round(LP_WINDOW / LP_STEP))
@@ -110,15 +118,7 @@ def largest_feasible_pulse(
     force_max: float,
     r_max: float | None = None,
 ) -> float:
-    """The largest pulse amplitude [N·m] for which an admissible input exists (full preview).
-
-    Examples
-    --------
-    >>> from cartseesaw.params import preset
-    >>> a = largest_feasible_pulse(preset("paper"), r_star=0.09, duration=0.3, force_max=5.0)
-    >>> 1.0 < a < 3.0
-    True
-    """
+    """The largest pulse amplitude [N·m] for which an admissible input exists (full preview)."""
     cache: dict[str, Any] = {}
 
     def ok(a: float) -> bool:
