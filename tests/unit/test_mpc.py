@@ -127,3 +127,19 @@ def test_theta_and_rate_limits_add_rows():
     res = simulate(RIG, ctl, x0=_at_rest(-0.05), reference=SetPoint(0.05), duration=1.0)
     df = np.abs(np.diff(res.force))
     assert np.max(df) <= 50.0 * 1e-3 + 1e-9
+
+
+def test_the_lab_lists_mpc_with_editable_settings_and_runs_it():
+    pytest.importorskip("fastapi")
+    from cartseesaw.app.server import controller_catalogue
+    from cartseesaw.app.session import LabConfig, LabSession
+
+    entry = next(c for c in controller_catalogue() if c["name"] == "mpc")
+    assert entry["settings"]["horizon"] == 50 and entry["settings"]["theta_limit"] is None
+    session = LabSession("test", LabConfig(), seed=1)
+    session.set_controller("mpc", {"horizon": 30, "moves": 8, "q": [100, 1, 10, 100]})
+    session.set_setpoint(0.05)
+    session.advance(300)
+    assert session.controller.qp.horizon == 30 and session.controller_settings["moves"] == 8
+    with pytest.raises(ParameterError, match="controller.moves"):
+        session.set_controller("mpc", {"horizon": 5, "moves": 8})

@@ -22,11 +22,14 @@ STYLES = {
     "supervisory-smooth": {"color": "#6a3d9a", "lw": 1.9},
     "pid": {"color": "#17becf", "lw": 1.0},
     "place": {"color": "#e377c2", "lw": 1.1},
+    "mpc": {"color": "#000000", "lw": 1.6},
 }
 """The paper's controllers in warm colours, the smooth supervisor heaviest; lqr-ff dashed, as it
 often coincides with supervisory-smooth."""
 OTHER_COLORS = ["#8c564b", "#bcbd22", "#7f7f7f", "#393b79"]
 """Further entries (variants), in spec order."""
+STOP_SHOWN = 0.8
+"""The r panel draws the end stops when some trace comes within this fraction of them."""
 ERROR_ZOOM_MM = (3.0, 25.0)
 """Range [mm] of the half-height of the error panel: it frames the steady-state errors."""
 
@@ -79,6 +82,7 @@ def figure_data(result: Any) -> dict[str, Any]:
         "disturbance_onset": float(time[onset[0]]) if onset.size else None,
         "band_mm": band,
         "force_limit": float(runs[0].result.params.actuator.force_limit),
+        "half_stroke_mm": float(runs[0].result.params.seesaw.half_stroke) * fr,
         "error_zoom_mm": zoom,
         "title": f"{spec.name}: {spec.title}"
         + (f" (paper {spec.paper_figure})" if spec.paper_figure else ""),
@@ -147,6 +151,12 @@ def plot_experiment(result: Any) -> Any:
                 fontsize=8,
                 color="0.3",
             )
+        half = data["half_stroke_mm"]
+        near = max(float(np.nanmax(np.abs(data["series"][lab]["r"]))) for lab in labels)
+        if key == "r" and near >= STOP_SHOWN * half:
+            for sign in (-1.0, 1.0):
+                ax.axhline(sign * half, color="0.3", ls="--", lw=0.9)
+            ax.text(0.005, 0.02, f"end stops ±{half:g} mm", transform=ax.transAxes, fontsize=8)
         if key == "r_error":
             ax.axhline(0.0, color="black", ls=":", lw=1.0)
             ax.set_ylim(-data["error_zoom_mm"], data["error_zoom_mm"])
