@@ -13,6 +13,7 @@
 
     PYTHONPATH=src python3 benchmarks/bench_mpc.py                 # all three parts
     PYTHONPATH=src python3 benchmarks/bench_mpc.py --rt-duration 0 # skip the runner part
+    PYTHONPATH=src python3 benchmarks/bench_mpc.py --solvers daqp --fifo 10  # real-time priority
 
 Results go in docs/benchmarks.md ("MPC"). The machine is shared: the load average is printed.
 """
@@ -164,9 +165,17 @@ def main() -> int:
     ap.add_argument("--solvers", default=",".join(SOLVERS))
     ap.add_argument("--rt-duration", type=float, default=30.0, help="runner run [s]; 0 skips")
     ap.add_argument("--priority", default="0,10", help="SCHED_FIFO priorities for the runner")
+    ap.add_argument(
+        "--fifo", type=int, default=0, help="run parts 1-2 under SCHED_FIFO at this priority"
+    )
     args = ap.parse_args()
+    if args.fifo:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(args.fifo))
     solvers = args.solvers.split(",")
-    print(f"# load average {os.getloadavg()}, {os.cpu_count()} CPUs, {time.strftime('%H:%M')}")
+    print(
+        f"# load average {os.getloadavg()}, {os.cpu_count()} CPUs, {time.strftime('%H:%M')}, "
+        f"SCHED_FIFO {args.fifo or 'off'} for parts 1-2"
+    )
     ref_ctl, _, ref_qp, _ = closed_loop(solvers[0], record=True)
     print(f"# problem: {ref_ctl.problem_size()}")
     print("\n## closed loop, constrained experiment (14,001 samples)\n")
@@ -208,6 +217,8 @@ def main() -> int:
             f"| {ok}/{len(vectors)} | {err:.1e} |",
             flush=True,
         )
+    if args.fifo:
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
     if args.rt_duration > 0:
         print(f"\n## real-time runner, mpc vs ProcessRig, {args.rt_duration:g} s at 1 kHz\n")
         print(

@@ -211,6 +211,11 @@ def compute_metrics(result: SimResult) -> dict[str, Any]:
     m |= worst_step_metrics(
         result.time, result.states[:, 2], result.reference[:, 2], "theta", period
     )
+    measured = step_metrics(
+        result.time, result.measurements[:, 0], result.reference[:, 0], "r", period
+    )
+    # what the controller sees: a sensor offset error (docs/pneumatic.md) shows as the difference
+    m["steady_state_error_r_measured"] = measured["steady_state_error_r"]
     m |= disturbance_metrics(result, "r", 0, period)
     m |= disturbance_metrics(result, "theta", 2, period)
     m |= chatter_metrics(result, period)
