@@ -189,18 +189,18 @@ def test_reproduce_writes_everything(capsys, tmp_path):
     code, out, _ = run_cli(capsys, "reproduce", "--out", str(out_dir), "--trace-step", "20")
     assert code == 0
     assert "[holds]" in out and "FAILS" not in out
-    for exp in ("fig9", "fig10", "fig11", "transfer", "saturation"):
+    for exp in ("fig9", "fig10", "fig11", "transfer", "saturation", "constrained"):
         assert (out_dir / exp / "figure.png").exists()
-        assert (out_dir / exp / "paper-lqr" / "trace.csv").exists()
+        assert (out_dir / exp / "lqr-ff" / "trace.csv").exists()
     html = (out_dir / "report.html").read_text()
-    assert html.count("data:image/png;base64,") == 5
+    assert html.count("data:image/png;base64,") == 6
     assert "src='http" not in html and 'src="http' not in html  # self-contained
     assert "stabilise the corrected model" in html
     summary = json.loads((out_dir / "summary.json").read_text())
     assert all(f["passed"] for f in summary["findings"])
     assert summary["experiments"]["fig9"]["paper-supervisory"]["switch_count"] > 100
     keys = [f["key"] for f in summary["findings"]]
-    assert keys[-1] == "saturation" and "best_improved" in keys
+    assert keys[-2:] == ["saturation", "constrained"] and "best_improved" in keys
     sat = summary["experiments"]["saturation"]
     assert sat["supervisory-smooth"]["peak_force"] <= 0.15
     assert sat["paper-lqr"]["max_abs_r"] >= 0.12  # the paper's LQR ends on the end stop

@@ -166,3 +166,38 @@ def largest_pulse_held(
         return res.status == "ok" and bool(np.all(np.abs(r[np.isfinite(r)]) < half))
 
     return _bisect(ok, hi) if math.isfinite(hi) else math.nan
+
+
+MPC_OFFSET = 1e-4
+"""|steady-state error| [m] that counts as offset-free after the pulse (0.1 mm)."""
+
+
+def constrained_finding(results: Any) -> Any:
+    """The report's finding on the ``constrained`` experiment: mpc stays inside the stroke."""
+    from .findings import Finding
+
+    res = results["constrained"]
+    half = float(res.runs[0].result.params.seesaw.half_stroke)
+    m = {r.entry.label: r.metrics for r in res.runs}
+    mpc = m["mpc"]
+    others = {k: v for k, v in m.items() if k in ("lqr-ff", "supervisory-smooth")}
+    hit = [k for k, v in others.items() if v["max_abs_r"] >= half]
+    text = (
+        "constrained experiment (a −100 → +100 mm step, then a 0.4 N·m, 0.3 s load-torque pulse "
+        "at r* = 90 mm, |F| ≤ 5 N): "
+        + "; ".join(f"{k} reaches |r| = {v['max_abs_r'] * 1e3:.1f} mm" for k, v in others.items())
+        + f"; mpc stays within {mpc['max_abs_r'] * 1e3:.1f} mm (its limit is "
+        f"{half * 1e3 - 5:g} mm) and ends {mpc['steady_state_error_r'] * 1e3:+.3f} mm off r*."
+    )
+    passed = (
+        mpc["max_abs_r"] < half
+        and len(hit) == len(others)
+        and abs(mpc["steady_state_error_r"]) < MPC_OFFSET
+    )
+    return Finding(
+        "constrained",
+        "MPC keeps the cart off the end stops where LQR and the supervisor hit them",
+        bool(passed),
+        text,
+        {k: v["max_abs_r"] for k, v in m.items()},
+    )

@@ -436,4 +436,8 @@ def compute_findings(results: Mapping[str, Any], rig: RigParams) -> list[Finding
         out.append(best_improved(results))
     if "saturation" in results:
         out.append(saturation(results))
+    if "constrained" in results:
+        from .constrained import constrained_finding
+
+        out.append(constrained_finding(results))
     return out

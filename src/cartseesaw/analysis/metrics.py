@@ -216,6 +216,9 @@ def compute_metrics(result: SimResult) -> dict[str, Any]:
     )
     # what the controller sees: a sensor offset error (docs/pneumatic.md) shows as the difference
     m["steady_state_error_r_measured"] = measured["steady_state_error_r"]
+    m["steady_state_error_r_measured_worst"] = worst_step_metrics(
+        result.time, result.measurements[:, 0], result.reference[:, 0], "r", period
+    )["steady_state_error_r_worst"]
     m |= disturbance_metrics(result, "r", 0, period)
     m |= disturbance_metrics(result, "theta", 2, period)
     m |= chatter_metrics(result, period)
