@@ -7,7 +7,7 @@
 2. **Same QPs, per solver.** The QP vectors of the DAQP run are replayed through every solver
    (each warm-started from its own previous solution, as in the loop), so they solve exactly
    the same problems: time per solve and agreement max |w − w_ref| with the reference, PIQP
-   at 1e-10.
+   at 1e-10. By default the QPs of the pulse (t = 7.5..10.5 s, constraints active).
 3. **Real-time runner.** ``cartseesaw run``'s loop at 1 kHz with ``mpc`` against the virtual rig
    in its own process (``ProcessRig``): p50/p99/max lateness and the controller's execution time.
 
@@ -162,7 +162,17 @@ def realtime(duration: float, priority: int) -> dict:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--solvers", default=",".join(SOLVERS))
+    ap.add_argument("--solvers", default=",".join(SOLVERS), help="solvers of the replay (part 2)")
+    ap.add_argument(
+        "--loop-solvers",
+        default="daqp,osqp,piqp",
+        help="solvers of the closed loop (part 1); proxsuite needs minutes on a loaded machine",
+    )
+    ap.add_argument(
+        "--replay",
+        default="7.5,10.5",
+        help="replay the QPs of this time window [s] (the pulse: constraints active)",
+    )
     ap.add_argument("--rt-duration", type=float, default=30.0, help="runner run [s]; 0 skips")
     ap.add_argument("--priority", default="0,10", help="SCHED_FIFO priorities for the runner")
     ap.add_argument(
@@ -172,11 +182,13 @@ def main() -> int:
     if args.fifo:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(args.fifo))
     solvers = args.solvers.split(",")
+    loop_solvers = [s for s in args.loop_solvers.split(",") if s]
+    t_lo, t_hi = (float(v) for v in args.replay.split(","))
     print(
         f"# load average {os.getloadavg()}, {os.cpu_count()} CPUs, {time.strftime('%H:%M')}, "
         f"SCHED_FIFO {args.fifo or 'off'} for parts 1-2"
     )
-    ref_ctl, _, ref_qp, _ = closed_loop(solvers[0], record=True)
+    ref_ctl, _, ref_qp, _ = closed_loop("daqp", record=True)
     print(f"# problem: {ref_ctl.problem_size()}")
     print("\n## closed loop, constrained experiment (14,001 samples)\n")
     print(
@@ -185,7 +197,7 @@ def main() -> int:
     )
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     runs = {}
-    for name in solvers:
+    for name in loop_solvers:
         t0 = time.perf_counter()
         ctl, timed, tq, res = closed_loop(name)
         wall = time.perf_counter() - t0
@@ -200,10 +212,12 @@ def main() -> int:
             f"| {wall:.1f} |",
             flush=True,
         )
-    ctl, vectors = ref_ctl, ref_qp.vectors
+    ctl = ref_ctl
+    vectors = ref_qp.vectors[int(round(t_lo / 1e-3)) : int(round(t_hi / 1e-3))]
     ref_w, *_ = replay(ctl, vectors, REFERENCE_SOLVER, REFERENCE_TOL)
     print(
-        f"\n## the same {len(vectors)} QPs (from the {solvers[0]} run) through every solver; "
+        f"\n## the same {len(vectors)} QPs (t = {t_lo:g}..{t_hi:g} s of the daqp run) through "
+        "every solver; "
         f"reference {REFERENCE_SOLVER} at eps {REFERENCE_TOL:g}\n"
     )
     print("| solver | p50 µs | p99 µs | max µs | iters mean/max | solved | max abs(w - w_ref) |")
