@@ -7,7 +7,7 @@
 2. **Same QPs, per solver.** The QP vectors of the DAQP run are replayed through every solver
    (each warm-started from its own previous solution, as in the loop), so they solve exactly
    the same problems: time per solve and agreement max |w − w_ref| with the reference, PIQP
-   at 1e-10. By default the QPs of the pulse (t = 7.5..10.5 s, constraints active).
+   at 1e-12. By default the QPs of the pulse (t = 7.5..10.5 s, constraints active).
 3. **Real-time runner.** ``cartseesaw run``'s loop at 1 kHz with ``mpc`` against the virtual rig
    in its own process (``ProcessRig``): p50/p99/max lateness and the controller's execution time.
 
@@ -32,7 +32,7 @@ from cartseesaw.controllers.registry import make_controller
 from cartseesaw.experiments import load_experiment
 
 REFERENCE_SOLVER = "piqp"
-REFERENCE_TOL = 1e-10
+REFERENCE_TOL = 1e-12
 
 
 class TimedSolver:

@@ -123,7 +123,7 @@ FAST_KERNEL_ATOL = 1e-12
 """Absolute floor for fast-kernel metrics near zero (steady-state errors) [SI]."""
 
 QP_AGREEMENT = 1e-6
-"""MPC QP: DAQP (active set, exact to round-off on the final active set) against PIQP at 1e-10
-(interior point) on the same problem; the issue asks for 1e-6, both reach ~1e-9."""
+"""MPC QP: DAQP (active set: exact on its final active set) against PIQP at 1e-12 (interior
+point) on the same problem. The issue asks for 1e-6; on the benchmark's QPs they agree to 1e-8."""
 MPC_STEADY_STATE = 1e-4
 """|steady-state r error| [m] after a load torque: the issue's floor of 0.1 mm."""

@@ -42,7 +42,7 @@ def test_move_blocks_cover_the_horizon():
 def test_qp_matches_a_second_solver_on_random_states(mpc):
     """DAQP against PIQP on the same QP, at random states (some with the stroke limit active)."""
     rng = np.random.default_rng(7)
-    reference = make_solver("piqp", mpc.qp, 1e-10)
+    reference = make_solver("piqp", mpc.qp, 1e-12)
     active = 0
     for _ in range(40):
         z0 = rng.normal(size=4) * [0.03, 0.2, 0.02, 0.3]

@@ -44,7 +44,7 @@ from .lqr import (
     force_bound,
     zoh,
 )
-from .mpc_qp import SOLVERS, MpcQP, build_qp, check_solver, make_solver, move_blocks
+from .mpc_qp import ROW_SCALE, SOLVERS, MpcQP, build_qp, check_solver, make_solver, move_blocks
 
 register_signal(Signal("mpc_status", "", "mpc status (0 QP, 1 LQR fallback, 2 held)", "", 1.0))
 register_signal(Signal("mpc_iterations", "", "QP iterations", "", 1.0))
@@ -231,7 +231,8 @@ class MpcController(AbstractController):
                 sol, ok = None, False
             if ok:
                 u, status = u_base + float(sol.w[0]), STATUS_QP
-                iterations, slack = float(sol.iterations), float(sol.w[self.qp.n_moves])
+                iterations = float(sol.iterations)
+                slack = float(sol.w[self.qp.n_moves]) / ROW_SCALE
                 warm_w, warm_y = sol.w, sol.y
             else:
                 u, status = u_base - float(self.k_fallback @ z0), STATUS_FALLBACK

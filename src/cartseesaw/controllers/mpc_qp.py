@@ -13,8 +13,9 @@ seconds. The input is blocked: ``blocks[j]`` consecutive steps share move ``v_j`
          |F_j − F_{j-1}| <= rate_max · step        (optional, hard)
 
 with P the Riccati solution of the discrete LQR on the same grid. Condensed, the decision vector
-is ``w = [v_1 .. v_m, s_r (, s_θ)]`` and the QP is ``min ½ wᵀHw + fᵀw`` subject to
-``lb <= w <= ub`` and ``lo <= G w <= hi``. H and G are constant; ``f``, the bounds and the row
+is ``w = [v_1 .. v_m, s_r (, s_θ)]`` (the r and θ rows and slacks in mm and mrad,
+:data:`ROW_SCALE`) and the QP is ``min ½ wᵀHw + fᵀw`` subject to ``lb <= w <= ub`` and
+``lo <= G w <= hi``. H and G are constant; ``f``, the bounds and the row
 limits are affine in the controller's state (:meth:`MpcQP.vectors`), so one sample costs a few
 small matrix-vector products and one solve.
 
@@ -49,6 +50,9 @@ SLACK_QUADRATIC = 1e6
 """ρ₂: quadratic weight of a constraint slack [1/m² or 1/rad²], far above Q's entries."""
 SLACK_LINEAR = 1e5
 """ρ₁: linear weight of a slack: large enough that the soft constraint is exact when feasible."""
+ROW_SCALE = 1e3
+"""The r and θ rows and their slacks are in mm and mrad: every entry of H and G is then O(1) to
+O(1e3) (in metres the slack's 2ρ₂ = 2e6 set the condition number of H to 1e6)."""
 
 
 def move_blocks(horizon: int, moves: int) -> tuple[int, ...]:
@@ -151,12 +155,13 @@ class MpcQP:
         lo = np.full(self.n_rows, -math.inf)
         hi = np.full(self.n_rows, math.inf)
         n_r, n_t = self.n_r, self.n_theta
-        hi[:n_r] = self.r_max - r_off
-        lo[n_r : 2 * n_r] = -self.r_max - r_off
+        sc = ROW_SCALE
+        hi[:n_r] = sc * (self.r_max - r_off)
+        lo[n_r : 2 * n_r] = sc * (-self.r_max - r_off)
         a = 2 * n_r
         if n_t:
-            hi[a : a + n_t] = self.theta_max - theta_off
-            lo[a + n_t : a + 2 * n_t] = -self.theta_max - theta_off
+            hi[a : a + n_t] = sc * (self.theta_max - theta_off)
+            lo[a + n_t : a + 2 * n_t] = sc * (-self.theta_max - theta_off)
             a += 2 * n_t
         if self.n_rate:
             lo[a], hi[a] = v_prev - self.rate_first, v_prev + self.rate_first
@@ -212,19 +217,19 @@ def build_qp(
     nw = m + n_slack
     hess = np.zeros((nw, nw))
     hess[:m, :m] = 2.0 * h_v
-    hess[m:, m:] = np.eye(n_slack) * 2.0 * SLACK_QUADRATIC
+    hess[m:, m:] = np.eye(n_slack) * 2.0 * SLACK_QUADRATIC / ROW_SCALE**2
     hess = 0.5 * (hess + hess.T)
     fz = np.zeros((nw, nx))
     fz[:m] = 2.0 * f_z
     f_slack = np.zeros(nw)
-    f_slack[m:] = SLACK_LINEAR
+    f_slack[m:] = SLACK_LINEAR / ROW_SCALE
     rows, shifts = [], []
-    sv_r, sx_r = sv[:, 0, :], sx[:, 0, :]
+    sv_r, sx_r = ROW_SCALE * sv[:, 0, :], ROW_SCALE * sx[:, 0, :]
     rows += [np.hstack([sv_r, -np.ones((n, 1)), np.zeros((n, n_slack - 1))])]
     rows += [np.hstack([sv_r, np.ones((n, 1)), np.zeros((n, n_slack - 1))])]
     shifts += [sx_r, sx_r]
     if n_theta:
-        sv_t, sx_t = sv[:, 2, :], sx[:, 2, :]
+        sv_t, sx_t = ROW_SCALE * sv[:, 2, :], ROW_SCALE * sx[:, 2, :]
         rows += [np.hstack([sv_t, np.zeros((n, 1)), -np.ones((n, 1))])]
         rows += [np.hstack([sv_t, np.zeros((n, 1)), np.ones((n, 1))])]
         shifts += [sx_t, sx_t]
