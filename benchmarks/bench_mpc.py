@@ -55,8 +55,17 @@ class TimedSolver:
         return sol
 
 
+REST_EVERY = 500
+"""Under --fifo, sleep REST_S after every REST_EVERY steps (outside the timing): the kernel
+throttles a real-time task that runs more than 0.95 s of every second (sched_rt_runtime_us), which
+would show as a 50 ms stall. The real-time runner sleeps every period and never meets it."""
+REST_S = 0.1
+
+
 class TimedController:
     """Delegates to a controller and times every ``step`` (the per-sample cost in the loop)."""
+
+    rest = False
 
     def __init__(self, inner) -> None:
         self.inner = inner
@@ -71,6 +80,8 @@ class TimedController:
         t0 = time.perf_counter_ns()
         out = self.inner.step(state, measurement, reference, t)
         self.times.append(time.perf_counter_ns() - t0)
+        if self.rest and len(self.times) % REST_EVERY == 0:
+            time.sleep(REST_S)
         return out
 
     def log_values(self, state):
@@ -181,6 +192,7 @@ def main() -> int:
     args = ap.parse_args()
     if args.fifo:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(args.fifo))
+        TimedController.rest = True
     solvers = args.solvers.split(",")
     loop_solvers = [s for s in args.loop_solvers.split(",") if s]
     t_lo, t_hi = (float(v) for v in args.replay.split(","))

@@ -3,6 +3,7 @@ the LQR fallback and its settings (docs/mpc.md)."""
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -143,3 +144,15 @@ def test_the_lab_lists_mpc_with_editable_settings_and_runs_it():
     assert session.controller.qp.horizon == 30 and session.controller_settings["moves"] == 8
     with pytest.raises(ParameterError, match="controller.moves"):
         session.set_controller("mpc", {"horizon": 5, "moves": 8})
+
+
+def test_design_mpc_prints_the_problem_size_and_solve_times(capsys):
+    from cartseesaw.cli import main
+
+    assert main(["design", "mpc", "--duration", "0.3", "--set", "horizon=30", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["problem"]["horizon_steps"] == 30 and out["problem"]["variables"] == 13
+    assert out["samples"] == 301 and 0 < out["solve_time"]["p50_us"] <= out["solve_time"]["max_us"]
+    assert main(["design", "mpc", "--set", "moves=99"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "controller.moves" in err
