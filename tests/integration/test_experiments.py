@@ -25,7 +25,10 @@ def test_shipped_specs_load_and_document_their_choices():
         spec = load_experiment(name)
         assert spec.name == name
         assert spec.source.lstrip().startswith("#")  # choices documented in comments
-        assert {"paper-lqr", "paper-supervisory"} <= set(spec.labels())
+        if name == "constrained":  # mpc against the improved loops (docs/mpc.md)
+            assert {"mpc", "lqr-ff", "supervisory-smooth"} == set(spec.labels())
+        else:
+            assert {"paper-lqr", "paper-supervisory"} <= set(spec.labels())
         assert spec.scenario.preset == "paper"
     fig10 = load_experiment("fig10")
     assert fig10.scenario.disturbance.events[0].channel == "load_torque"
