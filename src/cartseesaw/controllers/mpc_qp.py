@@ -391,7 +391,10 @@ class PiqpSolver(QPSolver):
 
 
 class ProxsuiteSolver(QPSolver):
-    """proxsuite's ProxQP (Bambade et al. 2022): dense augmented Lagrangian, box constraints."""
+    """proxsuite's ProxQP (Bambade et al. 2022): dense augmented Lagrangian, box constraints.
+
+    Always cold-started (see :meth:`solve`).
+    """
 
     name = "proxsuite"
 
@@ -414,13 +417,10 @@ class ProxsuiteSolver(QPSolver):
             self._init = True
         else:
             self._qp.update(g=f, l=lo, u=hi, l_box=lb, u_box=ub)
-        if warm_w is not None and warm_y is not None:
-            self._qp.settings.initial_guess = self._px.InitialGuess.WARM_START
-            n = self.qp.n_vars
-            self._qp.solve(warm_w, None, warm_y[n:])
-        else:
-            self._qp.settings.initial_guess = self._px.InitialGuess.NO_INITIAL_GUESS
-            self._qp.solve()
+        # cold start: its WARM_START from our previous primal-dual pair stalled (hundreds of
+        # thousands of iterations, docs/benchmarks.md), cold it needs ~40
+        self._qp.settings.initial_guess = self._px.InitialGuess.NO_INITIAL_GUESS
+        self._qp.solve()
         r = self._qp.results
         status = str(r.info.status)
         ok = status.endswith("SOLVED")
@@ -456,9 +456,10 @@ def check_solver(name: Any) -> str:
     return str(name)
 
 
-DEFAULT_TOL = {"daqp": 1e-9, "osqp": 1e-6, "piqp": 1e-9, "proxsuite": 1e-9}
+DEFAULT_TOL = {"daqp": 1e-9, "osqp": 1e-6, "piqp": 1e-9, "proxsuite": 1e-6}
 """Default tolerance per solver: tight for the active-set and interior-point solvers; OSQP's ADMM
-stops at 1e-6 and then polishes (solves the KKT system of the guessed active set)."""
+stops at 1e-6 and then polishes (solves the KKT system of the guessed active set); proxsuite's
+augmented Lagrangian at 1e-6."""
 
 
 def make_solver(name: str, qp: MpcQP, tol: float | None = None) -> QPSolver:
