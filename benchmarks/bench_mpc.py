@@ -142,7 +142,7 @@ def realtime(duration: float, priority: int) -> dict:
     scenario = scenario_from_dict(
         {
             "initial": {"r_mm": 40.0},
-            "controller": {"name": "mpc"},
+            "controller": {"name": "mpc", "stroke_margin": 0.015},
             "reference": {"setpoint_mm": 90.0},
             "disturbance": [
                 {"channel": "load_torque", "start": 2.0, "value": 0.4, "duration": 0.3}
@@ -152,7 +152,8 @@ def realtime(duration: float, priority: int) -> dict:
         }
     )
     rig_params = scenario.rig()
-    controller = make_controller("mpc", rig_params, {})
+    # the runner's default limit is |r| <= 110 mm: keep mpc's own limit inside it (105 mm)
+    controller = make_controller("mpc", rig_params, {"stroke_margin": 0.015})
     settings = RunnerSettings(
         dt=1e-3, spin=3e-4, realtime_priority=priority, max_lateness=10.0, max_late_periods=10**9
     )
