@@ -46,7 +46,14 @@ def run_reproduce_on_rig(args: argparse.Namespace, step: int, names: list[str]) 
             _print_table(ideal[name])
             _print_table(pn[name])
     estimators = None
-    anchor = next((n for n in ("fig9", *names) if n in pn), None)
+    anchor = next(
+        (
+            n
+            for n in ("fig9", *names)
+            if n in pn and "paper-lqr" in (r.entry.label for r in pn[n].runs)
+        ),
+        None,
+    )
     if anchor is not None:
         where = f"{anchor}, paper-lqr on the {args.rig} rig"
         errors = replay_estimators(pn[anchor].run("paper-lqr").result)
