@@ -139,3 +139,8 @@ LAB_STEP_SSE_ATOL = 2e-5
 EIGEN_RTOL = 1e-10
 """Eigenpairs from LAPACK on a 4x4 matrix with entries of order 1e2: residuals are ~1e-14
 relative; 1e-10 leaves margin and still catches a wrong scaling or a swapped component."""
+QP_AGREEMENT = 1e-6
+"""MPC QP: DAQP (active set: exact on its final active set) against PIQP at 1e-12 (interior
+point) on the same problem. The issue asks for 1e-6; on the benchmark's QPs they agree to 1e-8."""
+MPC_STEADY_STATE = 1e-4
+"""|steady-state r error| [m] after a load torque: the issue's floor of 0.1 mm."""

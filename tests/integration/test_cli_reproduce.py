@@ -190,12 +190,14 @@ def test_reproduce_writes_everything(capsys, tmp_path):
     assert code == 0
     assert "[5/5]" in err
     assert "[holds]" in out and "FAILS" not in out
-    for exp in ("fig9", "fig10", "fig11", "transfer", "saturation"):
+    for exp in ("fig9", "fig10", "fig11", "transfer", "saturation", "constrained"):
         assert (out_dir / exp / "figure.png").exists()
-        assert (out_dir / exp / "paper-lqr" / "trace.csv").exists()
-        assert (out_dir / exp / "paper_view.png").exists()  # the paper's view leads
+        paper = exp != "constrained"  # constrained compares mpc with the improved controllers
+        assert (out_dir / exp / ("paper-lqr" if paper else "lqr-ff") / "trace.csv").exists()
+        assert (out_dir / exp / "paper_view.png").exists() == paper  # the paper's view leads
     html = (out_dir / "report.html").read_text()
-    assert html.count("data:image/png;base64,") == 10  # paper view + improved, per experiment
+    # paper view + improved per paper experiment, one figure for constrained
+    assert html.count("data:image/png;base64,") == 11
     assert html.index("Paper view") < html.index("The improved controllers in detail")
     assert "src='http" not in html and 'src="http' not in html  # self-contained
     assert "stabilise the corrected model" in html
@@ -203,7 +205,7 @@ def test_reproduce_writes_everything(capsys, tmp_path):
     assert all(f["passed"] for f in summary["findings"])
     assert summary["experiments"]["fig9"]["paper-supervisory"]["switch_count"] > 100
     keys = [f["key"] for f in summary["findings"]]
-    assert keys[-1] == "saturation" and "best_improved" in keys
+    assert keys[-2:] == ["saturation", "constrained"] and "best_improved" in keys
     sat = summary["experiments"]["saturation"]
     assert sat["supervisory-smooth"]["peak_force"] <= 0.15
     assert sat["paper-lqr"]["max_abs_r"] >= 0.12  # the paper's LQR ends on the end stop

@@ -70,12 +70,16 @@ def both(rig, controller, **kw):
     )
 
 
+PYTHON_CONTROLLERS = {"mpc"}
+"""Registered controllers written in Python (a QP solver per sample): they take the Python loop."""
+
+
 def test_every_registered_controller_runs_on_a_kernel():
     from cartseesaw.controllers import controller_names
 
-    assert compiled_controller_names() == controller_names()
+    assert set(compiled_controller_names()) == set(controller_names()) - PYTHON_CONTROLLERS
     assert all(isinstance(c, AbstractKernelController) for c in CASES.values())
-    assert set(CASES) >= set(controller_names())
+    assert set(CASES) >= set(controller_names()) - PYTHON_CONTROLLERS
 
 
 @pytest.mark.parametrize("rig", [PAPER, NOISY], ids=["ideal-sensors", "noisy"])

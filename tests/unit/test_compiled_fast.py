@@ -6,13 +6,13 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 
-from cartseesaw.controllers import controller_names, make_controller
+from cartseesaw.controllers import make_controller
 from cartseesaw.controllers.base import AbstractController
 from cartseesaw.errors import CartSeesawError
 from cartseesaw.params import PAPER, with_overrides
 from cartseesaw.sim import Timing
 from cartseesaw.sim.batch import simulate_batch
-from cartseesaw.sim.compiled import LANES, METRIC_NAMES, fast_sincos
+from cartseesaw.sim.compiled import LANES, METRIC_NAMES, compiled_controller_names, fast_sincos
 from tests.tolerances import FAST_KERNEL_ATOL, FAST_KERNEL_RTOL, FAST_SINCOS_ATOL
 
 DISCRETE = ("status", "within_stroke", "settled", "switch_count")
@@ -29,7 +29,7 @@ def test_fast_sincos_matches_libm():
     assert math.isnan(s) and math.isnan(c)
 
 
-@pytest.mark.parametrize("name", controller_names())
+@pytest.mark.parametrize("name", compiled_controller_names())
 def test_fast_kernel_agrees_with_exact(name):
     rng = np.random.default_rng(1)
     n = 2 * LANES + 5  # a partial last block

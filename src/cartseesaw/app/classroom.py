@@ -134,6 +134,7 @@ def apply_teacher(manager: Any, msg: dict[str, Any]) -> str:
 
 def add_teacher_routes(app: FastAPI, manager: Any, classroom: Classroom) -> None:
     """Add ``GET /teacher`` and ``WS /ws/teacher`` to the lab's app."""
+
     @app.get("/teacher", include_in_schema=False)
     async def teacher_page() -> FileResponse:
         return FileResponse(STATIC_DIR / "teacher.html", headers={"Cache-Control": "no-store"})

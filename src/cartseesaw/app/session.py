@@ -658,5 +658,3 @@ class LabSession:
             },
             "state": self.state(),
         }
-
-

@@ -49,7 +49,15 @@ def run_reproduce_on_rig(args: argparse.Namespace, step: int, names: list[str]) 
             print_table(ideal[name])
             print_table(pneumatic_runs[name])
     estimators = None
-    anchor = next((n for n in ("fig9", *names) if n in pneumatic_runs), None)
+    anchor = next(
+        (
+            n
+            for n in ("fig9", *names)
+            if n in pneumatic_runs
+            and "paper-lqr" in (r.entry.label for r in pneumatic_runs[n].runs)
+        ),
+        None,
+    )
     if anchor is not None:
         where = f"{anchor}, paper-lqr on the {args.rig} rig"
         errors = replay_estimators(pneumatic_runs[anchor].run("paper-lqr").result)
