@@ -121,3 +121,10 @@ through a stable closed loop for 2e3-1e4 samples, stay near 1e-12 relative; 1e-9
 for sums of many terms and still catches any wrong equation (those differ by > 1e-4)."""
 FAST_KERNEL_ATOL = 1e-12
 """Absolute floor for fast-kernel metrics near zero (steady-state errors) [SI]."""
+HELD_FORCE_RTOL = 0.05
+"""Mean force the adapter delivers on a held cart: the 40 Pa dead zone of its smoothed dead-band
+inverse and 500 Pa of pressure noise (0.1 N) averaged over 0.1 s."""
+HELD_FORCE_NOISY_RTOL = 0.08
+"""The same with measured pressures in the loop: the noise dithers the spools, and the rig's
+chamber answers charging adiabatically while the adapter's inverse is isothermal (n = 1), which
+biases the mean by about 5 % (docs/pneumatic.md)."""

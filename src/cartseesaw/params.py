@@ -264,7 +264,8 @@ class PneumaticParams:
 
     Used only when the actuator ``kind`` is ``pneumatic``. Symbols: A = π·bore²/4, C =
     ``valve_sonic_conductance``, b = ``valve_critical_ratio``, V_0 = dead volumes (port + tube),
-    α_in, α_out, α the polytropic coefficients of Richer & Hurmuzlu (2000). The cylinder stroke
+    γ the heat capacity ratio and h the wall heat transfer of the chamber energy balance; n the
+    force adapter's polytropic exponent (Richer & Hurmuzlu 2000). The stroke
     is 2·``half_stroke`` of the seesaw group. Values not in the paper are marked assumed; see
     ``docs/pneumatic.md`` for the reasoning.
     """
@@ -335,15 +336,15 @@ class PneumaticParams:
     sound_speed: float = _p(343.0, "m/s", "air at 20 degC", lo=0.0, lo_open=True)
     """Speed of sound in the tubes [m/s]; the transport delay is tube_length / sound_speed."""
     air_temperature: float = _p(293.15, "K", "ISO 6358 reference, 20 degC", lo=0.0, lo_open=True)
-    """Supply and chamber air temperature [K]."""
+    """Supply, ambient and wall temperature [K]; the chambers start at it."""
     gas_constant: float = _p(287.0, "J/(kg*K)", "dry air", lo=0.0, lo_open=True)
     """Specific gas constant R [J/(kg·K)]."""
-    heat_ratio_in: float = _p(1.4, "1", "Richer & Hurmuzlu (2000): adiabatic charging", lo=1.0)
-    """α_in: polytropic coefficient of inflow."""
-    heat_ratio_out: float = _p(1.0, "1", "Richer & Hurmuzlu (2000): isothermal discharge", lo=1.0)
-    """α_out: polytropic coefficient of outflow."""
-    heat_ratio_chamber: float = _p(1.2, "1", "Richer & Hurmuzlu (2000)", lo=1.0)
-    """α: polytropic coefficient of the volume-change term."""
+    heat_capacity_ratio: float = _p(1.4, "1", "dry air, c_p / c_v", lo=1.0, lo_open=True)
+    """γ of the chamber energy balance."""
+    wall_heat_transfer: float = _p(30.0, "W/(m^2*K)", "assumed: convection", lo=0.0, assumed=True)
+    """h: heat transfer coefficient from the chamber and tube walls to the air [W/(m²·K)]."""
+    heat_ratio_chamber: float = _p(1.0, "1", "design: isothermal, the chamber at rest", lo=1.0)
+    """Polytropic exponent n of the force adapter's fixed-temperature chamber model."""
     valve_sonic_conductance: float = _p(
         1.0e-8,
         "m^3/(s*Pa)",

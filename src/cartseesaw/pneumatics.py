@@ -21,12 +21,25 @@ opening is the spool position beyond the dead band d, rescaled: o = sign(s)·max
 Each path also leaks a fraction ε of C when closed: C_supply = C (ε + max(o, 0)),
 C_exhaust = C (ε + max(−o, 0)).
 
-Chambers, Richer & Hurmuzlu (2000)::
+Chambers: an open control volume of ideal gas with a temperature state, after the energy
+equation from which Richer & Hurmuzlu (2000) derive their polytropic form (and the thermal model
+of Carneiro & de Almeida (2007)). Mass and energy balances, with U = c_v m T = p V/(γ − 1)::
 
-    ṗ_i = (R T / V_i)(α_in ṁ_in − α_out ṁ_out) − α (p_i / V_i) V̇_i
+    ṁ = ṁ_in − ṁ_out
+    ṗ = (γ R / V)(T_in ṁ_in − T ṁ_out) + (γ − 1) Q̇ / V − γ (p / V) V̇
+    Ṫ = T (ṗ / p + V̇ / V − R T ṁ / (p V))        (from p V = m R T)
+    Q̇ = h A_w (T_w − T)
     V_A = V_0A + A (L/2 + r),  V_B = V_0B + A (L/2 − r)
 
-with V_0 the port dead volume plus the tube volume. Cylinder force ``A (p_A − p_B)``.
+Inflow arrives at the supply (or ambient) temperature T_in, outflow leaves at the chamber's T.
+A_w is the wetted wall: the two end faces, the barrel up to the piston and the tube. With h = 0
+the chamber is adiabatic (γ for both charging and compression), with h → ∞ isothermal: the
+α_in ≈ 1.4 and α_out ≈ 1.0 of Richer & Hurmuzlu are these two limits, fitted to pure charging and
+pure discharging. Using both at once, as a fixed-temperature chamber does, makes a chamber with
+through-flow lose 40 % more air than it receives; this model conserves mass and energy in any
+mixture (tests/unit/test_pneumatics.py). V_0 is the port dead volume plus the tube volume.
+Cylinder force ``A (p_A − p_B)``. The force adapter keeps the polytropic form as its own
+fixed-temperature approximation (:func:`chamber_pressure_rate`).
 
 Tube transport delay: the valves sit a tube length L_t away from the cylinder, and a change at the
 valve reaches the chamber after L_t / c (2.9 ms per metre). It is modelled as a pure delay of the
@@ -65,21 +78,22 @@ PN_B = 7
 PN_LAMINAR = 8
 PN_TEMPERATURE = 9
 PN_GAS_R = 10
-PN_ALPHA_IN = 11
-PN_ALPHA_OUT = 12
-PN_ALPHA = 13
-PN_TAU_SPOOL = 14
-PN_DEAD_BAND = 15
-PN_LEAK = 16
-PN_V_MAX = 17
-PN_TAU_REG = 18
-PN_REG_GAIN = 19
-N_PNEUMATIC_PARAMS = 20
+PN_TAU_SPOOL = 11
+PN_DEAD_BAND = 12
+PN_LEAK = 13
+PN_V_MAX = 14
+PN_TAU_REG = 15
+PN_REG_GAIN = 16
+PN_GAMMA = 17
+PN_HEAT = 18
+PN_WALL_AREA0 = 19
+PN_WALL_PER_M = 20
+N_PNEUMATIC_PARAMS = 21
 
-N_PNEUMATIC_STATES = 5
+N_PNEUMATIC_STATES = 7
 """States appended after the mechanical ones: p_a, p_b [Pa abs], spool_a, spool_b [1], p_reg [Pa
-abs]."""
-PNEUMATIC_STATE_NAMES = ("p_a", "p_b", "spool_a", "spool_b", "p_reg")
+abs], temp_a, temp_b [K]."""
+PNEUMATIC_STATE_NAMES = ("p_a", "p_b", "spool_a", "spool_b", "p_reg", "temp_a", "temp_b")
 PNEUMATIC_INPUT_NAMES = ("valve_a_volts", "valve_b_volts", "regulator_volts")
 """Inputs held over a sample: the two valve voltages and the E/P transducer voltage [V]."""
 
@@ -101,15 +115,18 @@ def pneumatic_vector(params: PneumaticParams, half_stroke: float) -> np.ndarray:
     q[PN_LAMINAR] = params.valve_laminar_ratio
     q[PN_TEMPERATURE] = params.air_temperature
     q[PN_GAS_R] = params.gas_constant
-    q[PN_ALPHA_IN] = params.heat_ratio_in
-    q[PN_ALPHA_OUT] = params.heat_ratio_out
-    q[PN_ALPHA] = params.heat_ratio_chamber
     q[PN_TAU_SPOOL] = params.valve_time_constant
     q[PN_DEAD_BAND] = params.valve_dead_band
     q[PN_LEAK] = params.valve_leakage
     q[PN_V_MAX] = params.valve_voltage_max
     q[PN_TAU_REG] = params.regulator_time_constant
     q[PN_REG_GAIN] = params.regulator_gain
+    q[PN_GAMMA] = params.heat_capacity_ratio
+    q[PN_HEAT] = params.wall_heat_transfer
+    # Wetted wall of a chamber: piston face and end cap, the tube, then the barrel up to the piston.
+    tube_wall = math.pi * params.tube_inner_diameter * params.tube_length
+    q[PN_WALL_AREA0] = 2.0 * params.piston_area + tube_wall
+    q[PN_WALL_PER_M] = math.pi * params.cylinder_bore
     return q
 
 
@@ -178,37 +195,65 @@ def spool_rate(spool, command, tau):
 
 
 @njit(cache=True, inline="always")
-def valve_flows(p, p_supply, p_atm, opening, conductance, leak, b, laminar_ratio, temperature):
+def valve_flows(
+    p, p_supply, p_atm, opening, conductance, leak, b, laminar_ratio, temp_in, temp_chamber
+):
     """(ṁ_in, ṁ_out) [kg/s] of a chamber at pressure ``p`` through its 3/2 valve.
 
     The supply path has conductance C (ε + max(o, 0)), the exhaust path C (ε + max(−o, 0)). Each
     path's flow may reverse (a chamber above supply pushes air back), and the reversed part
-    counts as outflow or inflow, so both returned values are >= 0.
+    counts as outflow or inflow, so both returned values are >= 0. Air flowing in comes at
+    ``temp_in`` (supply and ambient), air flowing out at ``temp_chamber`` [K]; ISO 6358 takes the
+    upstream temperature.
     """
     c_sup = conductance * (leak + (opening if opening > 0.0 else 0.0))
     c_exh = conductance * (leak + (-opening if opening < 0.0 else 0.0))
-    q_sup = signed_flow(p_supply, p, c_sup, b, laminar_ratio, temperature)
-    q_exh = signed_flow(p, p_atm, c_exh, b, laminar_ratio, temperature)
     m_in = 0.0
     m_out = 0.0
-    if q_sup > 0.0:
-        m_in += q_sup
+    if p_supply >= p:
+        m_in += iso6358_flow(p_supply, p, c_sup, b, laminar_ratio, temp_in)
     else:
-        m_out -= q_sup
-    if q_exh > 0.0:
-        m_out += q_exh
+        m_out += iso6358_flow(p, p_supply, c_sup, b, laminar_ratio, temp_chamber)
+    if p >= p_atm:
+        m_out += iso6358_flow(p, p_atm, c_exh, b, laminar_ratio, temp_chamber)
     else:
-        m_in -= q_exh
+        m_in += iso6358_flow(p_atm, p, c_exh, b, laminar_ratio, temp_in)
     return m_in, m_out
 
 
 # -- chambers and cylinder -------------------------------------------------------------------
 @njit(cache=True, inline="always")
 def chamber_pressure_rate(p, volume, volume_rate, m_in, m_out, gas_r, temperature, a_in, a_out, a):
-    """ṗ [Pa/s] of a chamber after Richer & Hurmuzlu (2000)."""
+    """ṗ [Pa/s] of a fixed-temperature chamber, the polytropic form of Richer & Hurmuzlu (2000).
+
+    ṗ = (R T / V)(α_in ṁ_in − α_out ṁ_out) − α (p / V) V̇. The force adapter's own model uses
+    it to invert the valve; the simulated rig uses :func:`chamber_rates`, which conserves mass
+    and energy when air flows in and out at once.
+    """
     return (
         gas_r * temperature / volume * (a_in * m_in - a_out * m_out) - a * p / volume * volume_rate
     )
+
+
+@njit(cache=True, inline="always")
+def chamber_rates(p, temp, volume, volume_rate, m_in, m_out, temp_in, heat_in, gas_r, gamma):
+    """(ṗ [Pa/s], Ṫ [K/s]) of a chamber: its mass and energy balance (module docstring).
+
+    ``heat_in`` is the heat flow from the wall into the air [W].
+    """
+    dp = (
+        gamma * gas_r / volume * (temp_in * m_in - temp * m_out)
+        + (gamma - 1.0) * heat_in / volume
+        - gamma * p / volume * volume_rate
+    )
+    dtemp = temp * (dp / p + volume_rate / volume - gas_r * temp * (m_in - m_out) / (p * volume))
+    return dp, dtemp
+
+
+@njit(cache=True, inline="always")
+def wall_heat_flow(temp, wall_temp, h, wall_area):
+    """Heat flow [W] from the wall at ``wall_temp`` into air at ``temp``: h A_w (T_w − T)."""
+    return h * wall_area * (wall_temp - temp)
 
 
 @njit(cache=True, inline="always")
@@ -245,14 +290,15 @@ def regulator_target(volts, gain, p_atm, p_supply):
 
 
 @njit(cache=True)
-def pneumatic_rates(r, r_dot, p_a, p_b, s_a, s_b, p_reg, v_a, v_b, v_reg, q, o):
-    """Time derivatives of (p_a, p_b, spool_a, spool_b, p_reg) for the block of ``q`` at ``o``.
+def pneumatic_rates(r, r_dot, p_a, p_b, s_a, s_b, p_reg, t_a, t_b, v_a, v_b, v_reg, q, o):
+    """Time derivatives of (p_a, p_b, spool_a, spool_b, p_reg, temp_a, temp_b) for ``q`` at ``o``.
 
     ``v_a``, ``v_b`` are the valve voltages and ``v_reg`` the transducer voltage (after the tube
     delay), held over the sample.
     """
     area = q[o + PN_AREA]
-    va, vb = chamber_volumes(r, area, q[o + PN_V0A], q[o + PN_V0B], q[o + PN_HALF_LENGTH])
+    half = q[o + PN_HALF_LENGTH]
+    va, vb = chamber_volumes(r, area, q[o + PN_V0A], q[o + PN_V0B], half)
     p_atm = q[o + PN_P_ATM]
     c = q[o + PN_C]
     b = q[o + PN_B]
@@ -261,41 +307,48 @@ def pneumatic_rates(r, r_dot, p_a, p_b, s_a, s_b, p_reg, v_a, v_b, v_reg, q, o):
     leak = q[o + PN_LEAK]
     db = q[o + PN_DEAD_BAND]
     gas_r = q[o + PN_GAS_R]
-    a_in = q[o + PN_ALPHA_IN]
-    a_out = q[o + PN_ALPHA_OUT]
-    alpha = q[o + PN_ALPHA]
+    gamma = q[o + PN_GAMMA]
+    h = q[o + PN_HEAT]
+    wall0 = q[o + PN_WALL_AREA0]
+    per_m = q[o + PN_WALL_PER_M]
     supply = p_reg
     if supply < p_atm:
         supply = p_atm
-    m_in, m_out = valve_flows(p_a, supply, p_atm, valve_opening(s_a, db), c, leak, b, lam, temp)
-    dp_a = chamber_pressure_rate(
-        p_a, va, area * r_dot, m_in, m_out, gas_r, temp, a_in, a_out, alpha
+    barrel_a = half + r if half + r > 0.0 else 0.0
+    barrel_b = half - r if half - r > 0.0 else 0.0
+    m_in, m_out = valve_flows(
+        p_a, supply, p_atm, valve_opening(s_a, db), c, leak, b, lam, temp, t_a
     )
-    m_in, m_out = valve_flows(p_b, supply, p_atm, valve_opening(s_b, db), c, leak, b, lam, temp)
-    dp_b = chamber_pressure_rate(
-        p_b, vb, -area * r_dot, m_in, m_out, gas_r, temp, a_in, a_out, alpha
+    heat = wall_heat_flow(t_a, temp, h, wall0 + per_m * barrel_a)
+    dp_a, dt_a = chamber_rates(p_a, t_a, va, area * r_dot, m_in, m_out, temp, heat, gas_r, gamma)
+    m_in, m_out = valve_flows(
+        p_b, supply, p_atm, valve_opening(s_b, db), c, leak, b, lam, temp, t_b
     )
+    heat = wall_heat_flow(t_b, temp, h, wall0 + per_m * barrel_b)
+    dp_b, dt_b = chamber_rates(p_b, t_b, vb, -area * r_dot, m_in, m_out, temp, heat, gas_r, gamma)
     tau_s = q[o + PN_TAU_SPOOL]
     v_max = q[o + PN_V_MAX]
     ds_a = spool_rate(s_a, spool_command(v_a, v_max), tau_s)
     ds_b = spool_rate(s_b, spool_command(v_b, v_max), tau_s)
     target = regulator_target(v_reg, q[o + PN_REG_GAIN], p_atm, q[o + PN_P_SUPPLY])
     dp_reg = (target - p_reg) / q[o + PN_TAU_REG]
-    return dp_a, dp_b, ds_a, ds_b, dp_reg
+    return dp_a, dp_b, ds_a, ds_b, dp_reg, dt_a, dt_b
 
 
 def balance_pressure(params: PneumaticParams, supply: float) -> float:
     """Pressure [Pa abs] at which a still chamber with its valve centred stays put.
 
-    The leakage in and out balance in the chamber equation, α_in ṁ_in = α_out ṁ_out (this is
-    where the simulated chamber settles). With zero leakage any pressure holds and the midpoint of
-    supply and atmosphere is returned.
+    The closed valve's leakage in and out balance as masses, ṁ_in = ṁ_out, with the chamber at
+    the supply temperature (then the energy balance holds too: the enthalpy in equals the
+    enthalpy out and the wall exchanges no heat). With zero leakage any pressure holds and the
+    midpoint of supply and atmosphere is returned.
     """
     from scipy.optimize import brentq
 
     p_atm = params.atmospheric_pressure
     if params.valve_leakage == 0.0:
         return 0.5 * (supply + p_atm)
+    temp = params.air_temperature
 
     def net(p: float) -> float:
         m_in, m_out = valve_flows(
@@ -307,8 +360,9 @@ def balance_pressure(params: PneumaticParams, supply: float) -> float:
             params.valve_leakage,
             params.valve_critical_ratio,
             params.valve_laminar_ratio,
-            params.air_temperature,
+            temp,
+            temp,
         )
-        return params.heat_ratio_in * m_in - params.heat_ratio_out * m_out
+        return m_in - m_out
 
     return float(brentq(net, p_atm, supply, xtol=1e-6))

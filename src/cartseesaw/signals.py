@@ -48,6 +48,8 @@ _TABLE = [
     Signal("spool_a", "1", "valve A spool position", "1", 1.0),
     Signal("spool_b", "1", "valve B spool position", "1", 1.0),
     Signal("p_reg", "Pa", "E/P transducer output (absolute)", "bar", 1e-5),
+    Signal("temp_a", "K", "chamber A air temperature", "K", 1.0),
+    Signal("temp_b", "K", "chamber B air temperature", "K", 1.0),
     Signal("z_seal", "m", "seal friction bristle deflection", "mm", 1 / MM),
     Signal("z_pivot", "rad", "pivot friction bristle deflection", "deg", 1 / DEG),
     Signal("valve_a_volts", "V", "valve A command", "V", 1.0),

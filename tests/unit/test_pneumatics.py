@@ -111,12 +111,12 @@ def test_violent_motion_recovers_through_reverse_flow():
     assert xs[-1, 4:6].min() > p_atm - PRESSURE_BOUND_PA  # ... and recovers
 
 
-def closed_rig(alpha):
+def closed_rig(h=PN.wall_heat_transfer):
     return with_overrides(
         PNEUMATIC,
         {
             "valve_leakage": 0.0,
-            "heat_ratio_chamber": alpha,
+            "wall_heat_transfer": h,
             "seal_coulomb_friction": 0.0,
             "seal_static_friction": 0.0,
             "seal_viscous_friction": 0.0,
@@ -126,32 +126,42 @@ def closed_rig(alpha):
     )
 
 
-@pytest.mark.parametrize("alpha", [1.0, 1.2])
-def test_closed_chamber_conserves_mass(alpha):
-    # Valves closed, no leakage, the cart pushed back and forth: a closed chamber follows the
-    # polytrope p V^α = const, which is mass conservation for the Richer-Hurmuzlu chamber (with
-    # α = 1 it is p V = m R T).
-    model = build_model(closed_rig(alpha))
+def chamber_volumes_of(model, xs):
+    pn = model.rig.pneumatic
+    area, half = pn.piston_area, model.rig.seesaw.half_stroke
+    va = pn.dead_volume_a + pn.tube_volume + area * (half + xs[:, 0])
+    vb = pn.dead_volume_b + pn.tube_volume + area * (half - xs[:, 0])
+    return va, vb
+
+
+@pytest.mark.parametrize("h", [0.0, 30.0])
+def test_closed_chamber_conserves_mass(h):
+    # Valves closed, no leakage, the cart pushed back and forth: the air mass p V / (R T) of each
+    # chamber stays put; without heat exchange (h = 0) the chamber is adiabatic, p V^γ = const.
+    model = build_model(closed_rig(h))
     push = Disturbance(
         tuple(Pulse(channel="cart_force", start=0.1 * i, value=(-1) ** i * 2.0) for i in range(10))
     )
     xs = run_open_loop(model, lambda t: CLOSED, [0.0, 0, 0, 0], 1.0, disturbance=push)
     pn = model.rig.pneumatic
-    area, half = pn.piston_area, model.rig.seesaw.half_stroke
-    va = pn.dead_volume_a + pn.tube_volume + area * (half + xs[:, 0])
-    vb = pn.dead_volume_b + pn.tube_volume + area * (half - xs[:, 0])
+    va, vb = chamber_volumes_of(model, xs)
     assert np.ptp(xs[:, 0]) > 1e-3  # the cart really moved
-    for p, v in ((xs[:, 4], va), (xs[:, 5], vb)):
-        invariant = p * v**alpha
-        assert_allclose(invariant, invariant[0], rtol=CLOSED_CHAMBER_RTOL)
+    for p, v, temp in ((xs[:, 4], va, xs[:, 9]), (xs[:, 5], vb, xs[:, 10])):
+        assert np.ptp(temp) > 0.1  # compression heats the air
+        mass = p * v / (pn.gas_constant * temp)
+        assert_allclose(mass, mass[0], rtol=CLOSED_CHAMBER_RTOL)
+        if h == 0.0:
+            invariant = p * v**pn.heat_capacity_ratio
+            assert_allclose(invariant, invariant[0], rtol=CLOSED_CHAMBER_RTOL)
 
 
 def test_closed_valves_give_zero_pressure_rate_at_rest():
-    model = build_model(closed_rig(1.2))
+    model = build_model(closed_rig())
     rates = pneumatic_rates(
-        0.03, 0.0, 5e5, 3e5, 0.0, 0.0, 5.5e5, 5.0, 5.0, 5.0, model.pa, A_PNEUMATIC
+        0.03, 0.0, 5e5, 3e5, 0.0, 0.0, 5.5e5, T, T, 5.0, 5.0, 5.0, model.pa, A_PNEUMATIC
     )
     assert rates[0] == 0.0 and rates[1] == 0.0
+    assert rates[5] == 0.0 and rates[6] == 0.0
 
 
 def step_response(rig, x0_r=0.12, hold=None):
@@ -167,7 +177,7 @@ def step_response(rig, x0_r=0.12, hold=None):
 
 
 def test_force_holds_with_valves_closed():
-    rig = with_overrides(closed_rig(1.2), {"spring_stiffness": 50.0})
+    rig = with_overrides(closed_rig(0.0), {"spring_stiffness": 50.0})
     xs, force = step_response(rig, hold=0.03)
     settled = force[100:]  # from 0.1 s, after the cart has come to rest against the stop
     assert abs(force[30]) > 5.0
@@ -189,10 +199,63 @@ def test_balance_pressure_is_an_equilibrium():
     model = build_model(PNEUMATIC)
     x = model.initial_state(np.zeros(4))
     rates = pneumatic_rates(
-        0.0, 0.0, *x[4:9], 5.0, 5.0, PN.regulator_voltage, model.pa, A_PNEUMATIC
+        0.0, 0.0, *x[4:11], 5.0, 5.0, PN.regulator_voltage, model.pa, A_PNEUMATIC
     )
     assert_allclose(rates, 0.0, atol=1e-6)
     assert PN.atmospheric_pressure < balance_pressure(PN, PN.regulated_pressure_abs) < 5.6e5
+
+
+def leak_flows(pn, p, supply, opening, temp_chamber):
+    from cartseesaw.pneumatics import valve_flows
+
+    return valve_flows(
+        p,
+        supply,
+        pn.atmospheric_pressure,
+        opening,
+        pn.valve_sonic_conductance,
+        pn.valve_leakage,
+        pn.valve_critical_ratio,
+        pn.valve_laminar_ratio,
+        pn.air_temperature,
+        temp_chamber,
+    )
+
+
+def test_resting_chamber_balances_mass_and_energy():
+    # At rest with the valve centred air leaks in from supply and out to exhaust at once. Where
+    # the chamber rests, the two mass flows are equal (not α_in ṁ_in = α_out ṁ_out, which
+    # loses 40 % more air than it receives) and the enthalpy in equals the enthalpy out.
+    supply = PN.regulated_pressure_abs
+    p0 = balance_pressure(PN, supply)
+    m_in, m_out = leak_flows(PN, p0, supply, 0.0, T)
+    assert m_in > 0.0
+    assert_allclose(m_in, m_out, rtol=MASS_BALANCE_RTOL)
+    cp = PN.gas_constant * PN.heat_capacity_ratio / (PN.heat_capacity_ratio - 1.0)
+    assert_allclose(cp * T * m_in, cp * T * m_out, rtol=MASS_BALANCE_RTOL)
+    # p0 is a stable rest: a still chamber at the wall temperature above it loses pressure,
+    # below it gains; the old α-weighted balance (about 13 % higher) is no rest.
+    model = build_model(PNEUMATIC)
+    x = model.initial_state(np.zeros(4))
+    for dp, sign in ((0.3e5, -1.0), (-0.3e5, 1.0)):
+        rates = pneumatic_rates(
+            0.0,
+            0.0,
+            p0 + dp,
+            p0,
+            0.0,
+            0.0,
+            supply,
+            T,
+            T,
+            5.0,
+            5.0,
+            PN.regulator_voltage,
+            model.pa,
+            A_PNEUMATIC,
+        )
+        assert sign * rates[0] > 0.0 and rates[1] == pytest.approx(0.0, abs=1e-6)
+    assert x[4] == p0
 
 
 def test_substep_convergence():
@@ -240,17 +303,15 @@ def test_supply_in_bar_via_suffix():
     assert rig.pneumatic.supply_pressure_abs == 8e5
 
 
-def test_chamber_gains_exactly_the_mass_its_valve_delivers():
-    # Isothermal chamber (all α = 1): d(pV)/dt = R T (ṁ_in − ṁ_out), so the air mass pV/RT
-    # changes by the integral of the valve's net flow, with leakage and a moving piston.
-    from cartseesaw.pneumatics import chamber_mass, valve_flows
-
-    rig = with_overrides(
-        closed_rig(1.0),
-        {"heat_ratio_in": 1.0, "heat_ratio_out": 1.0, "valve_leakage": 0.01, "gravity": 0.0},
-    )
+def test_chamber_balances_mass_and_energy_in_through_flow():
+    # Leaky valves (air flows in and out at once), a moving piston and wall heat exchange: the
+    # air mass p V / (R T) changes by the integral of the net valve flow, and the internal energy
+    # p V / (γ − 1) by the enthalpy flows, the wall heat and the piston work.
+    rig = with_overrides(closed_rig(), {"valve_leakage": 0.01, "gravity": 0.0})
     model = build_model(rig)
     pn = rig.pneumatic
+    gamma, gas_r = pn.heat_capacity_ratio, pn.gas_constant
+    cp = gas_r * gamma / (gamma - 1.0)
 
     def volts(t):
         return (
@@ -262,24 +323,25 @@ def test_chamber_gains_exactly_the_mass_its_valve_delivers():
     xs = run_open_loop(model, volts, [0.0, 0, 0, 0], 0.3, n_sub=1, dt=dt)
     area, half = pn.piston_area, rig.seesaw.half_stroke
     assert np.ptp(xs[:, 0]) > 1e-3  # the piston moved
+    wall0 = 2 * area + math.pi * pn.tube_inner_diameter * pn.tube_length
     for i_p, sign, v0 in ((4, 1.0, pn.dead_volume_a), (5, -1.0, pn.dead_volume_b)):
         volume = v0 + pn.tube_volume + area * (half + sign * xs[:, 0])
-        mass = chamber_mass(xs[:, i_p], volume, pn.gas_constant, pn.air_temperature)
+        temp = xs[:, i_p + 5]
+        mass = xs[:, i_p] * volume / (gas_r * temp)
+        energy = xs[:, i_p] * volume / (gamma - 1.0)
         net = np.empty(len(xs))
+        power = np.empty(len(xs))
         for k, x in enumerate(xs):
-            m_in, m_out = valve_flows(
-                x[i_p],
-                x[8],
-                pn.atmospheric_pressure,
-                valve_opening(x[i_p + 2], pn.valve_dead_band),
-                pn.valve_sonic_conductance,
-                pn.valve_leakage,
-                pn.valve_critical_ratio,
-                pn.valve_laminar_ratio,
-                pn.air_temperature,
+            m_in, m_out = leak_flows(
+                pn, x[i_p], x[8], valve_opening(x[i_p + 2], pn.valve_dead_band), x[i_p + 5]
             )
+            wall = wall0 + math.pi * pn.cylinder_bore * (half + sign * x[0])
+            heat = pn.wall_heat_transfer * wall * (T - x[i_p + 5])
+            work = x[i_p] * sign * area * x[1]
             net[k] = m_in - m_out
-        delivered = np.concatenate([[0.0], np.cumsum(0.5 * (net[1:] + net[:-1]) * dt)])
-        change = mass - mass[0]
-        assert np.abs(change).max() > 1e-6  # air really flowed
-        assert_allclose(change, delivered, atol=MASS_BALANCE_RTOL * np.abs(change).max())
+            power[k] = cp * (T * m_in - x[i_p + 5] * m_out) + heat - work
+        for stock, rate in ((mass, net), (energy, power)):
+            delivered = np.concatenate([[0.0], np.cumsum(0.5 * (rate[1:] + rate[:-1]) * dt)])
+            change = stock - stock[0]
+            assert np.abs(change).max() > 0.0  # air and energy really flowed
+            assert_allclose(change, delivered, atol=MASS_BALANCE_RTOL * np.abs(change).max())

@@ -18,6 +18,7 @@ from cartseesaw.params import PAPER, PNEUMATIC, SensorParams, with_overrides
 from cartseesaw.sensors import measure, sensor_vector
 from cartseesaw.sim import build_model, simulate
 from cartseesaw.trajectories import SetPointSequence
+from tests.tolerances import HELD_FORCE_NOISY_RTOL, HELD_FORCE_RTOL
 
 PAPER_GAINS = [6.73, 2.23, -0.38, -0.16]
 
@@ -151,7 +152,8 @@ def test_adapter_delivers_the_commanded_force_on_a_held_cart(pressure_sensors):
     res = simulate(rig, Hold(), duration=0.5)
     assert res.ok
     # Mean over the last 0.1 s: the measured pressures carry 500 Pa of noise (0.1 N of force).
-    assert res.force[-100:].mean() == pytest.approx(2.0, rel=0.05)
+    rtol = HELD_FORCE_NOISY_RTOL if pressure_sensors else HELD_FORCE_RTOL
+    assert res.force[-100:].mean() == pytest.approx(2.0, rel=rtol)
     assert res.columns()["valve_a_volts"].max() <= 10.0
 
 

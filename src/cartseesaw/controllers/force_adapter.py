@@ -176,7 +176,7 @@ def adapter_step(force_cmd, r, r_dot, p_a, p_b, s_a, s_b, p_meas_a, p_meas_b, us
         o_a = valve_opening(s_a, db)
         o_b = valve_opening(s_b, db)
         m_in, m_out = valve_flows(
-            pa, p_reg, p_atm, o_a, q[AD_C], q[AD_LEAK], q[AD_B], q[AD_LAM], q[AD_TEMP]
+            pa, p_reg, p_atm, o_a, q[AD_C], q[AD_LEAK], q[AD_B], q[AD_LAM], q[AD_TEMP], q[AD_TEMP]
         )
         dpa = chamber_pressure_rate(
             pa,
@@ -191,7 +191,7 @@ def adapter_step(force_cmd, r, r_dot, p_a, p_b, s_a, s_b, p_meas_a, p_meas_b, us
             q[AD_ALPHA],
         )
         m_in, m_out = valve_flows(
-            pb, p_reg, p_atm, o_b, q[AD_C], q[AD_LEAK], q[AD_B], q[AD_LAM], q[AD_TEMP]
+            pb, p_reg, p_atm, o_b, q[AD_C], q[AD_LEAK], q[AD_B], q[AD_LAM], q[AD_TEMP], q[AD_TEMP]
         )
         dpb = chamber_pressure_rate(
             pb,
@@ -252,8 +252,10 @@ class ForceAdapter:
         q[AD_LAM] = pn.valve_laminar_ratio
         q[AD_TEMP] = pn.air_temperature
         q[AD_R] = pn.gas_constant
-        q[AD_AIN] = pn.heat_ratio_in
-        q[AD_AOUT] = pn.heat_ratio_out
+        # One polytropic exponent for charging, discharging and volume change: with different
+        # ones the model would not conserve mass and drift from the rig (docs/pneumatic.md).
+        q[AD_AIN] = pn.heat_ratio_chamber
+        q[AD_AOUT] = pn.heat_ratio_chamber
         q[AD_ALPHA] = pn.heat_ratio_chamber
         q[AD_LEAK] = pn.valve_leakage
         q[AD_TAU] = pn.adapter_time_constant

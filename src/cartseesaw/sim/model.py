@@ -11,8 +11,9 @@ described to the compiled code by three parameter vectors:
   (:func:`cartseesaw.friction.friction_vector`), present (zeros) whatever the kind;
 - ``ps``, the sensors (:func:`cartseesaw.sensors.sensor_vector`).
 
-State layout: the 4 mechanical states, then for ``pneumatic`` the 5 actuator states
-``p_a, p_b`` [Pa abs], ``spool_a, spool_b`` [1], ``p_reg`` [Pa abs], then, when any friction is
+State layout: the 4 mechanical states, then for ``pneumatic`` the 7 actuator states
+``p_a, p_b`` [Pa abs], ``spool_a, spool_b`` [1], ``p_reg`` [Pa abs], ``temp_a, temp_b`` [K]
+(:data:`cartseesaw.pneumatics.PNEUMATIC_STATE_NAMES`), then, when any friction is
 on, the LuGre bristle states ``z_seal`` [m] and ``z_pivot`` [rad]. ``pa[A_FRICTION_INDEX]`` says
 where the friction states start. Input ``u``: the force [N] for ``ideal``; the valve and
 transducer voltages ``[v_a, v_b, v_reg]`` [V] for ``pneumatic``.
@@ -37,6 +38,7 @@ from ..params import RigParams
 from ..plant import N_MECH, N_SEESAW_PARAMS, CartSeesawPlant, accelerations, seesaw_vector
 from ..pneumatics import (
     N_PNEUMATIC_PARAMS,
+    N_PNEUMATIC_STATES,
     PN_AREA,
     PNEUMATIC_INPUT_NAMES,
     PNEUMATIC_STATE_NAMES,
@@ -69,7 +71,8 @@ N_ACTUATOR_PARAMS = A_FRICTION + N_FRICTION_PARAMS
 ACTUATOR_IDEAL = 0.0
 ACTUATOR_PNEUMATIC = 1.0
 I_PA = N_MECH
-"""Index of p_a in the full state of a pneumatic rig (p_b, spool_a, spool_b, p_reg follow)."""
+"""Index of p_a in the full state of a pneumatic rig (p_b, spool_a, spool_b, p_reg, temp_a,
+temp_b follow)."""
 
 PLANT_KINDS = ("nonlinear", "linear")
 
@@ -119,7 +122,7 @@ def derivative(t, x, u, pp, pa, dist_times, dist_values, dx):
         dx[iz] = dz_seal
         dx[iz + 1] = dz_pivot
     if pa[A_KIND] == ACTUATOR_PNEUMATIC:
-        dp_a, dp_b, ds_a, ds_b, dp_reg = pneumatic_rates(
+        dp_a, dp_b, ds_a, ds_b, dp_reg, dt_a, dt_b = pneumatic_rates(
             x[0],
             x[1],
             x[I_PA],
@@ -127,6 +130,8 @@ def derivative(t, x, u, pp, pa, dist_times, dist_values, dx):
             x[I_PA + 2],
             x[I_PA + 3],
             x[I_PA + 4],
+            x[I_PA + 5],
+            x[I_PA + 6],
             u[0],
             u[1],
             u[2],
@@ -138,6 +143,8 @@ def derivative(t, x, u, pp, pa, dist_times, dist_values, dx):
         dx[I_PA + 2] = ds_a
         dx[I_PA + 3] = ds_b
         dx[I_PA + 4] = dp_reg
+        dx[I_PA + 5] = dt_a
+        dx[I_PA + 6] = dt_b
     if pp[P_LINEAR] != 0.0:
         for i in range(N_MECH):
             acc = pp[P_LIN_B + i] * (force + push - pp[P_LIN_U]) + pp[P_LIN_BD + i] * tau_d
@@ -240,8 +247,9 @@ class RigModel:
         """The full initial state for a mechanical initial state ``x0``.
 
         A pneumatic rig starts pressurised and at rest: the transducer at its steady output,
-        spools centred and both chambers at the pressure where the closed valves' leakage
-        balances (so the cylinder force is zero). Friction bristles start relaxed.
+        spools centred and both chambers at the air temperature and the pressure where the
+        closed valves' leakage balances (so the cylinder force is zero). Friction bristles start
+        relaxed.
         """
         x = np.asarray(x0, dtype=float).copy()
         if self.nx == N_MECH:
@@ -252,7 +260,8 @@ class RigModel:
             pn = self.rig.pneumatic
             p_reg = pn.regulated_pressure_abs
             p0 = balance_pressure(pn, p_reg)
-            full[I_PA : I_PA + 5] = (p0, p0, 0.0, 0.0, p_reg)
+            temp = pn.air_temperature
+            full[I_PA : I_PA + N_PNEUMATIC_STATES] = (p0, p0, 0.0, 0.0, p_reg, temp, temp)
         return full
 
     def force_from(self, x: np.ndarray, u: np.ndarray) -> float:
