@@ -128,3 +128,18 @@ HELD_FORCE_NOISY_RTOL = 0.08
 """The same with measured pressures in the loop: the noise dithers the spools, and the rig's
 chamber answers charging adiabatically while the adapter's inverse is isothermal (n = 1), which
 biases the mean by about 5 % (docs/pneumatic.md)."""
+
+# -- identification (issue 15) ------------------------------------------------------------------
+REPLAY_ATOL = 1e-12
+"""The fit's replay against the simulator's own trace from the same state and inputs [m, rad]: the
+same compiled arithmetic, so only the CSV's 17 significant digits separate them."""
+RECOVERY_MECHANICS_RTOL = 0.02
+"""Issue 15 floor: cart mass, seesaw inertia and spring stiffness within 2 %."""
+RECOVERY_VALVE_RTOL = 0.10
+"""Issue 15 floor: valve sonic conductance and dead band within 10 %."""
+RECOVERY_FRICTION_RTOL = 0.20
+"""Issue 15 floor: seal Coulomb friction within 20 %."""
+RECOVERY_OFFSET_COUNTS = 1.0
+"""Issue 15 floor: sensor offsets within one ADC count of their channel."""
+PREDICTION_FIT_MIN = 90.0
+"""Issue 15 floor: NRMSE fit [%] of r and θ on a held-out closed-loop run, in simulation."""

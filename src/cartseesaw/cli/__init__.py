@@ -20,6 +20,7 @@ SUBCOMMAND_MODULES = [
     "cartseesaw.cli.run",
     "cartseesaw.cli.lab",
     "cartseesaw.cli.montecarlo",
+    "cartseesaw.cli.identify",
 ]
 """Modules that each add one or more subcommands."""
 

@@ -87,6 +87,12 @@ def add_scenario_args(
     p.add_argument("--setpoint-mm", type=float, metavar="R_MM", help="cart set point [mm]")
     p.add_argument(*preset_flags, dest="preset", metavar="PRESET", help="rig preset (e.g. paper)")
     p.add_argument(
+        "--rig-file",
+        metavar="FILE",
+        help="a rig preset file (e.g. fitted.toml from 'cartseesaw identify'): its preset and "
+        "parameters, under the scenario's and --param overrides",
+    )
+    p.add_argument(
         "--param",
         action="append",
         default=[],
@@ -114,6 +120,15 @@ def scenario_from_args(args: argparse.Namespace) -> Any:
 
     data: dict[str, Any] = read_toml(args.scenario) if args.scenario else {}
     prefix = f"{args.scenario}: " if args.scenario else ""
+    rig_file = getattr(args, "rig_file", None)
+    if rig_file:
+        from ..identification.rigfile import read_rig_file
+
+        if args.preset:
+            raise field_error("--rig-file", rig_file, "either a rig file or a preset flag")
+        base, params = read_rig_file(rig_file)
+        data["preset"] = base
+        data["params"] = {**params, **data.get("params", {})}
     if args.preset:
         data["preset"] = args.preset
     if args.plant:

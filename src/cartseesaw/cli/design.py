@@ -60,12 +60,17 @@ def register(sub: argparse._SubParsersAction) -> None:
 def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--at", type=float, default=0.0, metavar="R_STAR", help="operating point r* [m]")
     p.add_argument("--rig", default="paper", metavar="PRESET", help="rig preset")
+    p.add_argument("--rig-file", metavar="FILE", help="a rig preset file (e.g. fitted.toml)")
     p.add_argument("--json", action="store_true", help="print JSON")
 
 
 def _rig(args: argparse.Namespace):
     from ..params import preset
 
+    if getattr(args, "rig_file", None):
+        from ..identification.rigfile import load_rig_file
+
+        return load_rig_file(args.rig_file)
     return preset(args.rig)
 
 

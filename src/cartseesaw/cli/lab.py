@@ -11,9 +11,12 @@ EXAMPLES = """  cartseesaw lab                      # http://127.0.0.1:8050, the
   cartseesaw lab --open               # and open it in the browser
   cartseesaw lab --rig pneumatic --port 8060
   cartseesaw lab --max-sessions 4
+  cartseesaw lab --rig-file fitted.toml    # a fitted rig, offered as 'fitted'
 """
 LOCAL_HOSTS = ("127.0.0.1", "localhost", "::1")
 RIG_CHOICES = ("virtual", "pneumatic", "nidaq")
+FITTED_RIG = "fitted"
+"""Lab rig (and preset) name of a --rig-file rig, within this lab process."""
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -27,6 +30,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         default="virtual",
         help="rig new sessions start on: the ideal virtual rig, the pneumatic virtual rig, "
         "or the NI-DAQ hardware",
+    )
+    p.add_argument(
+        "--rig-file",
+        metavar="FILE",
+        help="a rig preset file (fitted.toml from 'cartseesaw identify'): new sessions start on "
+        "it, offered as the lab rig 'fitted'",
     )
     p.add_argument("--max-sessions", type=int, default=12, help="browser sessions at once")
     p.add_argument("--open", action="store_true", help="open the lab in the web browser")
@@ -55,6 +64,16 @@ def run(args: argparse.Namespace) -> int:
     from ..app.session import LabConfig, available_rigs
 
     rig = {"virtual": "ideal", "pneumatic": "pneumatic"}[args.rig]
+    if args.rig_file:
+        import dataclasses
+
+        from ..app import session as lab_session
+        from ..identification.rigfile import load_rig_file
+        from ..params import register_preset
+
+        register_preset(dataclasses.replace(load_rig_file(args.rig_file), name=FITTED_RIG))
+        lab_session.RIGS[FITTED_RIG] = FITTED_RIG
+        rig = FITTED_RIG
     if rig not in available_rigs():
         raise field_error(
             "--rig", args.rig, f"one of the rigs this build has: {', '.join(available_rigs())}"

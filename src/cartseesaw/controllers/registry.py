@@ -78,6 +78,7 @@ _BUILTIN_MODULES: list[str] = [
     "cartseesaw.controllers.placement",
     "cartseesaw.controllers.supervisory",
     "cartseesaw.controllers.pid",
+    "cartseesaw.identification.excitation",
 ]
 """Modules that register more controllers when first needed (filled by later layers)."""
 

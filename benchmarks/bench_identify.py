@@ -1,0 +1,117 @@
+"""Identification floor (issue 15): fit 6 parameters from 3 x 20 s at 1 kHz; predict a 4th run.
+
+    PYTHONPATH=src python3 benchmarks/bench_identify.py [--seed 0] [--n-sub N] [--duration 20]
+
+Synthetic recordings on the pneumatic rig (sensor noise, 12-bit ADC, LuGre friction), made with
+cart mass, seesaw inertia, spring stiffness, valve conductance, dead band and Coulomb friction
+each moved by 5-15 % (sign and size drawn from the seed): a chirp, a PRBS and a staircase with
+PRBS, each under LQR with the Kalman filter. The fit starts from the nominal preset. Prints the
+wall and CPU time of the fit, each parameter's error against the truth, and the NRMSE fit of a
+held-out 20 s closed-loop run simulated on the fitted rig. Results go in docs/benchmarks.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+from tempfile import TemporaryDirectory
+
+import numpy as np
+
+FITTED = (
+    "cart_mass",
+    "seesaw_inertia",
+    "spring_stiffness",
+    "valve_sonic_conductance",
+    "valve_dead_band",
+    "seal_coulomb_friction",
+)
+RECORDING = {"pressure_sensors": True}
+"""The identification runs measure the chamber pressures for the force adapter's inner loop, so
+a valve that differs from the adapter's belief still opens (docs/identification.md)."""
+
+
+def moved_parameters(seed: int, names=FITTED) -> dict[str, float]:
+    """Each parameter moved by 5-15 % from the pneumatic preset, sign and size from ``seed``."""
+    from cartseesaw.params import PNEUMATIC, parameter_table
+
+    rng = np.random.default_rng(seed)
+    nominal = {row["name"]: row["value"] for row in parameter_table(PNEUMATIC)}
+    out = {}
+    for name in names:
+        factor = 1.0 + rng.choice([-1.0, 1.0]) * rng.uniform(0.05, 0.15)
+        out[name] = nominal[name] * factor
+        if name == "seal_coulomb_friction":
+            out["seal_static_friction"] = nominal["seal_static_friction"] * factor
+    return out
+
+
+def record(out: Path, signal: str, truth: dict, duration: float, seed: int, amplitude=0.4):
+    """One excite run folder, through the CLI as a user makes it."""
+    from cartseesaw.cli import main
+
+    params = [f"{k}={v!r}" for k, v in {**truth, **RECORDING}.items()]
+    argv = ["excite", signal, "--rig", "pneumatic", "--estimator", "kalman", "--seed", str(seed)]
+    argv += ["--amplitude", str(amplitude), "--start", "0.5", "--length", str(duration)]
+    argv += ["--duration", str(duration), "--excitation-seed", str(seed + 1), "--out", str(out)]
+    if signal == "staircase":
+        argv += ["--levels-mm=0,40,-40,20,-20", "--hold", str(duration / 5)]
+    for p in params:
+        argv += ["--param", p]
+    code = main(argv)
+    if code != 0:
+        raise SystemExit(f"recording {signal} failed with exit code {code}")
+    return out
+
+
+def main() -> None:
+    """Record, fit, predict, print."""
+    from cartseesaw.identification.data import load_run
+    from cartseesaw.identification.fit import identify, validate_run
+    from cartseesaw.params import PNEUMATIC, with_overrides
+
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--n-sub", type=int, default=None)
+    ap.add_argument("--duration", type=float, default=20.0)
+    ap.add_argument("--max-nfev", type=int, default=40)
+    args = ap.parse_args()
+    truth = moved_parameters(args.seed)
+    with TemporaryDirectory() as tmp:
+        d = Path(tmp)
+        runs = [
+            record(d / "chirp", "chirp", truth, args.duration, 10 + args.seed),
+            record(d / "prbs", "prbs", truth, args.duration, 20 + args.seed),
+            record(d / "stairs", "staircase", truth, args.duration, 30 + args.seed, 0.2),
+        ]
+        held = record(d / "held", "prbs", truth, args.duration, 40 + args.seed, 0.3)
+        data = [load_run(r) for r in runs]
+        start_rig = with_overrides(PNEUMATIC, RECORDING)
+        t0, c0 = time.perf_counter(), time.process_time()
+        fit = identify(data, start_rig, FITTED, n_sub=args.n_sub, max_nfev=args.max_nfev)
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+        fitted = {n: float(v) for n, v in zip(fit.names, fit.estimate, strict=True)}
+        fitted["seal_static_friction"] = float(fit.rig.friction.seal_static_friction)
+        val = validate_run(load_run(held), start_rig, {**RECORDING, **fitted})
+    print(f"seed {args.seed}, 3 x {args.duration:g} s at 1 kHz, n_sub {args.n_sub or 10}")
+    print(f"fit: wall {wall:.1f} s, CPU {cpu:.1f} s, {fit.nfev} function evaluations")
+    print("| parameter | truth | start | estimate | error [%] | ± std. error [%] |")
+    print("|---|---|---|---|---|---|")
+    for n, s, e, se in zip(fit.names, fit.start, fit.estimate, fit.std_error, strict=True):
+        t = truth[n]
+        print(
+            f"| {n} | {t:.5g} | {s:.5g} | {e:.5g} | {100 * (e / t - 1):+.2f} | "
+            f"{100 * se / abs(e):.2f} |"
+        )
+    print(
+        f"held-out 20 s closed-loop run, NRMSE fit: r {val['r']:.1f} %, theta {val['theta']:.1f} %"
+    )
+    fits = ", ".join(
+        f"{r:.1f} / {t:.1f}" for r, t in zip(fit.fit_percent["r"], fit.fit_percent["theta"])
+    )
+    print(f"multiple-shooting fit of the fitted runs, r / theta [%]: {fits}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,333 @@
+"""``cartseesaw excite`` (identification experiments) and ``cartseesaw identify`` (the fit)."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from ._common import add_command, add_scenario_args, parse_assignment, parse_floats, print_json
+
+EXCITE_EXAMPLES = """  cartseesaw excite chirp --rig pneumatic --estimator kalman --out runs/chirp
+  cartseesaw excite prbs --rig pneumatic --estimator kalman --amplitude 0.5 --out runs/prbs
+  cartseesaw excite static --levels-mm -80,-40,0,40,80 --hold 4 --out runs/static
+  cartseesaw excite pulse --controller paper-lqr --amplitude 1 --length 10 --out runs/ring
+  cartseesaw excite chirp --on virtual-process --preset pneumatic --estimator kalman --out runs/live
+"""
+IDENTIFY_EXAMPLES = """  cartseesaw identify runs/chirp runs/prbs \\
+      --fit cart_mass,seesaw_inertia,spring_stiffness --validate runs/held-out --out runs/fit
+  cartseesaw identify runs/* --fit valve_sonic_conductance,valve_dead_band \\
+      --rig-file fitted.toml --out runs/fit2
+"""
+SIGNALS = ("chirp", "prbs", "pulse", "staircase", "static")
+RUNTIMES = ("sim", "virtual", "virtual-process", "nidaq")
+STATIC_SETTLE_FRACTION = 0.5
+"""Static test: the first half of each hold is left to settle; θ and r are averaged over the
+rest."""
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add the subcommands."""
+    p = add_command(
+        sub,
+        "excite",
+        "an identification experiment: a stabilising controller plus an excitation",
+        EXCITE_EXAMPLES,
+    )
+    p.add_argument("signal", choices=SIGNALS, help="the excitation")
+    add_scenario_args(p, duration=True, preset_flags=("--rig", "--preset"))
+    p.add_argument("--amplitude", type=float, default=0.3, help="added force amplitude [N]")
+    p.add_argument("--start", type=float, default=1.0, help="excitation start [s]")
+    p.add_argument("--length", type=float, default=20.0, help="excitation length [s]")
+    p.add_argument("--f-start", type=float, default=0.1, help="chirp start frequency [Hz]")
+    p.add_argument("--f-stop", type=float, default=10.0, help="chirp stop frequency [Hz]")
+    p.add_argument("--bit-time", type=float, default=0.05, help="PRBS bit / pulse width [s]")
+    p.add_argument("--excitation-seed", type=int, default=1, help="PRBS seed")
+    p.add_argument(
+        "--levels-mm",
+        default="-80,-40,0,40,80",
+        metavar="R1,R2,...",
+        help="staircase / static: cart set points [mm]",
+    )
+    p.add_argument("--hold", type=float, default=4.0, help="staircase / static: hold time [s]")
+    p.add_argument(
+        "--on",
+        dest="runtime",
+        choices=RUNTIMES,
+        default="sim",
+        help="the simulated rig, or a live rig through the real-time runner",
+    )
+    p.add_argument("--rig-config", metavar="FILE", help="live rig TOML (with --on nidaq)")
+    p.add_argument("--out", metavar="DIR", help="write the run folder here")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing run folder")
+    p.add_argument("--json", action="store_true", help="print the outcome as JSON")
+    p.set_defaults(func=run_excite)
+
+    q = add_command(
+        sub,
+        "identify",
+        "fit rig parameters to recorded runs (grey-box, multiple shooting); write fitted.toml",
+        IDENTIFY_EXAMPLES,
+    )
+    q.add_argument("runs", nargs="+", metavar="RUN", help="run folders to fit")
+    q.add_argument("--fit", required=True, metavar="NAME,...", help="parameters to fit")
+    q.add_argument("--out", required=True, metavar="DIR", help="folder for fitted.toml and report")
+    q.add_argument("--validate", nargs="+", default=[], metavar="RUN", help="held-out runs")
+    q.add_argument("--preset", metavar="PRESET", help="starting rig (default: the runs' preset)")
+    q.add_argument("--rig-file", metavar="FILE", help="starting rig from a rig preset file")
+    q.add_argument(
+        "--param",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="fix a parameter of the starting rig (repeatable)",
+    )
+    q.add_argument("--segment", type=float, default=1.0, help="multiple-shooting segment [s]")
+    q.add_argument("--max-nfev", type=int, default=40, help="most function evaluations")
+    q.add_argument("--n-sub", type=int, metavar="N", help="RK4 sub-steps (default: the runs')")
+    q.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
+    q.add_argument("--json", action="store_true", help="print the report as JSON")
+    q.set_defaults(func=run_identify)
+
+
+def _excite_scenario(args: argparse.Namespace) -> Any:
+    from ..errors import field_error
+    from ..trajectories import SetPointSequence
+    from ..units import MM
+
+    base = scenario_from_args_excite(args)
+    signal = args.signal
+    kind = signal if signal in ("chirp", "prbs", "pulse") else "none"
+    reference = base.reference
+    duration = args.duration
+    if signal in ("staircase", "static"):
+        levels = parse_floats(args.levels_mm, "--levels-mm")
+        if not args.hold > 0:
+            raise field_error("--hold", args.hold, "a hold time > 0 [s]")
+        reference = SetPointSequence(tuple((i * args.hold, v * MM) for i, v in enumerate(levels)))
+        duration = duration or len(levels) * args.hold
+    else:
+        duration = duration or args.start + args.length + 1.0
+    settings = {
+        "base": base.controller if base.controller != "none" else "lqr",
+        "base_settings": dict(base.controller_settings) if base.controller != "none" else {},
+        "signal": kind,
+        "amplitude": args.amplitude,
+        "start": args.start,
+        "length": args.length,
+        "f_start": args.f_start,
+        "f_stop": args.f_stop,
+        "bit_time": args.bit_time,
+        "seed": args.excitation_seed,
+    }
+    return base.replace(
+        controller="excited",
+        controller_settings=settings,
+        reference=reference,
+        duration=float(duration),
+        description=base.description or f"cartseesaw excite {signal}",
+    )
+
+
+def scenario_from_args_excite(args: argparse.Namespace) -> Any:
+    """The scenario flags, with the base controller defaulting to ``lqr``."""
+    from ._common import scenario_from_args
+
+    if not args.controller:
+        args.controller = "lqr"
+    return scenario_from_args(args)
+
+
+def static_analysis(result: Any, scenario: Any, hold: float) -> list[dict[str, float]]:
+    """Static test: mean r and θ over the settled part of each hold, and k/M from each.
+
+    At rest, M g r cos θ + k θ = 0 (MODEL.md §4 without the pivot offset), so
+    k/M = −g r cos θ / θ [m/s² per rad].
+    """
+    import numpy as np
+
+    g = scenario.rig().seesaw.gravity
+    rows = []
+    for t_i, _ in scenario.reference.points:
+        sel = (result.time >= t_i + STATIC_SETTLE_FRACTION * hold) & (result.time < t_i + hold)
+        if not sel.any():
+            continue
+        r = float(np.mean(result.measurements[sel, 0]))
+        th = float(np.mean(result.measurements[sel, 1]))
+        ratio = -g * r * math.cos(th) / th if abs(th) > 1e-6 else math.nan
+        rows.append({"t": float(t_i), "r": r, "theta": th, "k_over_m": ratio})
+    return rows
+
+
+def static_slope(rows: list[dict[str, float]], gravity: float) -> float:
+    """k/M from the slope of θ against r over the holds (small angles): k/M = −g / (dθ/dr).
+
+    The intercept absorbs the sensors' offsets, which bias each hold's own ratio.
+    """
+    import numpy as np
+
+    if len(rows) < 2:
+        return math.nan
+    r = np.array([row["r"] for row in rows])
+    th = np.array([row["theta"] for row in rows])
+    if np.ptp(r) == 0.0:
+        return math.nan
+    slope = np.polyfit(r, th, 1)[0]
+    return float(-gravity / slope) if slope else math.nan
+
+
+def run_excite(args: argparse.Namespace) -> int:
+    """Run an identification experiment and write its run folder."""
+    import json
+
+    from ..analysis.metrics import compute_metrics
+    from ..errors import field_error
+    from ..io.config import dump_scenario
+    from ..io.runfolder import prepare_out_dir, run_meta, write_run, write_run_folder
+    from ..scenario import run_scenario
+
+    scenario = _excite_scenario(args)
+    if args.runtime != "sim":
+        return _excite_live(args, scenario)
+    if args.out:
+        prepare_out_dir(args.out, args.overwrite)
+    start = time.perf_counter()
+    result = run_scenario(scenario)
+    wall = time.perf_counter() - start
+    metrics = compute_metrics(result)
+    static = static_analysis(result, scenario, args.hold) if args.signal == "static" else []
+    if args.out:
+
+        def write(d: Path) -> None:
+            write_run(d, result, metrics, dump_scenario(scenario), run_meta(scenario.seed, wall))
+            if static:
+                ratio = static_slope(static, scenario.rig().seesaw.gravity)
+                text = json.dumps({"holds": static, "k_over_m_slope": ratio}, indent=2)
+                (d / "static.json").write_text(text + "\n")
+
+        write_run_folder(args.out, write, overwrite=args.overwrite)
+    if result.status != "ok":
+        raise field_error(
+            "excite", result.status, "a run that stays on the rig (lower --amplitude)"
+        )
+    if args.json:
+        print_json({"status": result.status, "out": args.out, "static": static})
+        return 0
+    print(
+        f"excite {args.signal} on rig '{scenario.preset}' with "
+        f"{scenario.controller_settings['base']}, {scenario.duration:g} s: {result.status};"
+        f" r range "
+        f"{result.states[:, 0].min() * 1e3:+.1f}..{result.states[:, 0].max() * 1e3:+.1f} mm, "
+        f"peak force {metrics['peak_force']:.3f} N"
+    )
+    for row in static:
+        print(
+            f"  hold r {row['r'] * 1e3:+7.2f} mm  theta {math.degrees(row['theta']):+.4f} deg"
+            f"  k/M {row['k_over_m']:.2f} m/s^2/rad"
+        )
+    if static:
+        ratio = static_slope(static, scenario.rig().seesaw.gravity)
+        print(f"  k/M from the slope of theta against r: {ratio:.3f} m/s^2/rad")
+    print(f"  run folder: {args.out}" if args.out else "  (no --out given: nothing written)")
+    return 0
+
+
+def _excite_live(args: argparse.Namespace, scenario: Any) -> int:
+    from ..errors import field_error
+    from ..rig.config import load_rig_config
+    from ..rig.session import LiveSession
+    from .run import report
+
+    config = load_rig_config(args.rig_config) if args.rig_config else None
+    if args.runtime == "nidaq" and (config is None or config.nidaq is None):
+        raise field_error("--rig-config", args.rig_config, "a rig TOML with a [nidaq] table")
+    out = args.out or f"runs/excite-{time.strftime('%Y%m%d-%H%M%S')}"
+    session = LiveSession(
+        scenario, rig=args.runtime, config=config, faults=[], out=out, overwrite=args.overwrite
+    )
+    outcome = session.run()
+    args.rig_kind = args.runtime
+    return report(args, scenario, outcome, session.out)
+
+
+def run_identify(args: argparse.Namespace) -> int:
+    """Fit, then write fitted.toml and the report."""
+    import datetime
+    import json
+
+    from .. import __version__
+    from ..errors import field_error
+    from ..identification.data import load_run
+    from ..identification.fit import identify, validate_run
+    from ..identification.report import report_dict, report_markdown, write_figures
+    from ..identification.rigfile import read_rig_file, rig_file_text
+    from ..io.runfolder import prepare_out_dir
+    from ..params import preset, with_overrides
+
+    names = [n.strip() for n in args.fit.split(",") if n.strip()]
+    runs = [load_run(p) for p in args.runs]
+    held = [load_run(p) for p in args.validate]
+    if args.rig_file and args.preset:
+        raise field_error("--rig-file", args.rig_file, "either --rig-file or --preset")
+    if args.rig_file:
+        base_name, overrides = read_rig_file(args.rig_file)
+    else:
+        base_name, overrides = args.preset or runs[0].scenario.preset, {}
+    for text in args.param:
+        key, value = parse_assignment(text, "--param")
+        overrides[key] = value
+    start_rig = with_overrides(preset(base_name), overrides)
+    out = prepare_out_dir(args.out, args.overwrite)
+    t0 = time.perf_counter()
+    fit = identify(
+        runs, start_rig, names, segment_time=args.segment, max_nfev=args.max_nfev, n_sub=args.n_sub
+    )
+    fitted = {**overrides, **{n: float(v) for n, v in zip(fit.names, fit.estimate, strict=True)}}
+    from ..identification.fit import LINKED
+
+    for name, partner in LINKED.items():
+        if name in fit.names and partner not in fit.names:
+            fitted[partner] = float(getattr(fit.rig.friction, partner))
+    validation = [{**validate_run(r, start_rig, fitted), "run": r} for r in held]
+    wall = time.perf_counter() - t0
+    data = report_dict(fit, validation)
+    data["wall_time_s"] = wall
+    provenance = {
+        "runs": [r.path for r in runs],
+        "validation_runs": [r.path for r in held],
+        "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+        "cartseesaw": __version__,
+        "fitted": names,
+        "standard_errors": {n: float(e) for n, e in zip(fit.names, fit.std_error, strict=True)},
+        "fit_percent_r": [float(v) for v in fit.fit_percent["r"]],
+        "fit_percent_theta": [float(v) for v in fit.fit_percent["theta"]],
+        "validation_fit_percent_r": [float(v["r"]) for v in validation],
+        "validation_fit_percent_theta": [float(v["theta"]) for v in validation],
+        "unidentified": list(fit.unidentified),
+    }
+    (out / "fitted.toml").write_text(rig_file_text(base_name, fitted, provenance))
+    figures = write_figures(out, fit, validation)
+    (out / "report.json").write_text(json.dumps(data, indent=2) + "\n")
+    (out / "report.md").write_text(report_markdown(data, figures))
+    for name in fit.unidentified:
+        print(
+            f"cartseesaw: warning: {name} is not identified by these runs (see report.md)",
+            file=sys.stderr,
+        )
+    if args.json:
+        print_json(data)
+        return 0
+    print(f"identified {len(names)} parameters from {len(runs)} runs in {wall:.1f} s:")
+    for p in data["parameters"]:
+        flag = "" if p["identified"] else "   NOT IDENTIFIED"
+        print(
+            f"  {p['name']:26s} {p['estimate']:.6g} ± {p['std_error']:.2g} {p['unit']}"
+            f"  (start {p['start']:.6g}){flag}"
+        )
+    for v in validation:
+        print(f"  held out {v['path']}: fit r {v['r']:.1f} %, theta {v['theta']:.1f} %")
+    print(f"  wrote {out / 'fitted.toml'}, report.md, report.json, compare.png, residuals.png")
+    return 0
