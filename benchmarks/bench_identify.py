@@ -4,10 +4,11 @@
 
 Synthetic recordings on the pneumatic rig (sensor noise, 12-bit ADC, LuGre friction), made with
 cart mass, seesaw inertia, spring stiffness, valve conductance, dead band and Coulomb friction
-each moved by 5-15 % (sign and size drawn from the seed): a chirp, a PRBS and a staircase with
-PRBS, each under LQR with the Kalman filter. The fit starts from the nominal preset. Prints the
-wall and CPU time of the fit, each parameter's error against the truth, and the NRMSE fit of a
-held-out 20 s closed-loop run simulated on the fitted rig. Results go in docs/benchmarks.md.
+each moved by 5-15 % (sign and size drawn from the seed): a chirp, a PRBS and a plain staircase,
+each on a set-point staircase under LQR with the Kalman filter. The fit starts from the nominal
+preset. Prints the wall and CPU time of the fit, each parameter's error against the truth, and
+the NRMSE fit of a held-out 20 s closed-loop run simulated on the fitted rig. Results go in
+docs/benchmarks.md.
 """
 
 from __future__ import annotations
@@ -32,6 +33,11 @@ RECORDING = {"pressure_sensors": True}
 a valve that differs from the adapter's belief still opens (docs/identification.md)."""
 
 
+LEVELS = ("0,30,-30,15,-15", "0,-40,40,-20,20", "0,20,-20,40,-40")
+"""Set-point staircases [mm] the excitation rides on: the LQR then commands more than the seal's
+breakaway force, which a small excitation alone would not (chosen by the seed)."""
+
+
 def moved_parameters(seed: int, names=FITTED) -> dict[str, float]:
     """Each parameter moved by 5-15 % from the pneumatic preset, sign and size from ``seed``."""
     from cartseesaw.params import PNEUMATIC, parameter_table
@@ -41,22 +47,25 @@ def moved_parameters(seed: int, names=FITTED) -> dict[str, float]:
     out = {}
     for name in names:
         factor = 1.0 + rng.choice([-1.0, 1.0]) * rng.uniform(0.05, 0.15)
-        out[name] = nominal[name] * factor
+        out[name] = float(nominal[name] * factor)
         if name == "seal_coulomb_friction":
-            out["seal_static_friction"] = nominal["seal_static_friction"] * factor
+            out["seal_static_friction"] = float(nominal["seal_static_friction"] * factor)
     return out
 
 
-def record(out: Path, signal: str, truth: dict, duration: float, seed: int, amplitude=0.4):
+def record(out: Path, signal: str, truth: dict, duration: float, seed: int, amplitude=0.8):
     """One excite run folder, through the CLI as a user makes it."""
     from cartseesaw.cli import main
 
-    params = [f"{k}={v!r}" for k, v in {**truth, **RECORDING}.items()]
+    params = [
+        f"{k}={str(v).lower() if isinstance(v, bool) else repr(v)}"
+        for k, v in {**truth, **RECORDING}.items()
+    ]
     argv = ["excite", signal, "--rig", "pneumatic", "--estimator", "kalman", "--seed", str(seed)]
     argv += ["--amplitude", str(amplitude), "--start", "0.5", "--length", str(duration)]
     argv += ["--duration", str(duration), "--excitation-seed", str(seed + 1), "--out", str(out)]
-    if signal == "staircase":
-        argv += ["--levels-mm=0,40,-40,20,-20", "--hold", str(duration / 5)]
+    levels = LEVELS[seed % len(LEVELS)]
+    argv += [f"--levels-mm={levels}", "--hold", str(duration / 5)]
     for p in params:
         argv += ["--param", p]
     code = main(argv)
@@ -83,9 +92,9 @@ def main() -> None:
         runs = [
             record(d / "chirp", "chirp", truth, args.duration, 10 + args.seed),
             record(d / "prbs", "prbs", truth, args.duration, 20 + args.seed),
-            record(d / "stairs", "staircase", truth, args.duration, 30 + args.seed, 0.2),
+            record(d / "stairs", "staircase", truth, args.duration, 30 + args.seed),
         ]
-        held = record(d / "held", "prbs", truth, args.duration, 40 + args.seed, 0.3)
+        held = record(d / "held", "prbs", truth, args.duration, 40 + args.seed, 0.5)
         data = [load_run(r) for r in runs]
         start_rig = with_overrides(PNEUMATIC, RECORDING)
         t0, c0 = time.perf_counter(), time.process_time()
@@ -108,7 +117,8 @@ def main() -> None:
         f"held-out 20 s closed-loop run, NRMSE fit: r {val['r']:.1f} %, theta {val['theta']:.1f} %"
     )
     fits = ", ".join(
-        f"{r:.1f} / {t:.1f}" for r, t in zip(fit.fit_percent["r"], fit.fit_percent["theta"])
+        f"{r:.1f} / {t:.1f}"
+        for r, t in zip(fit.fit_percent["r"], fit.fit_percent["theta"], strict=True)
     )
     print(f"multiple-shooting fit of the fitted runs, r / theta [%]: {fits}")
 

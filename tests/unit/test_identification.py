@@ -10,12 +10,18 @@ from cartseesaw.cli import main
 from cartseesaw.controllers.registry import make_controller
 from cartseesaw.identification.data import load_run
 from cartseesaw.identification.excitation import ExcitationSignal, prbs_bits
-from cartseesaw.identification.fit import _sensor_model, replay
-from cartseesaw.params import PAPER
+from cartseesaw.identification.fit import _sensor_model, identify, replay
+from cartseesaw.params import PAPER, PNEUMATIC, parameter_table, with_overrides
 from cartseesaw.sim import build_model
 from tests.tolerances import (
+    RECOVERY_FRICTION_RTOL,
+    RECOVERY_MECHANICS_RTOL,
+    RECOVERY_VALVE_RTOL,
     REPLAY_ATOL,
 )
+
+RECOVERY_NFEV = 40
+"""Function evaluations of the recovery fits (a 5 s record, 3 parameters): enough to converge."""
 
 
 def test_prbs_is_maximum_length_and_balanced():
@@ -144,3 +150,50 @@ def test_rig_file_reaches_simulate_and_design(tmp_path, capsys):
     assert heavy != capsys.readouterr().out  # the gains changed with the mass
     code = main(["simulate", "--rig-file", str(path), "--rig", "paper", "--duration", "1"])
     assert code == 2 and "either a rig file or a preset" in capsys.readouterr().err
+
+
+def record_moved(tmp_path, names, seed, duration=5.0):
+    """A PRBS-on-staircase recording of the pneumatic rig with ``names`` moved 5-15 % (seeded)."""
+    rng = np.random.default_rng(seed)
+    nominal = {row["name"]: row["value"] for row in parameter_table(PNEUMATIC)}
+    truth = {}
+    for name in names:
+        factor = 1.0 + rng.choice([-1.0, 1.0]) * rng.uniform(0.05, 0.15)
+        truth[name] = float(nominal[name] * factor)
+        if name == "seal_coulomb_friction":
+            truth["seal_static_friction"] = float(nominal["seal_static_friction"] * factor)
+    out = tmp_path / f"run{seed}"
+    argv = ["excite", "prbs", "--rig", "pneumatic", "--estimator", "kalman", "--amplitude", "0.8"]
+    argv += ["--start", "0.2", "--length", str(duration), "--duration", str(duration)]
+    argv += ["--levels-mm=0,-40,40,-20,20", "--hold", str(duration / 5), "--seed", str(seed)]
+    argv += ["--param", "pressure_sensors=true", "--out", str(out)]
+    for k, v in truth.items():
+        argv += ["--param", f"{k}={v!r}"]
+    assert main(argv) == 0
+    return load_run(out), truth
+
+
+def fit_moved(tmp_path, names, seed):
+    run, truth = record_moved(tmp_path, names, seed)
+    start = with_overrides(PNEUMATIC, {"pressure_sensors": True})
+    fit = identify([run], start, names, n_sub=5, max_nfev=RECOVERY_NFEV)
+    return dict(zip(names, fit.estimate, strict=True)), truth, fit
+
+
+@pytest.mark.slow
+def test_recovers_mass_inertia_and_stiffness(tmp_path):
+    names = ["cart_mass", "seesaw_inertia", "spring_stiffness"]
+    est, truth, fit = fit_moved(tmp_path, names, seed=3)
+    for n in names:
+        assert est[n] == pytest.approx(truth[n], rel=RECOVERY_MECHANICS_RTOL), (n, est, truth)
+    assert not fit.unidentified
+
+
+@pytest.mark.slow
+def test_recovers_valve_and_friction(tmp_path):
+    names = ["valve_sonic_conductance", "valve_dead_band", "seal_coulomb_friction"]
+    est, truth, fit = fit_moved(tmp_path, names, seed=4)
+    tols = (RECOVERY_VALVE_RTOL, RECOVERY_VALVE_RTOL, RECOVERY_FRICTION_RTOL)
+    for n, tol in zip(names, tols, strict=True):
+        assert est[n] == pytest.approx(truth[n], rel=tol), (n, est, truth)
+    assert not fit.unidentified

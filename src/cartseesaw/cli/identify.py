@@ -24,6 +24,8 @@ IDENTIFY_EXAMPLES = """  cartseesaw identify runs/chirp runs/prbs \\
 """
 SIGNALS = ("chirp", "prbs", "pulse", "staircase", "static")
 RUNTIMES = ("sim", "virtual", "virtual-process", "nidaq")
+DEFAULT_LEVELS_MM = "-80,-40,0,40,80"
+"""Set points of a staircase or static test [mm]."""
 STATIC_SETTLE_FRACTION = 0.5
 """Static test: the first half of each hold is left to settle; θ and r are averaged over the
 rest."""
@@ -48,9 +50,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--excitation-seed", type=int, default=1, help="PRBS seed")
     p.add_argument(
         "--levels-mm",
-        default="-80,-40,0,40,80",
         metavar="R1,R2,...",
-        help="staircase / static: cart set points [mm]",
+        help="cart set points [mm], each held --hold s (staircase and static: default "
+        f"{DEFAULT_LEVELS_MM}; with chirp, prbs or pulse the excitation rides on them)",
     )
     p.add_argument("--hold", type=float, default=4.0, help="staircase / static: hold time [s]")
     p.add_argument(
@@ -103,11 +105,15 @@ def _excite_scenario(args: argparse.Namespace) -> Any:
     kind = signal if signal in ("chirp", "prbs", "pulse") else "none"
     reference = base.reference
     duration = args.duration
-    if signal in ("staircase", "static"):
-        levels = parse_floats(args.levels_mm, "--levels-mm")
+    levels_text = args.levels_mm
+    if levels_text is None and signal in ("staircase", "static"):
+        levels_text = DEFAULT_LEVELS_MM
+    if levels_text is not None:
+        levels = parse_floats(levels_text, "--levels-mm")
         if not args.hold > 0:
             raise field_error("--hold", args.hold, "a hold time > 0 [s]")
         reference = SetPointSequence(tuple((i * args.hold, v * MM) for i, v in enumerate(levels)))
+    if signal in ("staircase", "static"):
         duration = duration or len(levels) * args.hold
     else:
         duration = duration or args.start + args.length + 1.0
