@@ -197,3 +197,21 @@ def test_recovers_valve_and_friction(tmp_path):
     for n, tol in zip(names, tols, strict=True):
         assert est[n] == pytest.approx(truth[n], rel=tol), (n, est, truth)
     assert not fit.unidentified
+
+
+def test_identify_writes_a_preset_that_simulate_accepts(tmp_path, capsys):
+    # End to end on the ideal rig (cheap): excite, identify the cart mass, reuse the preset.
+    run, fit = tmp_path / "run", tmp_path / "fit"
+    argv = ["excite", "chirp", "--param", "cart_mass=0.4", "--param", "position_noise_std=1e-5"]
+    argv += ["--length", "3", "--duration", "3", "--start", "0.1", "--amplitude", "0.5"]
+    assert main([*argv, "--out", str(run)]) == 0
+    assert main(["identify", str(run), "--fit", "cart_mass", "--out", str(fit)]) == 0
+    from cartseesaw.identification.rigfile import load_rig_file
+
+    rig = load_rig_file(fit / "fitted.toml")
+    assert rig.seesaw.cart_mass == pytest.approx(0.4, rel=RECOVERY_MECHANICS_RTOL)
+    assert "cart_mass" in (fit / "report.md").read_text()
+    assert (fit / "compare.png").stat().st_size > 0
+    out = capsys.readouterr().out
+    assert "cart_mass" in out and "fitted.toml" in out
+    assert main(["simulate", "--rig-file", str(fit / "fitted.toml"), "--duration", "1"]) == 0

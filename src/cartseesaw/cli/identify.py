@@ -270,7 +270,7 @@ def run_identify(args: argparse.Namespace) -> int:
     from ..identification.fit import identify, validate_run
     from ..identification.report import report_dict, report_markdown, write_figures
     from ..identification.rigfile import read_rig_file, rig_file_text
-    from ..io.runfolder import prepare_out_dir
+    from ..io.runfolder import prepare_out_dir, run_meta, write_run_folder
     from ..params import preset, with_overrides
 
     names = [n.strip() for n in args.fit.split(",") if n.strip()]
@@ -286,7 +286,7 @@ def run_identify(args: argparse.Namespace) -> int:
         key, value = parse_assignment(text, "--param")
         overrides[key] = value
     start_rig = with_overrides(preset(base_name), overrides)
-    out = prepare_out_dir(args.out, args.overwrite)
+    out = prepare_out_dir(args.out, args.overwrite)  # refuse early, before minutes of fitting
     t0 = time.perf_counter()
     fit = identify(
         runs, start_rig, names, segment_time=args.segment, max_nfev=args.max_nfev, n_sub=args.n_sub
@@ -314,10 +314,16 @@ def run_identify(args: argparse.Namespace) -> int:
         "validation_fit_percent_theta": [float(v["theta"]) for v in validation],
         "unidentified": list(fit.unidentified),
     }
-    (out / "fitted.toml").write_text(rig_file_text(base_name, fitted, provenance))
-    figures = write_figures(out, fit, validation)
-    (out / "report.json").write_text(json.dumps(data, indent=2) + "\n")
-    (out / "report.md").write_text(report_markdown(data, figures))
+
+    def write(d: Path) -> None:
+        (d / "fitted.toml").write_text(rig_file_text(base_name, fitted, provenance))
+        figures = write_figures(d, fit, validation)
+        (d / "report.json").write_text(json.dumps(data, indent=2) + "\n")
+        (d / "report.md").write_text(report_markdown(data, figures))
+        meta = run_meta(None, wall, {"command": "identify"})
+        (d / "meta.json").write_text(json.dumps(meta, indent=2, default=str) + "\n")
+
+    write_run_folder(out, write, overwrite=args.overwrite)
     for name in fit.unidentified:
         print(
             f"cartseesaw: warning: {name} is not identified by these runs (see report.md)",
