@@ -30,24 +30,38 @@ class ControllerSpec:
 
 
 _REGISTRY: dict[str, ControllerSpec] = {}
+_UNLISTED: set[str] = set()
+_ON_DEMAND: dict[str, str] = {"excited": "cartseesaw.identification.excitation"}
+"""Controllers that wrap another controller (plain Python, no compiled twin of their own), found
+by name when a scenario asks for them and not listed among the controller families."""
 
 
 def register_controller(
-    name: str, factory: Factory, settings: Mapping[str, Any], summary: str
+    name: str, factory: Factory, settings: Mapping[str, Any], summary: str, listed: bool = True
 ) -> None:
-    """Register ``factory(rig, **settings)`` under ``name`` with its default settings."""
+    """Register ``factory(rig, **settings)`` under ``name`` with its default settings.
+
+    ``listed=False`` keeps a wrapper out of :func:`controller_names` (the families every engine
+    runs); it is still found by name.
+    """
     _REGISTRY[name] = ControllerSpec(name, factory, dict(settings), summary)
+    if not listed:
+        _UNLISTED.add(name)
 
 
 def controller_names() -> list[str]:
-    """Registered controller names, in registration order."""
+    """Registered controller families, in registration order (wrappers not included)."""
     _load_builtin()
-    return list(_REGISTRY)
+    return [n for n in _REGISTRY if n not in _UNLISTED]
 
 
 def controller_spec(name: str) -> ControllerSpec:
     """The registered spec for ``name``; an unknown name lists the valid ones."""
     _load_builtin()
+    if name not in _REGISTRY and name in _ON_DEMAND:
+        import importlib
+
+        importlib.import_module(_ON_DEMAND[name])
     if name not in _REGISTRY:
         close = difflib.get_close_matches(name, _REGISTRY, n=1)
         hint = f"did you mean '{close[0]}'?" if close else ""
@@ -78,7 +92,6 @@ _BUILTIN_MODULES: list[str] = [
     "cartseesaw.controllers.placement",
     "cartseesaw.controllers.supervisory",
     "cartseesaw.controllers.pid",
-    "cartseesaw.identification.excitation",
 ]
 """Modules that register more controllers when first needed (filled by later layers)."""
 

@@ -16,7 +16,9 @@ Each is active over [``start``, ``start`` + ``length``). :class:`ExcitedControll
 :class:`~cartseesaw.controllers.base.AbstractController` contract: its state is the base
 controller's state plus the last excitation (logged as ``excitation`` [N]), so one object runs in
 ``simulate``, in the real-time runner and in the web lab. It is registered as the controller
-``excited`` (settings: ``base``, ``base_settings`` and the signal's).
+``excited`` (settings: ``base``, ``base_settings`` and the signal's), found by name but not listed
+among the controller families: it has no compiled twin of its own, so runs with it take the
+Python sample loop.
 """
 
 from __future__ import annotations
@@ -185,6 +187,7 @@ def _register() -> None:
         make_excited,
         EXCITED_DEFAULTS,
         "identification: a stabilising controller ('base') plus a PRBS, chirp or pulse force",
+        listed=False,
     )
 
 
