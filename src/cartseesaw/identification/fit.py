@@ -52,6 +52,10 @@ UNIDENTIFIED_RSE = 0.25
 """Relative standard error above which a parameter is reported as not identified."""
 NOISE_FLOOR = (1e-6, 1e-6)
 """σ [m, rad] used for an ideal sensor (no noise, no ADC) so residuals stay finite."""
+FIT_TOLERANCE = 1e-5
+"""Relative change of the cost (and of the scaled variables) at which the fit stops: the cost is
+a sum of ~1e5 noise-normalised squares, so 1e-5 of it is far below what one parameter's error at
+the floors' size changes."""
 DIFF_STEP = 1e-6
 """Relative finite-difference step (of the scaled variables)."""
 LINKED = {
@@ -402,6 +406,8 @@ def identify(
         diff_step=DIFF_STEP,
         tr_solver="lsmr",
         max_nfev=max_nfev,
+        ftol=FIT_TOLERANCE,
+        xtol=FIT_TOLERANCE,
     )
     jac = sol.jac
     info = (jac.T @ jac).toarray() if hasattr(jac, "toarray") else jac.T @ jac
