@@ -150,7 +150,7 @@ def scenario_from_args_excite(args: argparse.Namespace) -> Any:
 def static_analysis(result: Any, scenario: Any, hold: float) -> list[dict[str, float]]:
     """Static test: mean r and θ over the settled part of each hold, and k/M from each.
 
-    At rest, M g r cos θ + k θ = 0 (MODEL.md §4 without the pivot offset), so
+    At rest, M g r cos θ + k θ = 0 (docs/model.md, without the pivot offset), so
     k/M = −g r cos θ / θ [m/s² per rad].
     """
     import numpy as np

@@ -1,6 +1,6 @@
 r"""Excitation for identification experiments on an unstable rig.
 
-The rig cannot be identified open loop: its cart mode is a saddle (MODEL.md §4). A stabilising
+The rig cannot be identified open loop: its cart mode is a saddle (docs/model.md). A stabilising
 controller therefore runs and an excitation is added to its force command, so the closed loop
 stays near its set point while the command carries energy over the band of interest (0.1–10 Hz
 around the 1.6 Hz seesaw mode):
