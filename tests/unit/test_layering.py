@@ -7,7 +7,8 @@ read with ``ast`` from the source files. A new top-level module must be given a 
 1. ``errors``, ``units``, ``params``, ``signals``, ``plain``, ``layout`` (index layouts),
    ``timing`` (the sample grid and run limits), ``metric_rules``: validated data, no physics;
    ``_numba_cache`` (where numba caches: imported first by the root, it imports no module of ours).
-2. Physics: ``plant``, ``pneumatics``, ``sensors``, ``friction``, ``disturbances``.
+2. Physics: ``plant``, ``pneumatics``, ``sensors``, ``friction``, ``disturbances``, ``modal``
+   (the modes of the linearised plant).
 3. Control: ``controllers``, ``estimators``, ``trajectories``.
 4. ``sim``: the sampled-data engine.
 5. What defines and scores a run: ``scenario`` (a run as data, built on the engine),
@@ -16,8 +17,8 @@ read with ``ast`` from the source files. A new top-level module must be given a 
    and the package root ``cartseesaw`` (it re-exports the core, up to ``scenario``).
 6. Edges, in their own order, lowest first; an edge imports only the core and the edges before it,
    never a sibling of its own rank:
-   ``analysis`` (figures, findings, reports) < ``io`` (files) < ``sweep`` | ``rig`` | ``envs``
-   (siblings) < ``app`` (the web lab) < ``cli`` < ``__main__``.
+   ``analysis`` (figures, findings, reports) < ``io`` (files) < ``sweep`` | ``rig`` | ``envs`` |
+   ``identification`` (siblings) < ``app`` (the web lab) < ``cli`` < ``__main__``.
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ LAYERS: dict[str, float] = {
     "errors": 1,
     "units": 1,
     "params": 1,
+    "param_fields": 1,
     "signals": 1,
     "plain": 1,
     "layout": 1,
@@ -44,6 +46,7 @@ LAYERS: dict[str, float] = {
     "sensors": 2,
     "friction": 2,
     "disturbances": 2,
+    "modal": 2,
     "controllers": 3,
     "estimators": 3,
     "trajectories": 3,
@@ -58,6 +61,7 @@ LAYERS: dict[str, float] = {
     "io": 6.1,
     "sweep": 6.2,
     "rig": 6.2,
+    "identification": 6.2,
     "envs": 6.2,
     "app": 6.3,
     "cli": 6.4,

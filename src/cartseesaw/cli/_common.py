@@ -138,6 +138,12 @@ def add_scenario_args(
         help=f"rig preset: paper or pneumatic {_dflt('preset')}",
     )
     p.add_argument(
+        "--rig-file",
+        metavar="FILE",
+        help="a rig preset file (e.g. fitted.toml from 'cartseesaw identify'): its preset and "
+        "parameters, under the scenario's and --param overrides",
+    )
+    p.add_argument(
         "--param",
         action="append",
         default=[],
@@ -178,6 +184,15 @@ def scenario_from_args(args: argparse.Namespace) -> Any:
 
     data: dict[str, Any] = read_toml(args.scenario) if args.scenario else {}
     prefix = f"{args.scenario}: " if args.scenario else ""
+    rig_file = getattr(args, "rig_file", None)
+    if rig_file:
+        from ..identification.rigfile import read_rig_file
+
+        if args.preset:
+            raise field_error("--rig-file", rig_file, "either a rig file or a preset flag")
+        base, params = read_rig_file(rig_file)
+        data["preset"] = base
+        data["params"] = {**params, **data.get("params", {})}
     if args.preset:
         data["preset"] = args.preset
     if args.plant:

@@ -12,12 +12,15 @@ EXAMPLES = """  cartseesaw lab                      # http://127.0.0.1:8050, the
   cartseesaw lab --rig pneumatic --port 8060
   cartseesaw lab --max-sessions 4
   cartseesaw lab --classroom --host 192.168.1.20 --max-sessions 30   # a class on the room's network
+  cartseesaw lab --rig-file fitted.toml    # a fitted rig, offered as 'fitted'
 """
 LOCAL_HOSTS = ("127.0.0.1", "localhost", "::1")
 LAB_RIGS = {"paper": "ideal", "pneumatic": "pneumatic"}
 """The presets the lab offers, and the name of the lab's rig for each."""
 LEGACY_RIGS = {"virtual": "paper"}
 """Old spellings of ``--rig``, from when it named the rig kind: still accepted, with a note."""
+FITTED_RIG = "fitted"
+"""Lab rig (and preset) name of a --rig-file rig, within this lab process."""
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -31,6 +34,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="PRESET",
         help="rig preset new sessions start on, each a virtual rig: paper (Table I, ideal force "
         "actuator) or pneumatic (the realistic rig)",
+    )
+    p.add_argument(
+        "--rig-file",
+        metavar="FILE",
+        help="a rig preset file (fitted.toml from 'cartseesaw identify'): new sessions start on "
+        "it, offered as the lab rig 'fitted'",
     )
     p.add_argument("--max-sessions", type=int, default=12, help="browser sessions at once")
     p.add_argument("--open", action="store_true", help="open the lab in the web browser")
@@ -115,6 +124,16 @@ def run(args: argparse.Namespace) -> int:
     from ..app.session import LabConfig, available_rigs
 
     rig = LAB_RIGS[args.rig]
+    if args.rig_file:
+        import dataclasses
+
+        from ..app import session as lab_session
+        from ..identification.rigfile import load_rig_file
+        from ..params import register_preset
+
+        register_preset(dataclasses.replace(load_rig_file(args.rig_file), name=FITTED_RIG))
+        lab_session.RIGS[FITTED_RIG] = FITTED_RIG
+        rig = FITTED_RIG
     if rig not in available_rigs():
         raise field_error(
             "--rig", args.rig, f"one of the rigs this build has: {', '.join(available_rigs())}"

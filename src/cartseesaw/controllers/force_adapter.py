@@ -207,6 +207,7 @@ def adapter_step(force_cmd, r, r_dot, p_a, p_b, s_a, s_b, p_meas_a, p_meas_b, us
             q[ADAPTER.critical_ratio],
             q[ADAPTER.laminar_ratio],
             q[ADAPTER.air_temperature],
+            q[ADAPTER.air_temperature],
         )
         dpa = chamber_pressure_rate(
             pa,
@@ -229,6 +230,7 @@ def adapter_step(force_cmd, r, r_dot, p_a, p_b, s_a, s_b, p_meas_a, p_meas_b, us
             q[ADAPTER.leakage],
             q[ADAPTER.critical_ratio],
             q[ADAPTER.laminar_ratio],
+            q[ADAPTER.air_temperature],
             q[ADAPTER.air_temperature],
         )
         dpb = chamber_pressure_rate(
@@ -290,8 +292,10 @@ class ForceAdapter:
         q[ADAPTER.laminar_ratio] = pn.valve_laminar_ratio
         q[ADAPTER.air_temperature] = pn.air_temperature
         q[ADAPTER.gas_constant] = pn.gas_constant
-        q[ADAPTER.heat_ratio_in] = pn.heat_ratio_in
-        q[ADAPTER.heat_ratio_out] = pn.heat_ratio_out
+        # One polytropic exponent for charging, discharging and volume change: with different
+        # ones the model would not conserve mass and drift from the rig (docs/pneumatic.md).
+        q[ADAPTER.heat_ratio_in] = pn.heat_ratio_chamber
+        q[ADAPTER.heat_ratio_out] = pn.heat_ratio_chamber
         q[ADAPTER.heat_ratio_chamber] = pn.heat_ratio_chamber
         q[ADAPTER.leakage] = pn.valve_leakage
         q[ADAPTER.time_constant] = pn.adapter_time_constant

@@ -33,19 +33,29 @@ class ControllerSpec:
 _REGISTRY: dict[str, ControllerSpec] = {}
 _USER: dict[str, ControllerSpec] = {}
 """Specs of user controllers (``PATH.py:ClassName``) met so far; never listed as registered."""
+_UNLISTED: set[str] = set()
+_ON_DEMAND: dict[str, str] = {"excited": "cartseesaw.controllers.excitation"}
+"""Controllers that wrap another controller (plain Python, no compiled twin of their own), found
+by name when a scenario asks for them and not listed among the controller families."""
 
 
 def register_controller(
-    name: str, factory: Factory, settings: Mapping[str, Any], summary: str
+    name: str, factory: Factory, settings: Mapping[str, Any], summary: str, listed: bool = True
 ) -> None:
-    """Register ``factory(rig, **settings)`` under ``name`` with its default settings."""
+    """Register ``factory(rig, **settings)`` under ``name`` with its default settings.
+
+    ``listed=False`` keeps a wrapper out of :func:`controller_names` (the families every engine
+    runs); it is still found by name.
+    """
     _REGISTRY[name] = ControllerSpec(name, factory, dict(settings), summary)
+    if not listed:
+        _UNLISTED.add(name)
 
 
 def controller_names() -> list[str]:
-    """Registered controller names, in registration order."""
+    """Registered controller families, in registration order (wrappers not included)."""
     _load_builtin()
-    return list(_REGISTRY)
+    return [n for n in _REGISTRY if n not in _UNLISTED]
 
 
 def controller_spec(name: str) -> ControllerSpec:
@@ -55,6 +65,10 @@ def controller_spec(name: str) -> ControllerSpec:
     (:mod:`cartseesaw.controllers.user`): its file is imported once, and it takes no settings.
     """
     _load_builtin()
+    if name not in _REGISTRY and name in _ON_DEMAND:
+        import importlib
+
+        importlib.import_module(_ON_DEMAND[name])
     if name not in _REGISTRY and is_user_reference(name):
         if name not in _USER:
             _USER[name] = ControllerSpec(
