@@ -212,8 +212,8 @@ def test_a_truncated_chunk_on_resume_is_one_line_and_recomputed(tmp_path, capsys
     assert main([*argv, "--resume"]) == 0  # a BadZipFile would propagate out of main here
     captured = capsys.readouterr()
     lines = [ln for ln in captured.err.splitlines() if chunk.name in ln]
-    assert len(lines) == 1 and "is damaged" in lines[0] and "recomputing it" in lines[0]
-    metrics = ("fraction_stable", "fraction_within_stroke", "metrics")
+    assert len(lines) == 1 and "is bad: unreadable" in lines[0] and "recomputing it" in lines[0]
+    metrics = ("fraction_settled", "fraction_within_stroke", "metrics")
     assert {k: json.loads(captured.out)[k] for k in metrics} == {
         k: json.loads(first)[k] for k in metrics
     }

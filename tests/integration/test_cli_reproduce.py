@@ -188,7 +188,7 @@ def test_reproduce_writes_everything(capsys, tmp_path):
     out_dir = tmp_path / "paper"
     code, out, err = run_cli(capsys, "reproduce", "--out", str(out_dir), "--trace-step", "20")
     assert code == 0
-    assert "[5/5]" in err
+    assert "[6/6]" in err
     assert "[holds]" in out and "FAILS" not in out
     for exp in ("fig9", "fig10", "fig11", "transfer", "saturation", "constrained"):
         assert (out_dir / exp / "figure.png").exists()

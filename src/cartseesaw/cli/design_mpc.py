@@ -11,8 +11,6 @@ import argparse
 import time
 from typing import Any
 
-import numpy as np
-
 
 class SolveTimer:
     """Wraps a QP solver: times each ``solve`` [ns] and keeps the iterations."""
@@ -33,6 +31,8 @@ class SolveTimer:
 
 def percentiles_us(ns: list[int]) -> dict[str, float]:
     """p50, p99 and max of times in ns, in µs."""
+    import numpy as np
+
     a = np.asarray(ns, dtype=float) / 1e3
     return {
         "p50_us": float(np.percentile(a, 50)),
@@ -71,6 +71,8 @@ def register(dsub: argparse._SubParsersAction, common) -> None:
 
 def run_mpc(args: argparse.Namespace) -> int:
     """Build the controller, print its QP's size, time a closed-loop run of it."""
+    import numpy as np
+
     from ..controllers.registry import make_controller
     from ..disturbances import Disturbance, Pulse
     from ..errors import field_error
