@@ -51,7 +51,9 @@ def rollout(
 ):
     """Run one rollout; write its metrics into ``out`` and, if ``every`` > 0, its trace.
 
-    Parameters (numba tuples group what belongs together)
+    Numba tuples group what belongs together.
+
+    Parameters
     ----------
     code, params, state0
         The controller family, its parameter row (1, p) and initial state row (1, s).
