@@ -34,6 +34,7 @@ import sys
 import threading
 import time
 from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -48,7 +49,7 @@ from ..signals import ESTIMATE_NAMES, MEASUREMENT_NAMES, REFERENCE_NAMES, STATE_
 from ..sim.loop import SamplePath
 from ..sim.result import SimResult
 from ..timing import Timing, sample_count
-from ..trajectories import SetPoint
+from ..trajectories import N_REF, SetPoint
 from ..units import BAR
 from .base import AbstractRig, RigError
 from .commands import validate_command
@@ -61,6 +62,25 @@ from .settings import (
     timing_statistics,
     tune_thread,
 )
+
+
+@dataclass(frozen=True, slots=True)
+class _RowIndex:
+    """Where each signal of a sample's record goes (derived once from ``Runner.columns``)."""
+
+    t: int
+    state: int
+    force: int
+    force_cmd: int
+    ref: int
+    dist: int
+    meas: int
+    est: int
+    act: int
+    log: int
+    force_rig: int
+    lateness: int
+    rig_step: int
 
 
 class Runner:
@@ -186,8 +206,22 @@ class Runner:
             estimator=estimator,
             force_limit=rig.force_limit,
         )
-        self._col = {name: j for j, name in enumerate(self.columns)}
-        self._i_act = self._col[ESTIMATE_NAMES[-1]] + 1
+        col = {name: j for j, name in enumerate(self.columns)}
+        self._ix = _RowIndex(
+            t=col["t"],
+            state=col[STATE_NAMES[0]],
+            force=col["force"],
+            force_cmd=col["force_cmd"],
+            ref=col[REFERENCE_NAMES[0]],
+            dist=col["tau_d"],
+            meas=col[MEASUREMENT_NAMES[0]],
+            est=col[ESTIMATE_NAMES[0]],
+            act=col[ESTIMATE_NAMES[-1]] + 1,
+            log=col[ESTIMATE_NAMES[-1]] + 1 + len(self.actuator_state_names),
+            force_rig=col["force_rig"],
+            lateness=col["lateness"],
+            rig_step=col["rig_step"],
+        )
         self._buffer = np.full(len(self.columns), np.nan)
         self._consecutive = 0  # late periods in a row
         self._stuck = [0, 0]  # samples each channel has read the same value
@@ -498,36 +532,35 @@ class Runner:
         self, reading: Any, fault: Any, t: float, cmd: float, u_now: float, lateness: float
     ) -> list[float]:
         """The record of one sample (columns :attr:`columns`), also when it tripped."""
-        c, row, x_hat = self._col, self._buffer, self.path.x_hat
+        ix, row, x_hat = self._ix, self._buffer, self.path.x_hat
         row.fill(math.nan)
-        row[c["t"]] = t
+        row[ix.t] = t
         ok = fault is None
         if reading is None:
-            row[c["rig_step"]] = -1
+            row[ix.rig_step] = -1
         else:
             y0, y1 = float(reading.y[0]), float(reading.y[1])
             if self.rig.has_truth:
-                row[c["r"] : c["r"] + 4] = reading.truth[:4]
+                row[ix.state : ix.state + 4] = reading.truth[:4]
                 n_act = len(self.actuator_state_names)
                 if n_act:
-                    row[self._i_act : self._i_act + n_act] = reading.truth[4 : 4 + n_act]
+                    row[ix.act : ix.act + n_act] = reading.truth[4 : 4 + n_act]
             else:
-                row[c["r"]], row[c["theta"]] = y0, y1
+                row[ix.state], row[ix.state + 2] = y0, y1  # [r, r_dot, theta, theta_dot]
                 if ok:
-                    row[c["r_dot"]], row[c["theta_dot"]] = x_hat[1], x_hat[3]
-            row[c["force_rig"]] = reading.force
-            row[c["tau_d"]], row[c["cart_push"]] = reading.disturbance
-            row[c[MEASUREMENT_NAMES[0]]], row[c[MEASUREMENT_NAMES[1]]] = y0, y1
-            row[c["rig_step"]] = reading.step
-            row[c["force"]] = u_now
-        row[c["force_cmd"]] = cmd
-        row[c[REFERENCE_NAMES[0]] : c[REFERENCE_NAMES[-1]] + 1] = self._reference(self._k)
+                    row[ix.state + 1], row[ix.state + 3] = x_hat[1], x_hat[3]
+            row[ix.force_rig] = reading.force
+            row[ix.dist], row[ix.dist + 1] = reading.disturbance
+            row[ix.meas], row[ix.meas + 1] = y0, y1
+            row[ix.rig_step] = reading.step
+            row[ix.force] = u_now
+        row[ix.force_cmd] = cmd
+        row[ix.ref : ix.ref + N_REF] = self._reference(self._k)
         if ok:
-            row[c[ESTIMATE_NAMES[0]] : c[ESTIMATE_NAMES[-1]] + 1] = x_hat
-            logs = self.path.logs()
-            for name, value in zip(self.log_names, logs, strict=False):
-                row[c[name]] = value
-        row[c["lateness"]] = lateness
+            row[ix.est : ix.est + 4] = x_hat
+            logs = self.path.logs()[: len(self.log_names)]
+            row[ix.log : ix.log + len(logs)] = logs
+        row[ix.lateness] = lateness
         return row.tolist()
 
     def _apply(self, cmd: dict[str, Any], k: int, t: float) -> None:
