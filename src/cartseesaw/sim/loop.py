@@ -81,8 +81,8 @@ class SamplePath:
         self.u[:] = self.act[ACT.pending : ACT.pending + self.u.size]
         self.c_state = self.controller.initial_state()
         self.e_state = None
-        if self.estimator is not None and x_guess is not None:
-            self.e_state = self.estimator.initial_state(np.asarray(x_guess, dtype=float))
+        if x_guess is not None:
+            self.start_estimator(x_guess)
         self.force_applied = 0.0
 
     def set_controller(self, controller: AbstractController) -> None:
