@@ -49,7 +49,7 @@ def kernel_of(controller: AbstractController) -> AbstractKernelController:
         "controller",
         name,
         f"a controller with a compiled kernel ({', '.join(compiled_controller_names())})",
-        hint="use engine='interpreted' for any other controller object",
+        hint="it runs on the interpreted engine: engine='interpreted', or --engine interpreted",
     )
 
 
