@@ -27,6 +27,8 @@ def one_line_error(capsys, argv, *needles):
         (["simulate", "--controller", " "], ["--controller: got ' '"]),
         (["experiment", "run", "fig9", "--controller", ""], ["--controller: got ''"]),
         (["simulate", "--n-sub", "100000000"], ["n_sub: got 100000000", "at most 1000"]),
+        (["simulate", "--rig-file", "/no/such/rig.toml"], ["--rig-file: got '/no/such/rig.toml'"]),
+        (["run", "--rig-config", "/no/such/rig.toml"], ["--rig-config: got '/no/such/rig.toml'"]),
         (
             ["montecarlo", "--n", "4", "--vary", "cart_mass=10%", "--vary", "cart_mass=5%"],
             ["--vary: got 'cart_mass'", "once"],

@@ -34,7 +34,7 @@ def read_rig_file(path: str | Path) -> tuple[str, dict[str, Any]]:
     """The (base preset name, parameter overrides) of a rig file, both validated."""
     from ..io.config import read_toml
 
-    data = read_toml(path)
+    data = read_toml(path, "--rig-file")
     unknown = sorted(set(data) - set(RIG_FILE_KEYS))
     if unknown:
         raise field_error(f"{path}: {unknown[0]}", data[unknown[0]], f"one of {RIG_FILE_KEYS}")

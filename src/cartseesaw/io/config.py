@@ -8,25 +8,33 @@ from typing import Any
 
 import tomli_w
 
-from ..errors import ScenarioError
+from ..errors import ParameterError, ScenarioError
 from ..scenario import Scenario, scenario_from_dict
 
 
-def read_toml(path: str | Path) -> dict[str, Any]:
-    """Parse a TOML file, turning every failure into a one-line :class:`ScenarioError`."""
+def read_toml(
+    path: str | Path,
+    field: str = "scenario",
+    error: type[ParameterError] = ScenarioError,
+    hint: str = "",
+) -> dict[str, Any]:
+    """Parse a TOML file, turning every failure into a one-line error naming ``field``.
+
+    ``error`` is the exception class raised (a :class:`ParameterError`); ``hint`` is appended
+    to the message of a file that is not valid TOML.
+    """
     path = Path(path)
     try:
         text = path.read_bytes().decode("utf-8")
     except FileNotFoundError:
-        raise ScenarioError(
-            f"scenario: got {str(path)!r}, expected an existing TOML file"
-        ) from None
+        raise error(f"{field}: got {str(path)!r}, expected an existing TOML file") from None
     except (OSError, UnicodeDecodeError) as exc:
-        raise ScenarioError(f"scenario: cannot read {str(path)!r}: {exc}") from None
+        raise error(f"{field}: cannot read {str(path)!r}: {exc}") from None
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"scenario: {str(path)!r} is not valid TOML: {exc}") from None
+        extra = f" ({hint})" if hint else ""
+        raise error(f"{field}: {str(path)!r} is not valid TOML: {exc}{extra}") from None
 
 
 def load_scenario(path: str | Path) -> Scenario:

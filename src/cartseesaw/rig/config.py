@@ -9,13 +9,13 @@ validated completely before any device, process or file is opened. See ``docs/re
 from __future__ import annotations
 
 import math
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from ..errors import ParameterError, field_error
+from ..io.config import read_toml
 from ..units import BAR, split_suffix
 from .settings import Limits, RunnerSettings
 
@@ -124,21 +124,9 @@ class RigConfig:
 def load_rig_config(path: str | Path) -> RigConfig:
     """Read and validate a rig configuration file."""
     path = Path(path)
-    try:
-        text = path.read_bytes().decode("utf-8")
-    except FileNotFoundError:
-        raise RigConfigError(
-            f"--rig-config: got {str(path)!r}, expected an existing TOML file"
-        ) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise RigConfigError(f"--rig-config: cannot read {str(path)!r}: {exc}") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise RigConfigError(
-            f"--rig-config: {str(path)!r} is not valid TOML: {exc} "
-            "(a channel given twice is a duplicate key)"
-        ) from None
+    data = read_toml(
+        path, "--rig-config", RigConfigError, hint="a channel given twice is a duplicate key"
+    )
     try:
         return rig_config_from_dict(data, source=str(path))
     except ParameterError as exc:
