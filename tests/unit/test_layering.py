@@ -41,6 +41,7 @@ LAYERS: dict[str, float] = {
     "layout": 1,
     "timing": 1,
     "metric_rules": 1,
+    "variation": 1,
     "plant": 2,
     "pneumatics": 2,
     "sensors": 2,
