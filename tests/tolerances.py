@@ -166,3 +166,10 @@ RECOVERY_OFFSET_COUNTS = 1.0
 """Issue 15 floor: sensor offsets within one ADC count of their channel."""
 PREDICTION_FIT_MIN = 90.0
 """Issue 15 floor: NRMSE fit [%] of r and θ on a held-out closed-loop run, in simulation."""
+
+# -- Gymnasium environments (issue 14) -----------------------------------------------------------
+ENV_SIMULATE_ATOL = 1e-12
+"""Issue 14 floor: an env episode with a controller as the policy against ``simulate`` [m, rad,
+m/s, rad/s]: the same sample functions; only the action's cmd / limit · limit round-off differs."""
+ENV_REWARD_RTOL = 1e-12
+"""The kernel's reward against the quadratic cost summed in NumPy from the same samples."""

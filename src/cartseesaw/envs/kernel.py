@@ -1,0 +1,320 @@
+"""The environments' step: the engine's sample functions around a policy's action, for N envs.
+
+One call of :func:`step_all` advances every environment of a vector env by one step (``repeat``
+samples with the action held), in parallel over the environments. Each sample is the one the
+engine runs (:mod:`cartseesaw.sim.sample`): the action's force command goes through
+:func:`~cartseesaw.sim.sample.actuate` (saturation, force adapter, tube delay line,
+computation delay), :func:`~cartseesaw.sim.sample.advance_sample` moves the rig over the sample,
+and :func:`~cartseesaw.sensors.measure` with :func:`~cartseesaw.sim.sample.estimate_ideal` give
+the next sample's measurement and estimate. So an episode driven by a controller equals
+``simulate`` with that controller.
+
+Row ``i`` of every table belongs to environment ``i``: its rig (the ``pp, pa, ps, pw`` vectors
+of :mod:`cartseesaw.sim.model` and :mod:`cartseesaw.sim.sample`), its full state, actuation
+state, sample counter, reference schedule and disturbance schedule, and its pages of pre-drawn
+measurement noise (:data:`NOISE_PAGE` samples each; the Python side refills them from the
+environment's own generator, so the noise is the stream ``simulate`` draws for the same seed).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from ..layout import declare
+from ..plant import SEESAW
+from ..sensors import N_MEAS, N_NOISE, measure
+from ..sim.model import ACTUATOR, ACTUATOR_PNEUMATIC, cart_force
+from ..sim.sample import ACT, N_INPUTS_MAX, WIRE, actuate, advance_sample, estimate_ideal
+
+ENV = declare(
+    "EnvSettings",
+    "dt",
+    "n_sub",
+    "repeat",
+    "n_samples",
+    "angle_limit",
+    "valves",
+    "v_max",
+    "obs_mode",
+    "prev_action",
+    ("q", 4),
+    "r_weight",
+    "penalty",
+    "use_noise",
+    "use_p_noise",
+    ("bound", 4),
+)
+"""Layout of the settings vector ``cfg``: sample period [s], RK4 sub-steps, samples per step,
+samples per episode, the fall-over angle [rad], valve action (1.0) or force action, the valve
+voltage range [V], the observation mode (:data:`OBS_MODES`), previous action observed (1.0), the
+reward weights Q (4) and R, the termination penalty, noise on (1.0) for the sensors and for the
+pressure sensors, then the observation box half-widths of r [m], ṙ [m/s], θ [rad], θ̇ [rad/s]."""
+
+OBS_MODES = ("state", "estimate", "sensors")
+"""Observation modes: the true state, the ideal estimator's estimate, the two sensor readings."""
+NOISE_PAGE = 256
+"""Samples of pre-drawn noise per page; each environment holds two pages (a ring)."""
+BLOCK = 32
+"""Environments one parallel task steps in turn, with its scratch arrays allocated once."""
+REF_COLS = 5
+"""Columns of a reference row: r*, ṙ*, θ*, θ̇*, τ* (``AbstractController.step``'s reference)."""
+
+
+@njit(cache=True, inline="always")
+def _ref_row(ref_t, ri, t):
+    """The index of the reference row in force at ``t`` (a breakpoint ``<= t``), from ``ri`` on."""
+    while ri + 1 < ref_t.size and ref_t[ri + 1] <= t:
+        ri += 1
+    return ri
+
+
+@njit(cache=True)
+def pass_valves(v_a, v_b, v_reg, pw, act, u):
+    """Valve voltages straight to the rig: the tube delay line and the computation delay.
+
+    The valve action's path, which skips the force adapter: the voltages enter the tube delay
+    line of :func:`~cartseesaw.sim.sample.actuate` (the same ring of ``act``), then, with a
+    computation delay, the input applied is the one computed last sample. The tail of
+    ``actuate``'s pneumatic branch; it has to be its own function here because
+    ``sim/sample.py`` keeps it inline (to be moved there, so both call it).
+    """
+    pend = ACT.pending
+    tube = int(pw[WIRE.tube])
+    if tube:
+        slot = int(act[ACT.slot])
+        row = ACT.line + slot * N_INPUTS_MAX
+        now_a = act[row]
+        now_b = act[row + 1]
+        now_reg = act[row + 2]
+        act[row] = v_a
+        act[row + 1] = v_b
+        act[row + 2] = v_reg
+        act[ACT.slot] = (slot + 1) % tube
+    else:
+        now_a = v_a
+        now_b = v_b
+        now_reg = v_reg
+    if pw[WIRE.delay_steps] != 0.0:
+        u[0] = act[pend]
+        u[1] = act[pend + 1]
+        u[2] = act[pend + 2]
+    else:
+        u[0] = now_a
+        u[1] = now_b
+        u[2] = now_reg
+    act[pend] = now_a
+    act[pend + 1] = now_b
+    act[pend + 2] = now_reg
+
+
+@njit(cache=True, inline="always")
+def _observe(i, x, x_hat, y, ref, prev, na, cfg, obs):
+    """Write environment ``i``'s observation; whether it was inside the box (before clipping)."""
+    mode = int(cfg[ENV.obs_mode])
+    c = 0
+    inside = True
+    if mode == 2:
+        for j in range(N_MEAS):
+            b = cfg[ENV.bound + 2 * j]
+            v = y[j]
+            if not abs(v) <= b:
+                inside = False
+                v = min(max(v, -b), b) if math.isfinite(v) else 0.0
+            obs[i, c] = v
+            c += 1
+    else:
+        for j in range(4):
+            b = cfg[ENV.bound + j]
+            v = x[j] if mode == 0 else x_hat[j]
+            if not abs(v) <= b:
+                inside = False
+                v = min(max(v, -b), b) if math.isfinite(v) else 0.0
+            obs[i, c] = v
+            c += 1
+    obs[i, c] = ref[0]
+    obs[i, c + 1] = ref[2]
+    c += 2
+    if cfg[ENV.prev_action] != 0.0:
+        for j in range(na):
+            obs[i, c + j] = prev[i, j]
+    return inside
+
+
+@njit(cache=True)
+def reset_obs(i, x, act0, act, x_hat, y, prev, k, ri, ps, noise, ref_t, ref_rows, cfg, obs):
+    """Start environment ``i`` at sample 0: its actuation state, first measurement, observation.
+
+    ``x[i]`` holds the initial full state and ``act0`` the rig's initial actuation state
+    (:func:`~cartseesaw.sim.sample.initial_actuation`); the noise page 0 is loaded.
+    """
+    act[i, :] = 0.0
+    act[i, : act0.size] = act0
+    k[i] = 0
+    ri[i] = 0
+    for j in range(prev.shape[1]):
+        prev[i, j] = 0.0
+    xi = x[i].copy()
+    yi = np.zeros(N_MEAS)
+    xh = np.zeros(4)
+    nrow = np.zeros(N_NOISE)
+    if cfg[ENV.use_noise] != 0.0:
+        nrow[0] = noise[i, 0, 0]
+        nrow[1] = noise[i, 0, 1]
+    measure(xi, nrow, ps[i], yi, 0.0)
+    estimate_ideal(yi, xi, xh)
+    for j in range(N_MEAS):
+        y[i, j] = yi[j]
+    for j in range(4):
+        x_hat[i, j] = xh[j]
+    _observe(i, xi, xh, yi, ref_rows[i, 0], prev, prev.shape[1], cfg, obs)
+
+
+@njit(cache=True)
+def _step_block(lo, hi, a, x, act, x_hat, y, prev, k, ri, tables, noise, p_noise, sched, cfg, out):
+    pp, pa, ps, pw = tables
+    ref_t, ref_rows, dist_t, dist_v = sched
+    obs, reward, term, trunc = out
+    nx = x.shape[1]
+    na = a.shape[1]
+    xi = np.empty(nx)
+    k1 = np.empty(nx)
+    k2 = np.empty(nx)
+    k3 = np.empty(nx)
+    k4 = np.empty(nx)
+    xs = np.empty(nx)
+    acti = np.empty(act.shape[1])
+    u = np.zeros(N_INPUTS_MAX if pa[lo, ACTUATOR.kind] == ACTUATOR_PNEUMATIC else 1)
+    yi = np.zeros(N_MEAS)
+    xh = np.zeros(4)
+    work = np.zeros(8)
+    nrow = np.zeros(N_NOISE)
+    prow = np.zeros(2)
+    dt = cfg[ENV.dt]
+    n_sub = int(cfg[ENV.n_sub])
+    repeat = int(cfg[ENV.repeat])
+    n_samples = int(cfg[ENV.n_samples])
+    limit_angle = cfg[ENV.angle_limit]
+    valves = cfg[ENV.valves] != 0.0
+    v_max = cfg[ENV.v_max]
+    use_noise = cfg[ENV.use_noise] != 0.0
+    use_p = cfg[ENV.use_p_noise] != 0.0
+    ring = noise.shape[1]
+    for i in range(lo, hi):
+        for j in range(nx):
+            xi[j] = x[i, j]
+        for j in range(acti.size):
+            acti[j] = act[i, j]
+        for j in range(4):
+            xh[j] = x_hat[i, j]
+        ppi = pp[i]
+        pai = pa[i]
+        psi = ps[i]
+        pwi = pw[i]
+        q = pwi[WIRE.adapter :]
+        rti = ref_t[i]
+        dti = dist_t[i]
+        dvi = dist_v[i]
+        half = ppi[SEESAW.half_stroke]
+        kk = k[i]
+        rr = ri[i]
+        if valves:
+            v_a = 0.5 * v_max * (1.0 + min(max(a[i, 0], -1.0), 1.0))
+            v_b = 0.5 * v_max * (1.0 + min(max(a[i, 1], -1.0), 1.0))
+            cmd = 0.0
+        else:
+            v_a = 0.0
+            v_b = 0.0
+            cmd = min(max(a[i, 0], -1.0), 1.0) * pwi[WIRE.force_limit]
+        cost = 0.0
+        terminated = False
+        truncated = False
+        for _ in range(repeat):
+            t = kk * dt
+            rr = _ref_row(rti, rr, t)
+            if use_p:
+                prow[0] = p_noise[i, kk % ring, 0]
+                prow[1] = p_noise[i, kk % ring, 1]
+            if valves:
+                pass_valves(v_a, v_b, pwi[WIRE.v_reg], pwi, acti, u)
+            else:
+                actuate(cmd, xh[0], xh[1], xi, prow, psi, pwi, q, acti, u, work)
+            force = cart_force(xi, u, pai)
+            e = 0.0
+            for j in range(4):
+                d = xi[j] - ref_rows[i, rr, j]
+                e += cfg[ENV.q + j] * d * d
+            df = force - ref_rows[i, rr, 4]
+            cost += dt * (e + cfg[ENV.r_weight] * df * df)
+            advance_sample(
+                xi, u, force, t, dt, n_sub, ppi, pai, dti, dvi, k1, k2, k3, k4, xs
+            )  # fmt: skip
+            kk += 1
+            t = kk * dt
+            if use_noise:
+                nrow[0] = noise[i, kk % ring, 0]
+                nrow[1] = noise[i, kk % ring, 1]
+            measure(xi, nrow, psi, yi, t)
+            estimate_ideal(yi, xi, xh)
+            finite = True
+            for j in range(nx):
+                if not math.isfinite(xi[j]):
+                    finite = False
+            if not finite or abs(xi[2]) >= limit_angle or abs(xi[0]) >= half:
+                terminated = True
+                break
+            if kk >= n_samples:
+                truncated = True
+                break
+        rr = _ref_row(rti, rr, kk * dt)
+        for j in range(na):
+            prev[i, j] = min(max(a[i, j], -1.0), 1.0)
+        inside = _observe(i, xi, xh, yi, ref_rows[i, rr], prev, na, cfg, obs)
+        if not inside:
+            terminated = True
+        if terminated:
+            truncated = False
+        reward[i] = -cost - (cfg[ENV.penalty] if terminated else 0.0)
+        term[i] = terminated
+        trunc[i] = truncated
+        k[i] = kk
+        ri[i] = rr
+        for j in range(nx):
+            x[i, j] = xi[j]
+        for j in range(acti.size):
+            act[i, j] = acti[j]
+        for j in range(4):
+            x_hat[i, j] = xh[j]
+        for j in range(N_MEAS):
+            y[i, j] = yi[j]
+
+
+@njit(cache=True, parallel=True)
+def _step_parallel(a, x, act, x_hat, y, prev, k, ri, tables, noise, p_noise, sched, cfg, out):
+    # Tuples are unpacked outside the parallel loop and rebuilt inside (as rollout.batch does):
+    # numba's parfor lowering mishandles tuple arguments used directly in the loop body.
+    pp, pa, ps, pw = tables
+    ref_t, ref_rows, dist_t, dist_v = sched
+    obs, reward, term, trunc = out
+    n = x.shape[0]
+    blocks = -(-n // BLOCK)
+    for b in prange(blocks):
+        lo = b * BLOCK
+        _step_block(
+            lo, min(n, lo + BLOCK), a, x, act, x_hat, y, prev, k, ri, (pp, pa, ps, pw), noise,
+            p_noise, (ref_t, ref_rows, dist_t, dist_v), cfg, (obs, reward, term, trunc),
+        )  # fmt: skip
+
+
+def step_all(parallel, *args):
+    """Step every environment once (the arguments of :func:`_step_block` after ``lo, hi``).
+
+    ``parallel`` spreads blocks of :data:`BLOCK` environments over the cores; a single
+    environment runs the block directly (no thread launch).
+    """
+    if parallel:
+        _step_parallel(*args)
+    else:
+        _step_block(0, args[1].shape[0], *args)

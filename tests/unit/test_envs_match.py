@@ -1,0 +1,85 @@
+"""An episode with a controller as the policy is ``simulate`` with that controller (issue 14)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+pytest.importorskip("gymnasium", reason="the gym extra is not installed")
+
+from cartseesaw import SetPoint, make_controller, simulate, with_overrides  # noqa: E402
+from cartseesaw.disturbances import Disturbance, Pulse  # noqa: E402
+from cartseesaw.envs import CartSeesawVectorEnv  # noqa: E402
+from cartseesaw.envs.kernel import ACT, N_INPUTS_MAX, WIRE  # noqa: E402
+from cartseesaw.envs.policies import ControllerPolicy, evaluate  # noqa: E402
+from cartseesaw.params import preset  # noqa: E402
+from tests.tolerances import ENV_SIMULATE_ATOL  # noqa: E402
+
+X0 = [0.08, 0.0, 0.02, 0.0]
+
+
+def _episode(env, policy, x0):
+    obs, info = env.reset(seed=7, options={"x0": x0})
+    xs = [env._core.x[0].copy()]
+    while True:
+        obs, _, term, trunc, _ = env.step(policy(obs))
+        xs.append(env._core.x[0].copy())
+        if term[0] or trunc[0]:
+            return np.array(xs), info
+
+
+@pytest.mark.parametrize(
+    ("rig_name", "controller", "observation", "task"),
+    [
+        ("paper", "lqr", "state", "stabilise"),
+        ("paper", "supervisory-smooth", "state", "load"),
+        ("pneumatic", "supervisory-smooth", "estimate", "stabilise"),
+    ],
+)
+def test_episode_matches_simulate(rig_name, controller, observation, task):
+    rig = with_overrides(preset(rig_name), {"force_limit": 10.0})  # the env's action scale
+    ctl = make_controller(controller, rig)
+    env = CartSeesawVectorEnv(1, rig=rig, duration=1.5, observation=observation, task=task,
+                              setpoint=0.03, load_torque=0.2)  # fmt: skip
+    xs, info = _episode(env, ControllerPolicy(ctl, env), X0)
+    disturbance = None
+    if task == "load":
+        start, value = env._core.dist_t[0, 1], env._core.dist_v[0, 1, 0]
+        disturbance = Disturbance((Pulse(channel="load_torque", start=start, value=value),))
+    res = simulate(rig, ctl, x0=X0, reference=SetPoint(0.03), duration=1.5,
+                   disturbance=disturbance, seed=int(info["noise_seed"][0]))  # fmt: skip
+    assert res.status == "ok" and xs.shape[0] == res.states.shape[0] == 1501
+    assert_allclose(xs[:, :4], res.states[:, :4], rtol=0, atol=ENV_SIMULATE_ATOL)
+
+
+def test_valve_action_is_the_force_path_past_the_adapter():
+    rig = preset("pneumatic")
+    ctl = make_controller("lqr", rig)
+    force_env = CartSeesawVectorEnv(1, rig="pneumatic", duration=0.3, observation="estimate")
+    valve_env = CartSeesawVectorEnv(1, rig="pneumatic", duration=0.3, observation="estimate",
+                                    action="valves")  # fmt: skip
+    obs, _ = force_env.reset(seed=1, options={"x0": X0})
+    valve_env.reset(seed=1, options={"x0": X0})
+    policy = ControllerPolicy(ctl, force_env)
+    core = force_env._core
+    tube = int(core.pw[0, WIRE.tube])
+    v_max = rig.pneumatic.valve_voltage_max
+    for _ in range(299):
+        obs, *_ = force_env.step(policy(obs))
+        # the adapter's newest voltages entered the delay line's last-written row
+        row = ACT.line + ((int(core.act[0, ACT.slot]) - 1) % tube) * N_INPUTS_MAX
+        volts = core.act[0, row : row + 2]
+        valve_env.step((2.0 * volts / v_max - 1.0).reshape(1, 2))
+    assert_allclose(valve_env._core.x, core.x, rtol=1e-12, atol=0)
+
+
+def test_lqr_return_is_minus_its_own_cost_and_beats_doing_nothing():
+    rig = with_overrides(preset("paper"), {"force_limit": 10.0})
+    env = CartSeesawVectorEnv(8, duration=3.0)
+    lqr = ControllerPolicy(make_controller("lqr", rig), env)
+    got = evaluate(env, lqr, seed=0, restart=lqr.restart)
+    idle = evaluate(env, lambda obs: np.zeros((8, 1)), seed=0)
+    assert not got["terminated"].any() and np.all(got["steps"] == 3000)
+    assert np.all(got["return"] > idle["return"])
+    assert np.all(got["return"] < 0)
