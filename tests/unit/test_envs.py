@@ -52,7 +52,8 @@ def test_vector_env_i_is_the_single_env_with_seed_plus_i():
     )  # fmt: skip
     assert isinstance(venv.unwrapped, CartSeesawVectorEnv)
     obs_v, _ = venv.reset(seed=seed)
-    singles = [CartSeesawEnv(rig="pneumatic", observation="estimate", duration=0.3) for _ in range(n)]
+    kw = {"rig": "pneumatic", "observation": "estimate", "duration": 0.3}
+    singles = [CartSeesawEnv(**kw) for _ in range(n)]
     obs_s = [e.reset(seed=seed + i)[0] for i, e in enumerate(singles)]
     assert_array_equal(obs_v, np.stack(obs_s))
     actions = np.random.default_rng(1).uniform(-0.2, 0.2, (299, n, 1))
