@@ -22,6 +22,7 @@ SUBCOMMAND_MODULES = [
     "cartseesaw.cli.lab",
     "cartseesaw.cli.montecarlo",
     "cartseesaw.cli.identify",
+    "cartseesaw.cli.envs",
 ]
 """Modules that each add one or more subcommands."""
 

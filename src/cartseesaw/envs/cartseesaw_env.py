@@ -16,7 +16,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from ..errors import field_error
-from .core import EnvCore, EnvSpec
+from .core import EnvCore, make_spec
 from .render import RigDrawing, check_render_mode, render_modes
 
 RENDER_FPS = 50
@@ -92,7 +92,7 @@ class CartSeesawEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def __init__(self, render_mode: str | None = None, **settings: Any) -> None:
         check_render_mode(render_mode, self.metadata["render_modes"])
-        self.settings = EnvSpec(**settings)
+        self.settings = make_spec(settings)
         self._core = EnvCore(1, self.settings)
         self.action_space, self.observation_space = _spaces(self._core)
         self.render_mode = render_mode
@@ -188,7 +188,7 @@ class CartSeesawVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
             raise field_error("autoreset_mode", autoreset_mode, f"one of {names}") from None
         self.metadata = {**self.metadata, "autoreset_mode": mode}
         self.autoreset_mode = mode
-        self.settings = EnvSpec(**settings)
+        self.settings = make_spec(settings)
         self._core = EnvCore(num_envs, self.settings)
         self.num_envs = self._core.num_envs
         self.render_mode = render_mode

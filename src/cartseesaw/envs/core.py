@@ -10,6 +10,7 @@ and the vector env are thin Gymnasium shells around it (:mod:`cartseesaw.envs.ca
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -129,13 +130,25 @@ class EnvSpec:
         rig = preset(self.rig) if isinstance(self.rig, str) else self.rig
         if not isinstance(rig, RigParams):
             raise field_error("rig", rig, "a preset name or a RigParams")
+        if not isinstance(self.overrides, Mapping):
+            raise field_error("overrides", self.overrides, "a mapping of rig parameter names")
         return with_overrides(rig, dict(self.overrides)) if self.overrides else rig
+
+
+def make_spec(settings: Mapping[str, Any]) -> EnvSpec:
+    """:class:`EnvSpec` from keyword settings, refusing an unknown name in one line."""
+    names = [f.name for f in dataclasses.fields(EnvSpec)]
+    for key in settings:
+        if key not in names:
+            raise field_error(key, settings[key], f"an env setting; valid: {', '.join(names)}")
+    return EnvSpec(**settings)
 
 
 def _number(name: str, value: Any, lo: float = 0.0, *, open_lo: bool = True) -> float:
     ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
     if not ok or value < lo or (open_lo and value == lo):
-        raise field_error(name, value, f"a finite number {'>' if open_lo else '>='} {lo:g}")
+        bound = "" if lo == -math.inf else f" {'>' if open_lo else '>='} {lo:g}"
+        raise field_error(name, value, f"a finite number{bound}")
     return float(value)
 
 
@@ -172,7 +185,10 @@ class RigPool:
 def build_pool(spec: EnvSpec, timing: Timing) -> RigPool:
     """The rig pool of ``spec``: one rig, or ``randomize_pool`` drawn by the ``--vary`` rules."""
     rig = spec.base_rig()
-    variations = [parse_variation(text, rig) for text in spec.randomize]
+    texts = [spec.randomize] if isinstance(spec.randomize, str) else list(spec.randomize)
+    if not all(isinstance(t, str) for t in texts):
+        raise field_error("randomize", spec.randomize, "NAME=SPREAD strings, e.g. cart_mass=10%")
+    variations = [parse_variation(text, rig) for text in texts]
     size = _count("randomize_pool", spec.randomize_pool) if variations else 1
     values = draw_values(variations, rig, size, int(spec.randomize_seed)) if variations else {}
     rigs = [with_overrides(rig, {k: float(v[j]) for k, v in values.items()}) for j in range(size)]
@@ -207,6 +223,9 @@ class EnvCore:
         _choice("task", spec.task, TASKS)
         _choice("observation", spec.observation, OBS_MODES)
         _choice("action", spec.action, ACTIONS)
+        _number("setpoint", spec.setpoint, -math.inf)
+        if not isinstance(spec.previous_action, bool):
+            raise field_error("previous_action", spec.previous_action, "true or false")
         self.timing = timing = spec.timing()
         dt = timing.dt
         self.repeat = _count("action_repeat", spec.action_repeat, NOISE_PAGE)
@@ -216,7 +235,10 @@ class EnvCore:
         angle = _number("angle_limit_deg", spec.angle_limit_deg) * DEG
         if angle > MAX_ABS_ANGLE:
             raise field_error("angle_limit_deg", spec.angle_limit_deg, "an angle in (0, 90] deg")
-        q = np.asarray(spec.reward_q, dtype=float).reshape(-1)
+        try:
+            q = np.asarray(spec.reward_q, dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            q = np.zeros(0)
         if q.size != 4 or not np.all(np.isfinite(q)) or np.any(q < 0):
             raise field_error("reward_q", spec.reward_q, "4 finite weights >= 0")
         self.pool = pool = build_pool(spec, timing)
