@@ -42,7 +42,7 @@ def linear_policy(weights: np.ndarray):
 
 
 def train(
-    iterations: int = 60,
+    iterations: int = 100,
     directions: int = 16,
     top: int = 8,
     step_size: float = 0.02,
@@ -113,10 +113,11 @@ def plot(history: list[dict[str, float]], baseline: dict[str, dict], path: Path)
     ax.axhline(baseline["ars"]["mean_return"], color="tab:orange", ls=":",
                label="ARS final (evaluation)")  # fmt: skip
     ax.set_yscale("symlog", linthresh=1.0)
+    ax.set_ylim(-300.0, 0.0)
     ax.set_xlabel("training episodes (3 s each)")
     ax.set_ylabel("mean return")
     ax.set_title("CartSeesaw-v0: learning to stabilise from scratch")
-    ax.legend(loc="lower right", fontsize=8)
+    ax.legend(loc="lower center", fontsize=8)
     ax.grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(path)
@@ -126,7 +127,7 @@ def plot(history: list[dict[str, float]], baseline: dict[str, dict], path: Path)
 def main(argv: list[str] | None = None) -> int:
     """Train, compare with the LQR, write the figure."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--iterations", type=int, default=60)
+    parser.add_argument("--iterations", type=int, default=100)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--figure", type=Path, default=Path("docs/img/gym_ars_learning.png"))
     args = parser.parse_args(argv)
