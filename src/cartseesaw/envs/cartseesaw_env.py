@@ -47,15 +47,17 @@ class CartSeesawEnv(gym.Env[np.ndarray, np.ndarray]):
     ## Observation Space
     ``Box(float64)`` with finite bounds; for ``observation="state"`` (default) or ``"estimate"``:
 
-    | index | observation | unit | bound |
-    |---|---|---|---|
-    | 0 | cart position r | m | ±2 × half stroke (±0.24 m) |
-    | 1 | cart velocity ṙ | m/s | ±``r_dot_bound`` (5) |
-    | 2 | seesaw angle θ | rad | ±π (±180°) |
-    | 3 | seesaw rate θ̇ | rad/s | ±``theta_dot_bound`` (10) |
-    | 4 | set point r* | m | ±half stroke |
-    | 5 | equilibrium angle θ*(r*) | rad | ±π/2 (±90°) |
-    | 6… | previous action (``previous_action=True``) | 1 | ±1 |
+    =====  ==========================================  =====  ============================
+    index  observation                                 unit   bound
+    =====  ==========================================  =====  ============================
+    0      cart position r                             m      ±2 × half stroke (±0.24 m)
+    1      cart velocity ṙ                             m/s    ±``r_dot_bound`` (5)
+    2      seesaw angle θ                              rad    ±π (±180°)
+    3      seesaw rate θ̇                               rad/s  ±``theta_dot_bound`` (10)
+    4      set point r*                                m      ±half stroke
+    5      equilibrium angle θ*(r*)                    rad    ±π/2 (±90°)
+    6…     previous action (``previous_action=True``)  1      ±1
+    =====  ==========================================  =====  ============================
 
     ``"state"`` is the true state; ``"estimate"`` the measured positions (noise, offsets, ADC)
     with true velocities, what ``simulate``'s default estimator hands a controller;
@@ -73,7 +75,7 @@ class CartSeesawEnv(gym.Env[np.ndarray, np.ndarray]):
     balanced. With ``randomize``, each reset takes one rig of the drawn pool.
 
     ## Episode End
-    Terminated: |θ| ≥ ``angle_limit_deg`` (30°), the cart reaches an end stop (|r| ≥ half
+    Terminated: ``|θ| ≥ angle_limit_deg`` (30°), the cart reaches an end stop (``|r| ≥`` half
     stroke), the state leaves the observation box (the observation is clipped to it) or is not
     finite. Truncated: the time limit ``duration`` (10 s).
 

@@ -86,7 +86,7 @@ class EnvSpec:
     termination_penalty : float
         Subtracted from the reward of the step that terminates an episode early.
     angle_limit_deg : float
-        |θ| at which the seesaw counts as fallen over [deg].
+        The angle ``|θ|`` at which the seesaw counts as fallen over [deg].
     init_r, init_theta_deg : float
         Starting states: r uniform in ±init_r [m], θ in ±init_theta_deg [deg], at rest.
     r_dot_bound, theta_dot_bound : float
