@@ -229,3 +229,30 @@ def test_bad_actions_are_refused():
     single = CartSeesawEnv()
     with pytest.raises(gym.error.ResetNeeded):
         single.step(np.zeros(1))
+
+
+@pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
+def test_vector_env_equals_gymnasiums_sync_vector_env(mode):
+    """The compiled vector env and SyncVectorEnv over the single env agree, resets included."""
+    kw = {"rig": "pneumatic", "duration": 0.02, "observation": "estimate"}  # 20-step episodes
+    ours = gym.make_vec(
+        "cartseesaw/CartSeesaw-v0",
+        num_envs=3,
+        vectorization_mode="vector_entry_point",
+        autoreset_mode=mode,
+        **kw,
+    )
+    sync = gym.make_vec("cartseesaw/CartSeesaw-v0", num_envs=3, vectorization_mode="sync",
+                        vector_kwargs={"autoreset_mode": mode}, **kw)  # fmt: skip
+    a, _ = ours.reset(seed=9)
+    b, _ = sync.reset(seed=9)
+    assert_array_equal(a, b)
+    actions = np.random.default_rng(0).uniform(-1, 1, (45, 3, 1))
+    for act in actions:
+        ra, rb = ours.step(act), sync.step(act)
+        for got, want in zip(ra[:4], rb[:4], strict=True):
+            assert_array_equal(got, want)
+        if mode == AutoresetMode.SAME_STEP and rb[4].get("_final_obs", np.zeros(3)).any():
+            assert_array_equal(ra[4]["_final_obs"], rb[4]["_final_obs"])
+            for i in np.flatnonzero(rb[4]["_final_obs"]):
+                assert_array_equal(ra[4]["final_obs"][i], rb[4]["final_obs"][i])
