@@ -428,7 +428,8 @@ class EnvCore:
             self._refill()
         step_all(
             self.parallel, actions, self.x, self.act, self.x_hat, self.y, self.prev, self.k,
-            self.ri, self._tables, self.noise, self.p_noise, self._sched, self.cfg, self._out,
+            self.ri, self.pool_row, self._tables, self.noise, self.p_noise, self._sched, self.cfg,
+            self._out,
         )  # fmt: skip
 
     def time(self, i: int) -> float:

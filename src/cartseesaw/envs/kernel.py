@@ -64,9 +64,9 @@ REF_COLS = 5
 
 
 @njit(cache=True, inline="always")
-def _ref_row(ref_t, ri, t):
-    """The index of the reference row in force at ``t`` (a breakpoint ``<= t``), from ``ri`` on."""
-    while ri + 1 < ref_t.size and ref_t[ri + 1] <= t:
+def _ref_row(ref_t, i, ri, t):
+    """Row ``ri`` on: the index of env ``i``'s reference row in force at ``t`` (breakpoint <= t)."""
+    while ri + 1 < ref_t.shape[1] and ref_t[i, ri + 1] <= t:
         ri += 1
     return ri
 
@@ -173,7 +173,12 @@ def reset_obs(i, x, act0, act, x_hat, y, prev, k, ri, ps, noise, ref_t, ref_rows
 
 
 @njit(cache=True)
-def _step_block(lo, hi, a, x, act, x_hat, y, prev, k, ri, tables, noise, p_noise, sched, cfg, out):
+def _step_block(
+    lo, hi, a, x, act, x_hat, y, prev, k, ri, rows, tables, noise, p_noise, sched, cfg, out
+):
+    # Rows of the tables are copied into block-local arrays, not taken as views: a view per
+    # environment costs an atomic reference count on the shared table, which the threads
+    # contend for. ``rows[i]`` names the rig of env i, so equal rigs are copied once.
     pp, pa, ps, pw = tables
     ref_t, ref_rows, dist_t, dist_v = sched
     obs, reward, term, trunc = out
@@ -192,6 +197,14 @@ def _step_block(lo, hi, a, x, act, x_hat, y, prev, k, ri, tables, noise, p_noise
     work = np.zeros(8)
     nrow = np.zeros(N_NOISE)
     prow = np.zeros(2)
+    ppi = np.empty(pp.shape[1])
+    pai = np.empty(pa.shape[1])
+    psi = np.empty(ps.shape[1])
+    pwi = np.empty(pw.shape[1])
+    q = pwi[WIRE.adapter :]
+    dti = np.empty(dist_t.shape[1])
+    dvi = np.empty((dist_t.shape[1], 2))
+    loaded = -1
     dt = cfg[ENV.dt]
     n_sub = int(cfg[ENV.n_sub])
     repeat = int(cfg[ENV.repeat])
@@ -209,14 +222,20 @@ def _step_block(lo, hi, a, x, act, x_hat, y, prev, k, ri, tables, noise, p_noise
             acti[j] = act[i, j]
         for j in range(4):
             xh[j] = x_hat[i, j]
-        ppi = pp[i]
-        pai = pa[i]
-        psi = ps[i]
-        pwi = pw[i]
-        q = pwi[WIRE.adapter :]
-        rti = ref_t[i]
-        dti = dist_t[i]
-        dvi = dist_v[i]
+        if rows[i] != loaded:
+            for j in range(ppi.size):
+                ppi[j] = pp[i, j]
+            for j in range(pai.size):
+                pai[j] = pa[i, j]
+            for j in range(psi.size):
+                psi[j] = ps[i, j]
+            for j in range(pwi.size):
+                pwi[j] = pw[i, j]
+            loaded = rows[i]
+        for j in range(dti.size):
+            dti[j] = dist_t[i, j]
+            dvi[j, 0] = dist_v[i, j, 0]
+            dvi[j, 1] = dist_v[i, j, 1]
         half = ppi[SEESAW.half_stroke]
         kk = k[i]
         rr = ri[i]
@@ -233,7 +252,7 @@ def _step_block(lo, hi, a, x, act, x_hat, y, prev, k, ri, tables, noise, p_noise
         truncated = False
         for _ in range(repeat):
             t = kk * dt
-            rr = _ref_row(rti, rr, t)
+            rr = _ref_row(ref_t, i, rr, t)
             if use_p:
                 prow[0] = p_noise[i, kk % ring, 0]
                 prow[1] = p_noise[i, kk % ring, 1]
@@ -268,7 +287,7 @@ def _step_block(lo, hi, a, x, act, x_hat, y, prev, k, ri, tables, noise, p_noise
             if kk >= n_samples:
                 truncated = True
                 break
-        rr = _ref_row(rti, rr, kk * dt)
+        rr = _ref_row(ref_t, i, rr, kk * dt)
         for j in range(na):
             prev[i, j] = min(max(a[i, j], -1.0), 1.0)
         inside = _observe(i, xi, xh, yi, ref_rows[i, rr], prev, na, cfg, obs)
@@ -292,7 +311,7 @@ def _step_block(lo, hi, a, x, act, x_hat, y, prev, k, ri, tables, noise, p_noise
 
 
 @njit(cache=True, parallel=True)
-def _step_parallel(a, x, act, x_hat, y, prev, k, ri, tables, noise, p_noise, sched, cfg, out):
+def _step_parallel(a, x, act, x_hat, y, prev, k, ri, rows, tables, noise, p_noise, sched, cfg, out):
     # Tuples are unpacked outside the parallel loop and rebuilt inside (as rollout.batch does):
     # numba's parfor lowering mishandles tuple arguments used directly in the loop body.
     pp, pa, ps, pw = tables
@@ -303,7 +322,7 @@ def _step_parallel(a, x, act, x_hat, y, prev, k, ri, tables, noise, p_noise, sch
     for b in prange(blocks):
         lo = b * BLOCK
         _step_block(
-            lo, min(n, lo + BLOCK), a, x, act, x_hat, y, prev, k, ri, (pp, pa, ps, pw), noise,
+            lo, min(n, lo + BLOCK), a, x, act, x_hat, y, prev, k, ri, rows, (pp, pa, ps, pw), noise,
             p_noise, (ref_t, ref_rows, dist_t, dist_v), cfg, (obs, reward, term, trunc),
         )  # fmt: skip
 
