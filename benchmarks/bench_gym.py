@@ -6,6 +6,7 @@ Side by side, at the same N and with the same step loop (a constant action, auto
 - ``cartseesaw/CartSeesaw-v0`` through ``gymnasium.make_vec(..., "vector_entry_point")`` at its
   defaults (1 ms samples, RK4 with ``n_sub = 10``: 40 evaluations of Eq. (3) per env-step) and
   with ``n_sub = 1``;
+- the same in one thread (on a loaded machine the parallel loop can lose to it);
 - ``cartseesaw/CartSeesawPneumatic-v0`` at its defaults (13 states, valves, adapter, noise);
 - one step of the single env (``CartSeesawEnv.step``, unwrapped and as ``gymnasium.make`` wraps
   it); its Python overhead is that time minus the compiled work of one env-step, measured as the
@@ -91,11 +92,15 @@ def main() -> None:
     base = rate(cartpole, np.ones(n, dtype=np.int64), sec)
     rows.append(("CartPoleVectorEnv (gymnasium, Euler 20 ms)", base))
 
-    def ours(env_id: str, **kw):
+    def ours(env_id: str, parallel: bool = True, **kw):
         env = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", **kw)
+        env.unwrapped._core.parallel = parallel
         return rate(env, np.zeros((n, 1)), sec)
 
     rows.append(("CartSeesaw-v0 (1 ms, RK4 n_sub = 10, default)", ours("cartseesaw/CartSeesaw-v0")))
+    rows.append(
+        ("CartSeesaw-v0 (default, one thread)", ours("cartseesaw/CartSeesaw-v0", parallel=False))
+    )
     rows.append(("CartSeesaw-v0 (1 ms, RK4 n_sub = 1)", ours("cartseesaw/CartSeesaw-v0", n_sub=1)))
     rows.append(
         ("CartSeesawPneumatic-v0 (1 ms, n_sub = 10, default)",
