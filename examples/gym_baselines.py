@@ -30,7 +30,7 @@ def run(rig: str, task: str, policy: str, episodes: int, seed: int) -> dict[str,
         out = evaluate(env, lambda obs: np.zeros((episodes, 1)), seed=seed)
     else:
         core = env.unwrapped._core
-        params = with_overrides(core.spec.base_rig(), {"force_limit": core.limit})
+        params = with_overrides(core.settings.base_rig(), {"force_limit": core.limit})
         ctl = ControllerPolicy(make_controller(policy, params), env)
         out = evaluate(env, ctl, seed=seed, restart=ctl.restart)
     return {"mean_return": float(out["return"].mean()),

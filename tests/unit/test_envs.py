@@ -147,7 +147,7 @@ def test_reward_is_the_quadratic_cost_and_falling_terminates():
             xs.append(xk)
         assert_allclose(reward, -cost, rtol=ENV_REWARD_RTOL)
     assert term and not trunc
-    assert reward < -core.spec.termination_penalty
+    assert reward < -core.settings.termination_penalty
     assert abs(core.x[0, 0]) >= core.pp[0, 4] or abs(core.x[0, 2]) >= np.radians(30)
 
 

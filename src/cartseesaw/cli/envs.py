@@ -111,7 +111,7 @@ def _evaluate(args: argparse.Namespace) -> int:
     if args.policy == "zero":
         policy, restart = (lambda obs: np.zeros((args.episodes, core.action_size))), None
     else:
-        rig = with_overrides(core.spec.base_rig(), {"force_limit": core.limit})
+        rig = with_overrides(core.settings.base_rig(), {"force_limit": core.limit})
         ctl = ControllerPolicy(make_controller(args.policy, rig), env)
         policy, restart = ctl, ctl.restart
     start = time.perf_counter()

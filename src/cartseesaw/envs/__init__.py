@@ -25,7 +25,7 @@ except ImportError as exc:  # pragma: no cover - exercised only without the extr
 
 from .cartseesaw_env import CartSeesawEnv as CartSeesawEnv
 from .cartseesaw_env import CartSeesawVectorEnv as CartSeesawVectorEnv
-from .core import EnvSpec as EnvSpec
+from .core import EnvSettings as EnvSettings
 
 ENV_IDS: dict[str, dict[str, Any]] = {
     "cartseesaw/CartSeesaw-v0": {"rig": "paper"},
@@ -49,4 +49,4 @@ def register_envs() -> None:
 
 register_envs()
 
-__all__ = ["ENV_IDS", "CartSeesawEnv", "CartSeesawVectorEnv", "EnvSpec", "register_envs"]
+__all__ = ["ENV_IDS", "CartSeesawEnv", "CartSeesawVectorEnv", "EnvSettings", "register_envs"]

@@ -16,7 +16,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from ..errors import field_error
-from .core import EnvCore, make_spec
+from .core import EnvCore, make_settings
 from .render import RigDrawing, check_render_mode, render_modes
 
 RENDER_FPS = 50
@@ -80,7 +80,7 @@ class CartSeesawEnv(gym.Env[np.ndarray, np.ndarray]):
     finite. Truncated: the time limit ``duration`` (10 s).
 
     ## Arguments
-    Every field of :class:`~cartseesaw.envs.core.EnvSpec`: ``rig`` (``"paper"`` or
+    Every field of :class:`~cartseesaw.envs.core.EnvSettings`: ``rig`` (``"paper"`` or
     ``"pneumatic"``), ``overrides``, ``randomize`` (``montecarlo --vary`` syntax),
     ``task`` (``"stabilise"``, ``"track"``, ``"load"``), ``duration``, ``dt``, ``n_sub``,
     ``action_repeat``, ``observation``, ``previous_action``, ``action``, ``force_limit``, the
@@ -94,7 +94,7 @@ class CartSeesawEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def __init__(self, render_mode: str | None = None, **settings: Any) -> None:
         check_render_mode(render_mode, self.metadata["render_modes"])
-        self.settings = make_spec(settings)
+        self.settings = make_settings(settings)
         self._core = EnvCore(1, self.settings)
         self.action_space, self.observation_space = _spaces(self._core)
         self.render_mode = render_mode
@@ -166,7 +166,7 @@ class CartSeesawVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
     is ``AutoresetMode.NEXT_STEP`` (default), ``SAME_STEP`` (``final_obs`` in the infos) or
     ``DISABLED`` (reset ended envs with ``reset(options={"reset_mask": mask})``). Arguments:
     ``num_envs``, ``autoreset_mode``, ``render_mode`` (``"rgb_array"``) and every field of
-    :class:`~cartseesaw.envs.core.EnvSpec`.
+    :class:`~cartseesaw.envs.core.EnvSettings`.
     """
 
     metadata = {
@@ -190,7 +190,7 @@ class CartSeesawVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
             raise field_error("autoreset_mode", autoreset_mode, f"one of {names}") from None
         self.metadata = {**self.metadata, "autoreset_mode": mode}
         self.autoreset_mode = mode
-        self.settings = make_spec(settings)
+        self.settings = make_settings(settings)
         self._core = EnvCore(num_envs, self.settings)
         self.num_envs = self._core.num_envs
         self.render_mode = render_mode

@@ -46,7 +46,7 @@ PARALLEL_FROM = 64
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
-class EnvSpec:
+class EnvSettings:
     """What an environment runs; every field is an argument of the Gymnasium constructors.
 
     Attributes
@@ -135,13 +135,13 @@ class EnvSpec:
         return with_overrides(rig, dict(self.overrides)) if self.overrides else rig
 
 
-def make_spec(settings: Mapping[str, Any]) -> EnvSpec:
-    """:class:`EnvSpec` from keyword settings, refusing an unknown name in one line."""
-    names = [f.name for f in dataclasses.fields(EnvSpec)]
+def make_settings(settings: Mapping[str, Any]) -> EnvSettings:
+    """:class:`EnvSettings` from keyword settings, refusing an unknown name in one line."""
+    names = [f.name for f in dataclasses.fields(EnvSettings)]
     for key in settings:
         if key not in names:
             raise field_error(key, settings[key], f"an env setting; valid: {', '.join(names)}")
-    return EnvSpec(**settings)
+    return EnvSettings(**settings)
 
 
 def _number(name: str, value: Any, lo: float = 0.0, *, open_lo: bool = True) -> float:
@@ -182,7 +182,7 @@ class RigPool:
     """The drawn parameter values of the pool, (pool,) per varied name [SI]."""
 
 
-def build_pool(spec: EnvSpec, timing: Timing) -> RigPool:
+def build_pool(spec: EnvSettings, timing: Timing) -> RigPool:
     """The rig pool of ``spec``: one rig, or ``randomize_pool`` drawn by the ``--vary`` rules."""
     rig = spec.base_rig()
     texts = [spec.randomize] if isinstance(spec.randomize, str) else list(spec.randomize)
@@ -213,13 +213,13 @@ class EnvCore:
     ----------
     num_envs : int
         Number of environments.
-    spec : EnvSpec
+    spec : EnvSettings
         What they run.
     """
 
-    def __init__(self, num_envs: int, spec: EnvSpec) -> None:
+    def __init__(self, num_envs: int, spec: EnvSettings) -> None:
         n = self.num_envs = _count("num_envs", num_envs)
-        self.spec = spec
+        self.settings = spec
         _choice("task", spec.task, TASKS)
         _choice("observation", spec.observation, OBS_MODES)
         _choice("action", spec.action, ACTIONS)
@@ -350,7 +350,7 @@ class EnvCore:
 
         ``x0`` [r, ṙ, θ, θ̇] (SI) fixes the starting state; otherwise it is drawn.
         """
-        spec, pool = self.spec, self.pool
+        spec, pool = self.settings, self.pool
         p = int(rng.integers(len(pool.models))) if len(pool.models) > 1 else 0
         model = pool.models[p]
         if x0 is None:

@@ -30,7 +30,7 @@ from ..sim.model import ACTUATOR, ACTUATOR_PNEUMATIC, cart_force
 from ..sim.sample import ACT, N_INPUTS_MAX, WIRE, actuate, advance_sample, estimate_ideal
 
 ENV = declare(
-    "EnvSettings",
+    "EnvVector",
     "dt",
     "n_sub",
     "repeat",

@@ -32,10 +32,10 @@ class ControllerPolicy:
 
     def __init__(self, controller: AbstractController, env: Any) -> None:
         core = env.unwrapped._core
-        if core.spec.action != "force" or core.spec.observation == "sensors":
+        if core.settings.action != "force" or core.settings.observation == "sensors":
             raise field_error(
                 "env",
-                f"action={core.spec.action}, observation={core.spec.observation}",
+                f"action={core.settings.action}, observation={core.settings.observation}",
                 "a force action and observation 'state' or 'estimate' for a controller policy",
             )
         self.controller = controller
