@@ -173,3 +173,6 @@ ENV_SIMULATE_ATOL = 1e-12
 m/s, rad/s]: the same sample functions; only the action's cmd / limit · limit round-off differs."""
 ENV_REWARD_RTOL = 1e-12
 """The kernel's reward against the quadratic cost summed in NumPy from the same samples."""
+ENV_FAST_ATOL = 1e-11
+"""The envs' ``kernel="fast"`` against ``"exact"`` over 800 random actions [SI observation units]:
+its sin/cos are within 2 ulp of libm and FMA contracts the stages (measured 8e-14)."""

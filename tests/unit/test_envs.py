@@ -121,6 +121,8 @@ def test_spaces_are_normalised_and_finite():
         assert env.observation_space.contains(obs)
     assert CartSeesawEnv(rig="pneumatic", action="valves").action_space.shape == (2,)
     assert CartSeesawEnv(observation="sensors").observation_space.shape == (4,)
+    assert CartSeesawEnv().observation_space.shape == (6,)
+    assert CartSeesawEnv(previous_action=True).observation_space.shape == (7,)
 
 
 def test_reward_is_the_quadratic_cost_and_falling_terminates():

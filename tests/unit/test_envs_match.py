@@ -14,7 +14,7 @@ from cartseesaw.envs import CartSeesawVectorEnv  # noqa: E402
 from cartseesaw.envs.kernel import ACT, N_INPUTS_MAX, WIRE  # noqa: E402
 from cartseesaw.envs.policies import ControllerPolicy, evaluate  # noqa: E402
 from cartseesaw.params import preset  # noqa: E402
-from tests.tolerances import ENV_SIMULATE_ATOL  # noqa: E402
+from tests.tolerances import ENV_FAST_ATOL, ENV_SIMULATE_ATOL  # noqa: E402
 
 X0 = [0.08, 0.0, 0.02, 0.0]
 
@@ -83,3 +83,25 @@ def test_lqr_return_is_minus_its_own_cost_and_beats_doing_nothing():
     assert not got["terminated"].any() and np.all(got["steps"] == 3000)
     assert np.all(got["return"] > idle["return"])
     assert np.all(got["return"] < 0)
+
+
+@pytest.mark.parametrize("kw", [{}, {"task": "track", "action_repeat": 3},
+                                {"overrides": {"position_noise_std": 1e-4}}])  # fmt: skip
+def test_fast_kernel_agrees_with_exact_to_round_off(kw):
+    exact = CartSeesawVectorEnv(40, duration=1.0, **kw)
+    fast = CartSeesawVectorEnv(40, duration=1.0, kernel="fast", **kw)
+    assert_allclose(fast.reset(seed=3)[0], exact.reset(seed=3)[0], rtol=0, atol=0)
+    actions = np.random.default_rng(0).uniform(-0.3, 0.3, (1100, 40, 1))  # past one reset
+    for a in actions:
+        got, want = fast.step(a), exact.step(a)
+        assert_allclose(got[0], want[0], rtol=0, atol=ENV_FAST_ATOL)
+        assert_allclose(got[1], want[1], rtol=0, atol=ENV_FAST_ATOL)
+        assert np.array_equal(got[2], want[2]) and np.array_equal(got[3], want[3])
+
+
+def test_fast_kernel_refuses_what_it_does_not_run():
+    from cartseesaw.errors import ParameterError
+
+    for kw in ({"rig": "pneumatic"}, {"task": "load"}):
+        with pytest.raises(ParameterError, match="kernel"):
+            CartSeesawVectorEnv(2, kernel="fast", **kw)

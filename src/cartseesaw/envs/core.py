@@ -33,6 +33,9 @@ from .kernel import ENV, NOISE_PAGE, OBS_MODES, REF_COLS, reset_obs, step_all
 
 TASKS = ("stabilise", "track", "load")
 """Tasks: hold a set point, track a random set-point sequence, reject a load-torque step."""
+KERNELS = ("exact", "fast")
+"""``exact``: the engine's sample, equal to ``simulate``; ``fast``: its RK4 across lanes of
+environments with the fast batch kernel's sin/cos (ideal rigid rig, no load torque)."""
 ACTIONS = ("force", "valves")
 """Action kinds: the force command, or (pneumatic rig) the two valve voltages."""
 DEFAULT_FORCE_LIMIT = 10.0
@@ -91,6 +94,11 @@ class EnvSettings:
         Starting states: r uniform in ±init_r [m], θ in ±init_theta_deg [deg], at rest.
     r_dot_bound, theta_dot_bound : float
         Half-widths of the observation box for the velocities [m/s], [rad/s].
+    kernel : {"exact", "fast"}
+        ``exact`` runs the engine's sample (an episode equals ``simulate`` to 1e-12). ``fast``
+        (the ideal rig without friction, stabilise or track) runs the RK4 sub-steps across
+        lanes of environments with the fast batch kernel's polynomial sin/cos and FMA, as
+        ``simulate_batch(kernel="fast")`` does: it agrees with ``exact`` to round-off.
     """
 
     rig: str | RigParams = "paper"
@@ -120,6 +128,7 @@ class EnvSettings:
     init_theta_deg: float = 2.0
     r_dot_bound: float = 5.0
     theta_dot_bound: float = 10.0
+    kernel: str = "exact"
 
     def timing(self) -> Timing:
         """The sample grid."""
@@ -279,11 +288,19 @@ class EnvCore:
         cfg[ENV.use_noise] = 1.0 if self.use_noise else 0.0
         cfg[ENV.use_p_noise] = 1.0 if self.use_p_noise else 0.0
         cfg[ENV.bound : ENV.bound + 4] = (r_bound, rd_bound, th_bound, thd_bound)
+        if _choice("kernel", spec.kernel, KERNELS) == "fast":
+            rigid = all(m.nx == 4 and not m.is_pneumatic for m in pool.models)
+            if not rigid or spec.task == "load":
+                raise field_error(
+                    "kernel", "fast", "'exact' here",
+                    hint="the fast kernel runs the ideal rig without friction or load torque",
+                )  # fmt: skip
+            cfg[ENV.lanes] = 1.0
         self.cfg = cfg
         self.limit = limit
 
         # Observation layout and box: the signals, the set point (r*, θ*), the previous action.
-        signals = (r_bound, th_bound) if spec.observation == "sensors" else cfg[ENV.bound :]
+        signals = (r_bound, th_bound) if spec.observation == "sensors" else cfg[ENV.bound : ENV.bound + 4]
         high = [*signals, self.half_stroke, MAX_ABS_ANGLE] + [1.0] * (
             self.action_size if spec.previous_action else 0
         )

@@ -26,8 +26,18 @@ from numba import njit, prange
 from ..layout import declare
 from ..plant import SEESAW
 from ..sensors import N_MEAS, N_NOISE, measure
+from ..sim.fast import _acc_lane
 from ..sim.model import ACTUATOR, ACTUATOR_PNEUMATIC, cart_force
-from ..sim.sample import ACT, N_INPUTS_MAX, WIRE, actuate, advance_sample, estimate_ideal
+from ..sim.rigid import rk4_rigid
+from ..sim.sample import (
+    ACT,
+    N_INPUTS_MAX,
+    WIRE,
+    actuate,
+    advance_sample,
+    estimate_ideal,
+    hold_force,
+)
 
 ENV = declare(
     "EnvVector",
@@ -46,12 +56,14 @@ ENV = declare(
     "use_noise",
     "use_p_noise",
     ("bound", 4),
+    "lanes",
 )
 """Layout of the settings vector ``cfg``: sample period [s], RK4 sub-steps, samples per step,
 samples per episode, the fall-over angle [rad], valve action (1.0) or force action, the valve
 voltage range [V], the observation mode (:data:`OBS_MODES`), previous action observed (1.0), the
 reward weights Q (4) and R, the termination penalty, noise on (1.0) for the sensors and for the
-pressure sensors, then the observation box half-widths of r [m], ṙ [m/s], θ [rad], θ̇ [rad/s]."""
+pressure sensors, the observation box half-widths of r [m], ṙ [m/s], θ [rad], θ̇ [rad/s], then
+whether the lane-batched RK4 (:func:`_step_lanes`) runs."""
 
 OBS_MODES = ("state", "estimate", "sensors")
 """Observation modes: the true state, the ideal estimator's estimate, the two sensor readings."""
@@ -310,6 +322,259 @@ def _step_block(
             y[i, j] = yi[j]
 
 
+@njit(cache=True, fastmath={"contract"}, error_model="numpy")
+def _step_lanes(
+    lo, hi, a, x, act, x_hat, y, prev, k, ri, rows, tables, noise, p_noise, sched, cfg, out
+):
+    # The ideal rigid rig without disturbances (``kernel="fast"``): the sample of _step_block,
+    # with the RK4 sub-steps run across the block's environments as lanes, the stages of
+    # rk4_rigid around the fast batch kernel's Eq. (3) (sim/fast.py: polynomial sin/cos, FMA),
+    # so LLVM vectorises them. Everything else is the exact path's, per environment.
+    pp, pa, ps, pw = tables
+    ref_t, ref_rows, dist_t, dist_v = sched
+    obs, reward, term, trunc = out
+    n = hi - lo
+    na = a.shape[1]
+    r = np.empty(n)
+    rd = np.empty(n)
+    th = np.empty(n)
+    thd = np.empty(n)
+    m = np.empty(n)
+    g = np.empty(n)
+    jj = np.empty(n)
+    ks = np.empty(n)
+    wl = np.empty(n)
+    cp = np.empty(n)
+    rmax = np.empty(n)
+    stops = np.empty(n)
+    k_stop = np.empty(n)
+    c_stop = np.empty(n)
+    force = np.zeros(n)
+    cmd = np.empty(n)
+    pending = np.empty(n)
+    cost = np.zeros(n)
+    steps = np.empty(n, dtype=np.int64)
+    refs = np.empty(n, dtype=np.int64)
+    alive = np.ones(n, dtype=np.bool_)
+    ended = np.zeros(n, dtype=np.bool_)
+    cut = np.zeros(n, dtype=np.bool_)
+    xi = np.empty(4)
+    yi = np.zeros(N_MEAS)
+    xh = np.empty((n, 4))
+    ym = np.empty((n, N_MEAS))
+    nrow = np.zeros(N_NOISE)
+    dt = cfg[ENV.dt]
+    n_sub = int(cfg[ENV.n_sub])
+    h = dt / n_sub
+    repeat = int(cfg[ENV.repeat])
+    n_samples = int(cfg[ENV.n_samples])
+    limit_angle = cfg[ENV.angle_limit]
+    use_noise = cfg[ENV.use_noise] != 0.0
+    ring = noise.shape[1]
+    for ln in range(n):
+        i = lo + ln
+        r[ln] = x[i, 0]
+        rd[ln] = x[i, 1]
+        th[ln] = x[i, 2]
+        thd[ln] = x[i, 3]
+        m[ln] = pp[i, SEESAW.cart_mass]
+        g[ln] = pp[i, SEESAW.gravity]
+        jj[ln] = pp[i, SEESAW.seesaw_inertia]
+        ks[ln] = pp[i, SEESAW.spring_stiffness]
+        wl[ln] = pp[i, SEESAW.seesaw_weight] * pp[i, SEESAW.pivot_offset]
+        cp[ln] = pp[i, SEESAW.pivot_damping]
+        rmax[ln] = pp[i, SEESAW.half_stroke]
+        stops[ln] = pp[i, SEESAW.end_stops]
+        k_stop[ln] = pp[i, SEESAW.end_stop_stiffness]
+        c_stop[ln] = pp[i, SEESAW.end_stop_damping]
+        cmd[ln] = min(max(a[i, 0], -1.0), 1.0) * pw[i, WIRE.force_limit]
+        pending[ln] = act[i, ACT.pending]
+        steps[ln] = k[i]
+        refs[ln] = ri[i]
+        for j in range(4):
+            xh[ln, j] = x_hat[i, j]
+        for j in range(N_MEAS):
+            ym[ln, j] = y[i, j]
+    for _ in range(repeat):
+        for ln in range(n):
+            if not alive[ln]:
+                continue
+            i = lo + ln
+            t = steps[ln] * dt
+            rr = _ref_row(ref_t, i, refs[ln], t)
+            refs[ln] = rr
+            delay = pw[i, WIRE.delay_steps] != 0.0
+            f, pending[ln] = hold_force(cmd[ln], pw[i, WIRE.force_limit], delay, pending[ln])
+            force[ln] = f
+            e = 0.0
+            d = r[ln] - ref_rows[i, rr, 0]
+            e += cfg[ENV.q] * d * d
+            d = rd[ln] - ref_rows[i, rr, 1]
+            e += cfg[ENV.q + 1] * d * d
+            d = th[ln] - ref_rows[i, rr, 2]
+            e += cfg[ENV.q + 2] * d * d
+            d = thd[ln] - ref_rows[i, rr, 3]
+            e += cfg[ENV.q + 3] * d * d
+            df = f - ref_rows[i, rr, 4]
+            cost[ln] += dt * (e + cfg[ENV.r_weight] * df * df)
+        for _s in range(n_sub):
+            for ln in range(n):
+                f = force[ln]
+                p = (m[ln], g[ln], jj[ln], ks[ln], wl[ln], cp[ln], rmax[ln], stops[ln],
+                     k_stop[ln], c_stop[ln])  # fmt: skip
+                r[ln], rd[ln], th[ln], thd[ln] = rk4_rigid(
+                    r[ln], rd[ln], th[ln], thd[ln], h, f, 0.0, f, 0.0, f, 0.0, _acc_lane, p
+                )
+        for ln in range(n):
+            if not alive[ln]:
+                continue
+            i = lo + ln
+            steps[ln] += 1
+            kk = steps[ln]
+            xi[0] = r[ln]
+            xi[1] = rd[ln]
+            xi[2] = th[ln]
+            xi[3] = thd[ln]
+            if use_noise:
+                nrow[0] = noise[i, kk % ring, 0]
+                nrow[1] = noise[i, kk % ring, 1]
+            measure(xi, nrow, ps[i], yi, kk * dt)
+            ym[ln, 0] = yi[0]
+            ym[ln, 1] = yi[1]
+            xh[ln, 0] = yi[0]
+            xh[ln, 1] = xi[1]
+            xh[ln, 2] = yi[1]
+            xh[ln, 3] = xi[3]
+            finite = True
+            for j in range(4):
+                if not math.isfinite(xi[j]):
+                    finite = False
+            if not finite or abs(xi[2]) >= limit_angle or abs(xi[0]) >= rmax[ln]:
+                ended[ln] = True
+            elif kk >= n_samples:
+                cut[ln] = True
+            if ended[ln] or cut[ln]:
+                alive[ln] = False
+                _finish_lane(
+                    i,
+                    ln,
+                    xi,
+                    r,
+                    rd,
+                    th,
+                    thd,
+                    a,
+                    x,
+                    act,
+                    x_hat,
+                    y,
+                    prev,
+                    k,
+                    ri,
+                    pending,
+                    refs,
+                    steps,
+                    xh,
+                    ym,
+                    ref_t,
+                    ref_rows,
+                    cost,
+                    ended,
+                    cut,
+                    na,
+                    cfg,
+                    out,
+                )
+    for ln in range(n):
+        if alive[ln]:
+            _finish_lane(
+                lo + ln,
+                ln,
+                xi,
+                r,
+                rd,
+                th,
+                thd,
+                a,
+                x,
+                act,
+                x_hat,
+                y,
+                prev,
+                k,
+                ri,
+                pending,
+                refs,
+                steps,
+                xh,
+                ym,
+                ref_t,
+                ref_rows,
+                cost,
+                ended,
+                cut,
+                na,
+                cfg,
+                out,
+            )
+
+
+@njit(cache=True, inline="always")
+def _finish_lane(
+    i,
+    ln,
+    xi,
+    r,
+    rd,
+    th,
+    thd,
+    a,
+    x,
+    act,
+    x_hat,
+    y,
+    prev,
+    k,
+    ri,
+    pending,
+    refs,
+    steps,
+    xh,
+    ym,
+    ref_t,
+    ref_rows,
+    cost,
+    ended,
+    cut,
+    na,
+    cfg,
+    out,
+):
+    """Write lane ``ln``'s step results back into env ``i``'s rows (as _step_block's tail)."""
+    obs, reward, term, trunc = out
+    dt = cfg[ENV.dt]
+    rr = _ref_row(ref_t, i, refs[ln], steps[ln] * dt)
+    xi[0] = r[ln]
+    xi[1] = rd[ln]
+    xi[2] = th[ln]
+    xi[3] = thd[ln]
+    for j in range(na):
+        prev[i, j] = min(max(a[i, j], -1.0), 1.0)
+    inside = _observe(i, xi, xh[ln], ym[ln], ref_rows[i, rr], prev, na, cfg, obs)
+    terminated = ended[ln] or not inside
+    reward[i] = -cost[ln] - (cfg[ENV.penalty] if terminated else 0.0)
+    term[i] = terminated
+    trunc[i] = cut[ln] and not terminated
+    k[i] = steps[ln]
+    ri[i] = rr
+    for j in range(4):
+        x[i, j] = xi[j]
+        x_hat[i, j] = xh[ln, j]
+    for j in range(N_MEAS):
+        y[i, j] = ym[ln, j]
+    act[i, ACT.pending] = pending[ln]
+
+
 @njit(cache=True, parallel=True)
 def _step_parallel(a, x, act, x_hat, y, prev, k, ri, rows, tables, noise, p_noise, sched, cfg, out):
     # Tuples are unpacked outside the parallel loop and rebuilt inside (as rollout.batch does):
@@ -319,12 +584,19 @@ def _step_parallel(a, x, act, x_hat, y, prev, k, ri, rows, tables, noise, p_nois
     obs, reward, term, trunc = out
     n = x.shape[0]
     blocks = -(-n // BLOCK)
+    lanes = cfg[ENV.lanes] != 0.0
     for b in prange(blocks):
         lo = b * BLOCK
-        _step_block(
-            lo, min(n, lo + BLOCK), a, x, act, x_hat, y, prev, k, ri, rows, (pp, pa, ps, pw), noise,
-            p_noise, (ref_t, ref_rows, dist_t, dist_v), cfg, (obs, reward, term, trunc),
-        )  # fmt: skip
+        hi = min(n, lo + BLOCK)
+        tables_b = (pp, pa, ps, pw)
+        sched_b = (ref_t, ref_rows, dist_t, dist_v)
+        out_b = (obs, reward, term, trunc)
+        if lanes:
+            _step_lanes(lo, hi, a, x, act, x_hat, y, prev, k, ri, rows, tables_b, noise, p_noise,
+                        sched_b, cfg, out_b)  # fmt: skip
+        else:
+            _step_block(lo, hi, a, x, act, x_hat, y, prev, k, ri, rows, tables_b, noise, p_noise,
+                        sched_b, cfg, out_b)  # fmt: skip
 
 
 def step_all(parallel, *args):
@@ -335,5 +607,7 @@ def step_all(parallel, *args):
     """
     if parallel:
         _step_parallel(*args)
+    elif args[-2][ENV.lanes] != 0.0:
+        _step_lanes(0, args[1].shape[0], *args)
     else:
         _step_block(0, args[1].shape[0], *args)
