@@ -4,8 +4,9 @@ Side by side, at the same N and with the same step loop (a constant action, auto
 
 - ``CartPoleVectorEnv`` (NumPy, Euler at 20 ms, one evaluation of its equations per env-step);
 - ``cartseesaw/CartSeesaw-v0`` through ``gymnasium.make_vec(..., "vector_entry_point")`` at its
-  defaults (1 ms samples, RK4 with ``n_sub = 10``: 40 evaluations of Eq. (3) per env-step) and
-  with ``n_sub = 1``;
+  defaults (1 ms samples, RK4 with ``n_sub = 10``: 40 evaluations of Eq. (3) per env-step), in
+  one thread, with ``kernel="fast"`` (the RK4 across lanes of environments) and with
+  ``n_sub = 1``;
 - the same in one thread (on a loaded machine the parallel loop can lose to it);
 - ``cartseesaw/CartSeesawPneumatic-v0`` at its defaults (13 states, valves, adapter, noise);
 - one step of the single env (``CartSeesawEnv.step``, unwrapped and as ``gymnasium.make`` wraps
@@ -14,6 +15,10 @@ Side by side, at the same N and with the same step loop (a constant action, auto
 
     PYTHONPATH=src python3 benchmarks/bench_gym.py            # N = 4096
     PYTHONPATH=src python3 benchmarks/bench_gym.py --n 1024 --seconds 2
+    NUMBA_THREADING_LAYER=workqueue PYTHONPATH=src python3 benchmarks/bench_gym.py
+
+On a machine whose cores other jobs share, OpenMP's spinning worker threads (numba's default
+``omp`` layer) lose much of the parallel gain; ``workqueue`` or ``OMP_WAIT_POLICY=passive`` keep it.
 
 Prints one table (env-steps per second, ratios to CartPole) and the load (``os.getloadavg``).
 """
@@ -85,6 +90,8 @@ def main() -> None:
     args = parser.parse_args()
     n, sec = args.n, args.seconds
     load = os.getloadavg()
+    import numba
+
     print(f"N = {n}, {sec:g} s per row, {os.cpu_count()} CPUs, load {load[0]:.2f} (1 min)")
 
     rows = []
@@ -97,15 +104,17 @@ def main() -> None:
         env.unwrapped._core.parallel = parallel
         return rate(env, np.zeros((n, 1)), sec)
 
-    rows.append(("CartSeesaw-v0 (1 ms, RK4 n_sub = 10, default)", ours("cartseesaw/CartSeesaw-v0")))
-    rows.append(
-        ("CartSeesaw-v0 (default, one thread)", ours("cartseesaw/CartSeesaw-v0", parallel=False))
-    )
-    rows.append(("CartSeesaw-v0 (1 ms, RK4 n_sub = 1)", ours("cartseesaw/CartSeesaw-v0", n_sub=1)))
+    ideal = "cartseesaw/CartSeesaw-v0"
+    rows.append(("CartSeesaw-v0 (1 ms, RK4 n_sub = 10, default)", ours(ideal)))
+    rows.append(("CartSeesaw-v0 (default, one thread)", ours(ideal, parallel=False)))
+    rows.append(("CartSeesaw-v0 (kernel = fast)", ours(ideal, kernel="fast")))
+    rows.append(("CartSeesaw-v0 (n_sub = 1)", ours(ideal, n_sub=1)))
+    rows.append(("CartSeesaw-v0 (kernel = fast, n_sub = 1)", ours(ideal, kernel="fast", n_sub=1)))
     rows.append(
         ("CartSeesawPneumatic-v0 (1 ms, n_sub = 10, default)",
          ours("cartseesaw/CartSeesawPneumatic-v0", duration=1e3))
     )  # fmt: skip
+    print(f"numba threading layer: {numba.threading_layer()}")
     print(f"{'vector env':52s} {'env-steps/s':>12s} {'/ CartPole':>10s}")
     for name, value in rows:
         print(f"{name:52s} {value:12.3e} {value / base:10.3f}")
