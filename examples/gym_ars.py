@@ -8,8 +8,9 @@ side in one vector env (one compiled step for every episode), and moves W along 
 falls), needs no gradient and no library beyond NumPy, and ends with a policy compared with the
 LQR on the same evaluation episodes.
 
-Run ``python examples/gym_ars.py`` (a few minutes on 2 cores); it prints the comparison and writes
-the learning curve to ``docs/img/gym_ars_learning.png``. ``--iterations 2`` is a smoke run.
+Run ``python examples/gym_ars.py`` (under a minute on 2 shared cores); it prints the comparison
+and writes the learning curve to ``docs/img/gym_ars_learning.png``. ``--iterations 2`` is a
+smoke run.
 """
 
 from __future__ import annotations
@@ -20,10 +21,9 @@ from pathlib import Path
 
 import numpy as np
 
-from cartseesaw import make_controller, with_overrides
+from cartseesaw import make_controller
 from cartseesaw.envs import CartSeesawVectorEnv
 from cartseesaw.envs.policies import ControllerPolicy, evaluate
-from cartseesaw.params import preset
 
 ENV_SETTINGS = {"duration": 3.0, "action_repeat": 5}
 """Training and evaluation episodes: 3 s, the action held 5 ms (600 steps)."""
@@ -83,8 +83,7 @@ def train(
 def compare_with_lqr(w: np.ndarray, episodes: int = 64, seed: int = 12345) -> dict[str, dict]:
     """The learnt policy and the LQR (its own cost is the reward) on the same episodes."""
     env = CartSeesawVectorEnv(episodes, **ENV_SETTINGS)
-    rig = with_overrides(preset("paper"), {"force_limit": env._core.limit})
-    lqr = ControllerPolicy(make_controller("lqr", rig), env)
+    lqr = ControllerPolicy(make_controller("lqr", env.settings.controller_rig()), env)
     results = {
         "ars": evaluate(env, linear_policy(np.tile(w, (episodes, 1))), seed=seed),
         "lqr": evaluate(env, lqr, seed=seed, restart=lqr.restart),

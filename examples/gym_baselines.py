@@ -14,7 +14,7 @@ import argparse
 
 import numpy as np
 
-from cartseesaw import make_controller, with_overrides
+from cartseesaw import make_controller
 from cartseesaw.envs import CartSeesawVectorEnv
 from cartseesaw.envs.policies import ControllerPolicy, evaluate
 
@@ -29,9 +29,7 @@ def run(rig: str, task: str, policy: str, episodes: int, seed: int) -> dict[str,
     if policy == "zero":
         out = evaluate(env, lambda obs: np.zeros((episodes, 1)), seed=seed)
     else:
-        core = env.unwrapped._core
-        params = with_overrides(core.settings.base_rig(), {"force_limit": core.limit})
-        ctl = ControllerPolicy(make_controller(policy, params), env)
+        ctl = ControllerPolicy(make_controller(policy, env.settings.controller_rig()), env)
         out = evaluate(env, ctl, seed=seed, restart=ctl.restart)
     return {"mean_return": float(out["return"].mean()),
             "ended_early": float(100 * out["terminated"].mean())}  # fmt: skip

@@ -19,10 +19,9 @@ import gymnasium as gym
 import numpy as np
 
 import cartseesaw.envs  # noqa: F401  (registers the ids)
-from cartseesaw import make_controller, with_overrides
+from cartseesaw import make_controller
 from cartseesaw.envs import CartSeesawVectorEnv
 from cartseesaw.envs.policies import ControllerPolicy, evaluate
-from cartseesaw.params import preset
 
 SETTINGS = {"action_repeat": 10, "duration": 3.0}
 
@@ -43,8 +42,7 @@ def train(timesteps: int, seed: int = 0, n_envs: int = 4):
 def compare(model, episodes: int = 32, seed: int = 1) -> dict[str, float]:
     """Mean return of the trained model and of the LQR on the same episodes."""
     env = CartSeesawVectorEnv(episodes, **SETTINGS)
-    rig = with_overrides(preset("paper"), {"force_limit": env._core.limit})
-    lqr = ControllerPolicy(make_controller("lqr", rig), env)
+    lqr = ControllerPolicy(make_controller("lqr", env.settings.controller_rig()), env)
     sac = evaluate(env, lambda obs: model.predict(obs, deterministic=True)[0], seed=seed)
     base = evaluate(env, lqr, seed=seed, restart=lqr.restart)
     return {"sac": float(np.mean(sac["return"])), "lqr": float(np.mean(base["return"]))}

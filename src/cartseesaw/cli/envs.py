@@ -97,7 +97,6 @@ def _evaluate(args: argparse.Namespace) -> int:
     envs = _envs()
     from ..controllers.registry import make_controller
     from ..envs.policies import ControllerPolicy, evaluate
-    from ..params import with_overrides
 
     env_id = _env_id(envs, args.env_id)
     if isinstance(args.episodes, bool) or args.episodes < 1:
@@ -111,8 +110,7 @@ def _evaluate(args: argparse.Namespace) -> int:
     if args.policy == "zero":
         policy, restart = (lambda obs: np.zeros((args.episodes, core.action_size))), None
     else:
-        rig = with_overrides(core.settings.base_rig(), {"force_limit": core.limit})
-        ctl = ControllerPolicy(make_controller(args.policy, rig), env)
+        ctl = ControllerPolicy(make_controller(args.policy, core.settings.controller_rig()), env)
         policy, restart = ctl, ctl.restart
     start = time.perf_counter()
     out = evaluate(env, policy, seed=args.seed, restart=restart)

@@ -143,6 +143,14 @@ class EnvSettings:
             raise field_error("overrides", self.overrides, "a mapping of rig parameter names")
         return with_overrides(rig, dict(self.overrides)) if self.overrides else rig
 
+    def controller_rig(self) -> RigParams:
+        """The rig to build a controller for, to drive this env: its force limit is the action's.
+
+        A controller built on it saturates where the env saturates, so as a policy
+        (:class:`~cartseesaw.envs.policies.ControllerPolicy`) it gives ``simulate``'s episode.
+        """
+        return with_overrides(self.base_rig(), {"force_limit": float(self.force_limit)})
+
 
 def make_settings(settings: Mapping[str, Any]) -> EnvSettings:
     """:class:`EnvSettings` from keyword settings, refusing an unknown name in one line."""
@@ -300,7 +308,9 @@ class EnvCore:
         self.limit = limit
 
         # Observation layout and box: the signals, the set point (r*, θ*), the previous action.
-        signals = (r_bound, th_bound) if spec.observation == "sensors" else cfg[ENV.bound : ENV.bound + 4]
+        signals = (
+            (r_bound, th_bound) if spec.observation == "sensors" else cfg[ENV.bound : ENV.bound + 4]
+        )
         high = [*signals, self.half_stroke, MAX_ABS_ANGLE] + [1.0] * (
             self.action_size if spec.previous_action else 0
         )
