@@ -23,6 +23,19 @@ def test_check_env_passes_without_warnings(env_id):
     env.close()
 
 
+@pytest.mark.parametrize(
+    "settings",
+    [
+        {"randomize": ["cart_mass=10%"], "task": "track", "observation": "sensors"},
+        {"rig": "pneumatic", "action": "valves", "previous_action": True, "task": "load"},
+    ],
+)
+def test_check_env_passes_for_other_settings(settings):
+    env = gym.make("cartseesaw/CartSeesaw-v0", **settings)
+    check_env(env.unwrapped)
+    env.close()
+
+
 @pytest.mark.parametrize("rig", ["paper", "pneumatic"])
 def test_same_seed_same_episode_bit_for_bit(rig):
     def episode():
@@ -193,6 +206,10 @@ def test_rgb_array_draws_the_rig_to_scale():
     cols_r = np.flatnonzero((np.abs(right.astype(int) - blue).sum(axis=2) < 30).any(axis=0))
     assert cols_l.mean() < 200 < 280 < cols_r.mean()  # mirror images about the pivot (x = 240)
     assert abs((240 - cols_l.mean()) - (cols_r.mean() - 240)) < 3
+    venv = CartSeesawVectorEnv(3, render_mode="rgb_array")
+    venv.reset(seed=0)
+    images = venv.render()
+    assert len(images) == 3 and all(im.shape == (240, 480, 3) for im in images)
 
 
 def test_human_mode_without_a_display_is_one_line(monkeypatch):
