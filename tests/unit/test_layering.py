@@ -5,7 +5,9 @@ of its own layer in the core (1-5). Every import counts: module-level and functi
 read with ``ast`` from the source files. A new top-level module must be given a layer here.
 
 1. ``errors``, ``units``, ``params``, ``signals``, ``plain``, ``layout`` (index layouts),
-   ``timing`` (the sample grid and run limits), ``metric_rules``: validated data, no physics;
+   ``timing`` (the sample grid and run limits), ``metric_rules``, ``variation`` (the
+   ``--vary`` rules of Monte-Carlo runs and the envs' domain randomisation): validated data, no
+   physics;
    ``_numba_cache`` (where numba caches: imported first by the root, it imports no module of ours).
 2. Physics: ``plant``, ``pneumatics``, ``sensors``, ``friction``, ``disturbances``, ``modal``
    (the modes of the linearised plant).
