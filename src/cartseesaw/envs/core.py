@@ -68,8 +68,9 @@ class EnvSettings:
         magnitude in [0.5, 1]·``load_torque`` [N·m] starting at a random time in [1 s, T/2].
     duration : float
         The time limit T of an episode [s] (truncation).
-    dt, n_sub, delay_steps : float, int, int
-        The sample period [s], RK4 sub-steps per sample and the computation delay (0 or 1).
+    dt, n_sub, delay_steps : float, int or None, int
+        The sample period [s], RK4 sub-steps per sample (None: the engine's default, 10) and
+        the computation delay (0 or 1).
     action_repeat : int
         Samples each action is held for (one env step is ``action_repeat`` samples).
     observation : {"state", "estimate", "sensors"}
@@ -113,7 +114,7 @@ class EnvSettings:
     load_torque: float = 0.1
     duration: float = 10.0
     dt: float = 1e-3
-    n_sub: int = Timing().n_sub
+    n_sub: int | None = None
     delay_steps: int = 0
     action_repeat: int = 1
     observation: str = "state"
@@ -131,8 +132,9 @@ class EnvSettings:
     kernel: str = "exact"
 
     def timing(self) -> Timing:
-        """The sample grid."""
-        return Timing(dt=self.dt, n_sub=self.n_sub, delay_steps=self.delay_steps)
+        """The sample grid; ``n_sub`` None takes the engine's default (``Timing().n_sub``)."""
+        n_sub = Timing().n_sub if self.n_sub is None else self.n_sub
+        return Timing(dt=self.dt, n_sub=n_sub, delay_steps=self.delay_steps)
 
     def base_rig(self) -> RigParams:
         """The rig with the overrides applied."""
