@@ -105,6 +105,12 @@ class ActuatorParams:
 ACTUATOR_KINDS = ("ideal", "pneumatic")
 
 
+OFFSET_BOUND_POSITION = 0.01
+"""Largest position-sensor offset (truth and zero correction) [m]: 10 mm, 85 ADC counts."""
+OFFSET_BOUND_ANGLE = 1.0 * DEG
+"""Largest angle-sensor offset (truth and zero correction) [rad]: 1°, 102 ADC counts."""
+
+
 @dataclass(frozen=True, slots=True, kw_only=True)
 class SensorParams:
     """The sensors: a linear and a rotary potentiometer read by a 12-bit ADC, optional pressures.
@@ -114,6 +120,11 @@ class SensorParams:
     chain is ``volts = offset + gain · (x + offset_error + drift·t) + noise``, then ``counts`` by
     rounding on the ADC range, then SI by the nominal calibration (gain and offset only, so an
     offset error survives calibration, as the paper's "sensor system must adapt" suggests).
+
+    The ``*_offset_error`` fields are the physical truth, unknown to the software. The
+    ``*_zero`` fields are the software's zero correction, subtracted after the ADC: a homing run
+    (``cartseesaw excite homing``, docs/identification.md) measures the offsets and
+    ``cartseesaw identify`` writes them here, so a calibrated rig reads ``y ≈ x``.
     """
 
     position_noise_std: float = _p(
@@ -149,18 +160,39 @@ class SensorParams:
     )
     """Rotary potentiometer sensitivity, with its amplifier [V/rad]."""
     position_offset_error: float = _p(
-        0.0, "m", "pneumatic preset: 0.3 mm (assumed: mounting)", lo=-0.05, hi=0.05, assumed=True
+        0.0,
+        "m",
+        "pneumatic preset: 0.3 mm (assumed: mounting; a pot more than 10 mm off is re-mounted)",
+        lo=-OFFSET_BOUND_POSITION,
+        hi=OFFSET_BOUND_POSITION,
+        assumed=True,
     )
-    """Zero error of the position sensor that calibration does not remove [m]."""
+    """Zero error of the position sensor that the nominal calibration does not remove [m]."""
     angle_offset_error: float = _p(
         0.0,
         "rad",
-        "pneumatic preset: 0.05 deg (assumed: levelling)",
-        lo=-0.1,
-        hi=0.1,
+        "pneumatic preset: 0.05 deg (assumed: levelling; more than 1 deg off is re-levelled)",
+        lo=-OFFSET_BOUND_ANGLE,
+        hi=OFFSET_BOUND_ANGLE,
         assumed=True,
     )
-    """Zero error of the angle sensor that calibration does not remove [rad]."""
+    """Zero error of the angle sensor that the nominal calibration does not remove [rad]."""
+    position_zero: float = _p(
+        0.0,
+        "m",
+        "calibration: the position offset a homing run measured (0: uncalibrated)",
+        lo=-OFFSET_BOUND_POSITION,
+        hi=OFFSET_BOUND_POSITION,
+    )
+    """Zero correction subtracted from the position reading after the ADC [m]."""
+    angle_zero: float = _p(
+        0.0,
+        "rad",
+        "calibration: the angle offset a homing run measured (0: uncalibrated)",
+        lo=-OFFSET_BOUND_ANGLE,
+        hi=OFFSET_BOUND_ANGLE,
+    )
+    """Zero correction subtracted from the angle reading after the ADC [rad]."""
     angle_offset_drift: float = _p(
         0.0, "rad/s", "optional drift the paper mentions; off by default", assumed=True
     )

@@ -4,10 +4,13 @@ Chain for each potentiometer channel (docs/model.md §6, NI PCI-MIO-16E-4)::
 
     volts  = gain · (x + offset_error + drift · t) + std · n        (n a standard normal)
     counts = round((volts + range) / (2 range) · (2^bits − 1)), clipped to [0, 2^bits − 1]
-    y      = (counts / (2^bits − 1) · 2 range − range) / gain        (nominal calibration)
+    y      = (counts / (2^bits − 1) · 2 range − range) / gain − zero (nominal calibration)
 
-With ``adc_bits = 0`` the ADC is ideal and ``y = x + offset_error + drift·t + std·n``; the
-``paper`` preset has every term zero, so ``y = x`` bit for bit. The noise standard deviations are
+With ``adc_bits = 0`` the ADC is ideal and ``y = x + offset_error + drift·t + std·n − zero``;
+the ``paper`` preset has every term zero, so ``y = x`` bit for bit. ``zero``
+(``position_zero``, ``angle_zero``) is the software's zero correction, which a homing run
+measures (docs/identification.md, "Homing"); the offset errors are the physical truth it
+estimates. The noise standard deviations are
 in SI units (m, rad), referred to the measured quantity. The offset error is what the nominal
 calibration does not remove; only the angle offset drifts (the paper's remark that the "sensor
 system must adapt their sensing value").
@@ -36,6 +39,8 @@ SENSORS = declare(
     "angle_offset_error",
     "angle_offset_drift",
     "pressure_noise_std",
+    "position_zero",
+    "angle_zero",
 )
 """Layout of the sensor vector (:func:`sensor_vector`); ``adc_levels`` is 2^bits − 1, or 0 for an
 ideal ADC."""
@@ -87,6 +92,10 @@ def measure(x, noise, ps, y, t=0.0):
     if levels > 0.0:
         y[0] = quantise(y[0], ps[SENSORS.position_sensor_gain], levels, ps[SENSORS.adc_range])
         y[1] = quantise(y[1], ps[SENSORS.angle_sensor_gain], levels, ps[SENSORS.adc_range])
+    if ps[SENSORS.position_zero] != 0.0:
+        y[0] -= ps[SENSORS.position_zero]
+    if ps[SENSORS.angle_zero] != 0.0:
+        y[1] -= ps[SENSORS.angle_zero]
 
 
 @njit(cache=True, inline="always")

@@ -34,7 +34,10 @@ _REGISTRY: dict[str, ControllerSpec] = {}
 _USER: dict[str, ControllerSpec] = {}
 """Specs of user controllers (``PATH.py:ClassName``) met so far; never listed as registered."""
 _UNLISTED: set[str] = set()
-_ON_DEMAND: dict[str, str] = {"excited": "cartseesaw.controllers.excitation"}
+_ON_DEMAND: dict[str, str] = {
+    "excited": "cartseesaw.controllers.excitation",
+    "homing": "cartseesaw.controllers.excitation",
+}
 """Controllers that wrap another controller (plain Python, no compiled twin of their own), found
 by name when a scenario asks for them and not listed among the controller families."""
 

@@ -4,20 +4,26 @@
 ``pneumatic`` rig with the Kalman filter, since that rig measures only r and θ) and adds the
 controllers retuned for that rig (:data:`PNEUMATIC_RETUNED`). :func:`replay_estimators` runs
 several estimators over the measurements and applied forces of one finished run, so their
-errors are compared on exactly the same data. Nothing here writes a file.
+errors are compared on exactly the same data. :func:`homing_scenario` is the homing run that
+calibrates the sensors' zeros (docs/identification.md, "Homing"); ``reproduce --rig pneumatic``
+runs it first, as a real rig does at power-up, and passes the zeros to :func:`on_rig`. Nothing
+here writes a file.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
+from ..controllers.excitation import HOMING_DEFAULTS, homing_plan
 from ..errors import field_error
 from ..estimators import make_estimator
+from ..scenario import Scenario
 from ..sim.model import build_model
+from ..trajectories import TransferSequence
 from . import ControllerEntry, ExperimentSpec, load_experiment
 
 PNEUMATIC_RETUNED: tuple[ControllerEntry, ...] = (
@@ -45,17 +51,21 @@ def on_rig(
     estimator: str = RIG_ESTIMATOR,
     extra: Sequence[ControllerEntry] = PNEUMATIC_RETUNED,
     always: Sequence[ControllerEntry] = PNEUMATIC_ADDED,
+    calibration: Mapping[str, float] | None = None,
 ) -> ExperimentSpec:
     """The experiment ``spec`` moved to the rig ``preset`` and the estimator ``estimator``.
 
     The ``extra`` controllers are appended when the spec already runs a controller of that name,
-    the ``always`` ones whenever the spec has no controller of that label.
+    the ``always`` ones whenever the spec has no controller of that label. ``calibration``
+    (``position_zero``, ``angle_zero`` from a homing run) is applied to the rig's sensors.
     """
     if isinstance(spec, str):
         spec = load_experiment(spec)
+    cal = dict(calibration or {})
     scenario = spec.scenario.replace(
         preset=preset,
         estimator=estimator,
+        params={**spec.scenario.params, **cal},
         description=f"{spec.scenario.description} [{preset} rig]",
     )
     names = {c.name for c in spec.controllers}
@@ -66,6 +76,7 @@ def on_rig(
         f"# Run on the '{preset}' rig by `cartseesaw reproduce --rig {preset}`: the scenario "
         f'below with\n# preset = "{preset}" and estimator = "{estimator}"'
         + "".join(f"; plus controller {c.label} = {c.name} {dict(c.settings)}" for c in added)
+        + "".join(f";\n# sensors calibrated by a homing run: {k} = {v!r}" for k, v in cal.items())
         + ".\n\n"
     )
     return dataclasses.replace(
@@ -110,3 +121,36 @@ def replay_estimators(
         rms = np.sqrt(np.mean(err**2, axis=0))
         out[name] = dict(zip(("r", "r_dot", "theta", "theta_dot"), map(float, rms), strict=True))
     return out
+
+
+def homing_scenario(
+    preset: str = "pneumatic",
+    *,
+    estimator: str = RIG_ESTIMATOR,
+    base: str = "mpc",
+    base_settings: Mapping[str, Any] | None = None,
+    params: Mapping[str, Any] | None = None,
+    seed: int = 0,
+    **plan: float,
+) -> Scenario:
+    """The homing run on ``preset``: the ``homing`` controller over ``base``, and its reference.
+
+    ``plan`` overrides :data:`~cartseesaw.controllers.excitation.HOMING_DEFAULTS` (margin [m],
+    times [s], press force [N]); the reference is the plan's transfer sequence and the duration
+    the plan's, so the controller's press windows and the reference are one schedule.
+    """
+    settings = {**HOMING_DEFAULTS, "base": base, "base_settings": dict(base_settings or {})}
+    settings.update(plan)
+    scenario = Scenario(
+        description=f"homing: press against each end stop, read the sensor zeros [{preset} rig]",
+        preset=preset,
+        params=dict(params or {}),
+        controller="homing",
+        controller_settings=settings,
+        estimator=estimator,
+        seed=seed,
+    )
+    sequence = homing_plan(scenario.rig(), settings)
+    return scenario.replace(
+        reference=TransferSequence(sequence.points(), sequence.move), duration=sequence.duration
+    )
