@@ -200,7 +200,8 @@ def estimator_finding(errors: Mapping[str, Mapping[str, float]], where: str) -> 
         f"error of r_dot {k['r_dot'] / MM:.2f} mm/s (Kalman) against {d['r_dot'] / MM:.2f} mm/s "
         f"(differentiator), of θ_dot {k['theta_dot'] / DEG:.3f} deg/s against "
         f"{d['theta_dot'] / DEG:.3f} deg/s. The position errors, {k['r'] / MM:.3f} mm and "
-        f"{k['theta'] / DEG:.3f} deg, are the sensors' uncalibrated offsets."
+        f"{k['theta'] / DEG:.3f} deg, are what the sensors' offsets leave after the homing "
+        "calibration (docs/identification.md)."
     )
     return Finding(
         "pneumatic_estimator",

@@ -16,13 +16,15 @@ EXCITE_EXAMPLES = """  cartseesaw excite chirp --rig pneumatic --estimator kalma
   cartseesaw excite static --levels-mm -80,-40,0,40,80 --hold 4 --out runs/static
   cartseesaw excite pulse --controller paper-lqr --amplitude 1 --length 10 --out runs/ring
   cartseesaw excite chirp --on virtual-process --preset pneumatic --estimator kalman --out runs/live
+  cartseesaw excite homing --rig pneumatic --estimator kalman --out runs/home
 """
-IDENTIFY_EXAMPLES = """  cartseesaw identify runs/chirp runs/prbs \\
+IDENTIFY_EXAMPLES = """  cartseesaw identify runs/home --out runs/calibrated
+  cartseesaw identify runs/home runs/chirp runs/prbs \\
       --fit cart_mass,seesaw_inertia,spring_stiffness --validate runs/held-out --out runs/fit
   cartseesaw identify runs/* --fit valve_sonic_conductance,valve_dead_band \\
       --rig-file fitted.toml --out runs/fit2
 """
-SIGNALS = ("chirp", "prbs", "pulse", "staircase", "static")
+SIGNALS = ("chirp", "prbs", "pulse", "staircase", "static", "homing")
 RUNTIMES = ("sim", "virtual", "virtual-process", "nidaq")
 DEFAULT_LEVELS_MM = "-80,-40,0,40,80"
 """Set points of a staircase or static test [mm]."""
@@ -56,6 +58,16 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--hold", type=float, default=4.0, help="staircase / static: hold time [s]")
     p.add_argument(
+        "--margin-mm",
+        type=float,
+        help="homing: the slow move stops this far short of each stop [mm] (default: the plan's)",
+    )
+    p.add_argument(
+        "--press-force",
+        type=float,
+        help="homing: force pressing the cart against each stop [N] (default: the plan's)",
+    )
+    p.add_argument(
         "--on",
         dest="runtime",
         choices=RUNTIMES,
@@ -75,7 +87,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         IDENTIFY_EXAMPLES,
     )
     q.add_argument("runs", nargs="+", metavar="RUN", help="run folders to fit")
-    q.add_argument("--fit", required=True, metavar="NAME,...", help="parameters to fit")
+    q.add_argument(
+        "--fit",
+        default="",
+        metavar="NAME,...",
+        help="parameters to fit (optional when a homing run gives the sensor zeros)",
+    )
     q.add_argument("--out", required=True, metavar="DIR", help="folder for fitted.toml and report")
     q.add_argument("--validate", nargs="+", default=[], metavar="RUN", help="held-out runs")
     q.add_argument("--preset", metavar="PRESET", help="starting rig (default: the runs' preset)")
@@ -100,8 +117,10 @@ def _excite_scenario(args: argparse.Namespace) -> Any:
     from ..trajectories import SetPointSequence
     from ..units import MM
 
-    base = scenario_from_args_excite(args)
     signal = args.signal
+    if signal == "homing":
+        return _homing_scenario(args)
+    base = scenario_from_args_excite(args)
     kind = signal if signal in ("chirp", "prbs", "pulse") else "none"
     reference = base.reference
     duration = args.duration
@@ -136,6 +155,32 @@ def _excite_scenario(args: argparse.Namespace) -> Any:
         duration=float(duration),
         description=base.description or f"cartseesaw excite {signal}",
     )
+
+
+def _homing_scenario(args: argparse.Namespace) -> Any:
+    """The homing run of the scenario flags (base controller default: the plan's, mpc)."""
+    from ..controllers.excitation import HOMING_DEFAULTS
+    from ..experiments.pneumatic import homing_scenario
+    from ._common import scenario_from_args
+
+    if not args.controller:
+        args.controller = HOMING_DEFAULTS["base"]
+    base = scenario_from_args(args)
+    plan = {}
+    if args.margin_mm is not None:
+        plan["margin"] = args.margin_mm * 1e-3
+    if args.press_force is not None:
+        plan["press_force"] = args.press_force
+    home = homing_scenario(
+        base.preset,
+        estimator=base.estimator,
+        base=base.controller,
+        base_settings=dict(base.controller_settings),
+        params=dict(base.params),
+        seed=base.seed,
+        **plan,
+    )
+    return home.replace(timing=base.timing, description=base.description or home.description)
 
 
 def scenario_from_args_excite(args: argparse.Namespace) -> Any:
@@ -205,10 +250,21 @@ def run_excite(args: argparse.Namespace) -> int:
     wall = time.perf_counter() - start
     metrics = compute_metrics(result)
     static = static_analysis(result, scenario, args.hold) if args.signal == "static" else []
+    home, home_error = None, None
+    if args.signal == "homing" and result.status == "ok":
+        from ..errors import ParameterError
+        from ..identification.homing import homing_estimate
+
+        try:
+            home = homing_estimate(result.time, result.measurements, scenario, args.out or "run")
+        except ParameterError as exc:  # the recording is still written, then the error shown
+            home_error = exc
     if args.out:
 
         def write(d: Path) -> None:
             write_run(d, result, metrics, dump_scenario(scenario), run_meta(scenario.seed, wall))
+            if home is not None:
+                (d / "homing.json").write_text(json.dumps(home.as_dict(), indent=2) + "\n")
             if static:
                 ratio = static_slope(static, scenario.rig().seesaw.gravity)
                 text = json.dumps({"holds": static, "k_over_m_slope": ratio}, indent=2)
@@ -219,8 +275,11 @@ def run_excite(args: argparse.Namespace) -> int:
         raise field_error(
             "excite", result.status, "a run that stays on the rig (lower --amplitude)"
         )
+    if home_error is not None:
+        raise home_error
     if args.json:
-        print_json({"status": result.status, "out": args.out, "static": static})
+        homing = home.as_dict() if home is not None else None
+        print_json({"status": result.status, "out": args.out, "static": static, "homing": homing})
         return 0
     print(
         f"excite {args.signal} on rig '{scenario.preset}' with "
@@ -237,6 +296,13 @@ def run_excite(args: argparse.Namespace) -> int:
     if static:
         ratio = static_slope(static, scenario.rig().seesaw.gravity)
         print(f"  k/M from the slope of theta against r: {ratio:.3f} m/s^2/rad")
+    if home is not None:
+        print(f"  homing: {home.line()}")
+        print(
+            f"  use: --param position_zero_mm={home.position_offset * 1e3:.4f} "
+            f"--param angle_zero_deg={math.degrees(home.angle_offset):.5f}, or "
+            f"'cartseesaw identify {args.out or 'RUN'} --out DIR' for a fitted.toml"
+        )
     print(f"  run folder: {args.out}" if args.out else "  (no --out given: nothing written)")
     return 0
 
@@ -256,7 +322,17 @@ def _excite_live(args: argparse.Namespace, scenario: Any) -> int:
     )
     outcome = session.run()
     args.rig_kind = args.runtime
-    return report(args, scenario, outcome, session.out)
+    code = report(args, scenario, outcome, session.out)
+    if args.signal == "homing" and code == 0:
+        import json
+
+        from ..identification.data import load_run
+        from ..identification.homing import homing_of_run
+
+        home = homing_of_run(load_run(session.out))
+        (Path(session.out) / "homing.json").write_text(json.dumps(home.as_dict(), indent=2) + "\n")
+        print(f"  homing: {home.line()}")
+    return code
 
 
 def run_identify(args: argparse.Namespace) -> int:
@@ -267,26 +343,46 @@ def run_identify(args: argparse.Namespace) -> int:
     from .. import __version__
     from ..errors import field_error
     from ..identification.data import load_run
-    from ..identification.fit import identify, validate_run
+    from ..identification.fit import OFFSETS, identify, validate_run
+    from ..identification.homing import combine, homing_of_run, is_homing
     from ..identification.report import report_dict, report_markdown, write_figures
     from ..identification.rigfile import read_rig_file, rig_file_text
     from ..io.runfolder import prepare_out_dir, run_meta, write_run_folder
     from ..params import preset, with_overrides
 
     names = [n.strip() for n in args.fit.split(",") if n.strip()]
-    runs = [load_run(p) for p in args.runs]
+    loaded = [load_run(p) for p in args.runs]
+    runs = [r for r in loaded if not is_homing(r.scenario)]
+    homes = [r for r in loaded if is_homing(r.scenario)]
     held = [load_run(p) for p in args.validate]
+    home = combine([homing_of_run(r) for r in homes]) if homes else None
+    if home is not None:  # the closed form gives the offsets; the dynamic fit keeps them fixed
+        names = [n for n in names if n not in OFFSETS]
+    if not names and home is None:
+        raise field_error("--fit", args.fit, "parameter names to fit, or a homing run")
+    if names and not runs:
+        raise field_error(
+            "RUN", ", ".join(args.runs), f"a run that excites {', '.join(names)} (not homing)"
+        )
     if args.rig_file and args.preset:
         raise field_error("--rig-file", args.rig_file, "either --rig-file or --preset")
     if args.rig_file:
         base_name, overrides = read_rig_file(args.rig_file)
     else:
-        base_name, overrides = args.preset or runs[0].scenario.preset, {}
+        base_name, overrides = args.preset or loaded[0].scenario.preset, {}
     for text in args.param:
         key, value = parse_assignment(text, "--param")
         overrides[key] = value
+    if home is not None:
+        overrides |= {
+            "position_offset_error": home.position_offset,
+            "angle_offset_error": home.angle_offset,
+            **home.zeros(),
+        }
     start_rig = with_overrides(preset(base_name), overrides)
     out = prepare_out_dir(args.out, args.overwrite)  # refuse early, before minutes of fitting
+    if not names:
+        return _write_calibration(args, out, base_name, overrides, home, start_rig)
     t0 = time.perf_counter()
     fit = identify(
         runs, start_rig, names, segment_time=args.segment, max_nfev=args.max_nfev, n_sub=args.n_sub
@@ -301,7 +397,10 @@ def run_identify(args: argparse.Namespace) -> int:
     wall = time.perf_counter() - t0
     data = report_dict(fit, validation)
     data["wall_time_s"] = wall
+    if home is not None:
+        data["homing"] = home.as_dict()
     provenance = {
+        "homing_runs": list(home.runs) if home is not None else [],
         "runs": [r.path for r in runs],
         "validation_runs": [r.path for r in held],
         "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
@@ -341,5 +440,63 @@ def run_identify(args: argparse.Namespace) -> int:
         )
     for v in validation:
         print(f"  held out {v['path']}: fit r {v['r']:.1f} %, theta {v['theta']:.1f} %")
+    if home is not None:
+        print(f"  sensor zeros from homing: {home.line()}")
     print(f"  wrote {out / 'fitted.toml'}, report.md, report.json, compare.png, residuals.png")
+    return 0
+
+
+def _write_calibration(
+    args: argparse.Namespace,
+    out: Path,
+    base_name: str,
+    overrides: dict[str, Any],
+    home: Any,
+    rig: Any,
+) -> int:
+    """``identify`` with homing runs only: ``fitted.toml`` with the sensor zeros, and a report."""
+    import datetime
+    import json
+
+    from .. import __version__
+    from ..identification.rigfile import rig_file_text
+    from ..io.runfolder import run_meta, write_run_folder
+
+    counts = home.counts(rig.sensors)
+    data = {"homing": home.as_dict(), "offset_counts": {"position": counts[0], "angle": counts[1]}}
+    provenance = {
+        "homing_runs": list(home.runs),
+        "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+        "cartseesaw": __version__,
+        "position_zero_se": home.position_se,
+        "angle_zero_se": home.angle_se,
+    }
+    lines = [
+        "# Sensor calibration from homing",
+        "",
+        f'Homing runs: {", ".join(home.runs)} (docs/identification.md, "Homing").',
+        "",
+        "| sensor | offset | standard error | ADC counts |",
+        "|---|---|---|---|",
+        f"| position | {home.position_offset * 1e3:+.4f} mm | {home.position_se * 1e3:.4f} mm"
+        f" | {counts[0]:+.2f} |",
+        f"| angle | {math.degrees(home.angle_offset):+.5f} deg |"
+        f" {math.degrees(home.angle_se):.5f} deg | {counts[1]:+.2f} |",
+        "",
+        f"Stop deflection: {home.deflection * 1e3:+.4f} mm (a check of the position gain).",
+    ]
+
+    def write(d: Path) -> None:
+        (d / "fitted.toml").write_text(rig_file_text(base_name, overrides, provenance))
+        (d / "report.json").write_text(json.dumps(data, indent=2) + "\n")
+        (d / "report.md").write_text("\n".join(lines) + "\n")
+        meta = run_meta(None, 0.0, {"command": "identify"})
+        (d / "meta.json").write_text(json.dumps(meta, indent=2, default=str) + "\n")
+
+    write_run_folder(out, write, overwrite=args.overwrite)
+    if args.json:
+        print_json(data)
+        return 0
+    print(f"calibrated the sensors from {len(home.runs)} homing run(s): {home.line()}")
+    print(f"  wrote {out / 'fitted.toml'} (position_zero, angle_zero) and report.md")
     return 0

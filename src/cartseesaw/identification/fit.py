@@ -164,10 +164,20 @@ def rig_with(rig: RigParams, params: Sequence[FitParameter], values: np.ndarray)
     return with_overrides(rig, changes)
 
 
-def _sensor_model(rig: RigParams) -> np.ndarray:
-    """The sensor vector without noise and quantisation: the expected measurement."""
+def _sensor_model(rig: RigParams, recorded: RigParams | None = None) -> np.ndarray:
+    """The sensor vector without noise and quantisation: the expected measurement.
+
+    The zero correction (``position_zero``, ``angle_zero``) is the software's setting, not a
+    property of the rig: it is the one the run was ``recorded`` with.
+    """
+    zeros = recorded.sensors if recorded is not None else rig.sensors
     quiet = dataclasses.replace(
-        rig.sensors, position_noise_std=0.0, angle_noise_std=0.0, adc_bits=0
+        rig.sensors,
+        position_noise_std=0.0,
+        angle_noise_std=0.0,
+        adc_bits=0,
+        position_zero=zeros.position_zero,
+        angle_zero=zeros.angle_zero,
     )
     return sensor_vector(quiet)
 
@@ -207,8 +217,9 @@ def _segments(run: RunData, rig: RigParams, segment_time: float, n_free: int) ->
     y = run.measurements
     guesses = np.zeros((starts.size, n_free))
     for s, k in enumerate(starts):
-        guesses[s, 0] = y[k, 0] - rig.sensors.position_offset_error
-        guesses[s, 2] = y[k, 1] - rig.sensors.angle_offset_error
+        zeros = run.scenario.rig().sensors
+        guesses[s, 0] = y[k, 0] + zeros.position_zero - rig.sensors.position_offset_error
+        guesses[s, 2] = y[k, 1] + zeros.angle_zero - rig.sensors.angle_offset_error
         for j, name in ((1, "r_dot_hat"), (3, "theta_dot_hat")):
             if name in cols:
                 guesses[s, j] = cols[name][k]
@@ -306,7 +317,6 @@ class _Problem:
     def predict(self, z: np.ndarray) -> list[np.ndarray]:
         rig = rig_with(self.rig, self.params, self.values(z))
         model = build_model(rig)
-        ps = _sensor_model(rig)
         states = z[self.ng :].reshape(self.n_seg, self.n_free) * self.state_scale
         out, seg = [], 0
         for sg in self.segs:
@@ -324,6 +334,7 @@ class _Problem:
                 x0s[s] = x
             seg += n_s
             times, values = run.scenario.disturbance.schedule()
+            ps = _sensor_model(rig, run.scenario.rig())
             y = np.empty((run.time.size, 2))
             replay(
                 x0s,
@@ -473,11 +484,18 @@ def validate_run(run: RunData, rig: RigParams, overrides: Mapping[str, Any]) -> 
     The run's scenario (controller, estimator, reference, disturbances, timing) is replayed with
     the fitted parameters and without sensor noise, so the prediction is the model's, not a
     copy of the recorded noise. Returns the NRMSE fit % of r_meas and theta_meas and the
-    simulated measurements.
+    simulated measurements. The sensors keep the zero correction the run was recorded with.
     """
     from ..scenario import run_scenario
 
-    quiet = {**overrides, "position_noise_std": 0.0, "angle_noise_std": 0.0}
+    recorded = run.scenario.rig().sensors  # the zero correction in effect when it was recorded
+    quiet = {
+        **overrides,
+        "position_noise_std": 0.0,
+        "angle_noise_std": 0.0,
+        "position_zero": recorded.position_zero,
+        "angle_zero": recorded.angle_zero,
+    }
     scenario = run.scenario.replace(preset=rig.name, params=quiet)
     result = run_scenario(scenario)
     sim = result.measurements
