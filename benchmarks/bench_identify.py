@@ -1,6 +1,7 @@
 """Identification floor (issue 15): fit 6 parameters from 3 x 20 s at 1 kHz; predict a 4th run.
 
     PYTHONPATH=src python3 benchmarks/bench_identify.py [--seed 0] [--n-sub N] [--duration 20]
+    PYTHONPATH=src python3 benchmarks/bench_identify.py --homing 10 [--seed 0]
 
 Synthetic recordings on the pneumatic rig (sensor noise, 12-bit ADC, LuGre friction), made with
 cart mass, seesaw inertia, spring stiffness, valve conductance, dead band and Coulomb friction
@@ -9,6 +10,10 @@ each on a set-point staircase under LQR with the Kalman filter. The fit starts f
 preset. Prints the wall and CPU time of the fit, each parameter's error against the truth, and
 the NRMSE fit of a held-out 20 s closed-loop run simulated on the fitted rig. Results go in
 docs/benchmarks.md.
+
+``--homing N`` measures the sensor-offset floor instead: N homing runs on the pneumatic rig,
+each with both offsets drawn uniformly within the parameters' bounds, and the error of the
+closed-form estimate against the truth in ADC counts (docs/identification.md, "Homing").
 """
 
 from __future__ import annotations
@@ -74,6 +79,44 @@ def record(out: Path, signal: str, truth: dict, duration: float, seed: int, ampl
     return out
 
 
+def homing_accuracy(n: int, seed: int) -> None:
+    """Print the homing estimate's error against drawn offsets, in ADC counts, N draws."""
+    import math
+
+    from cartseesaw.experiments.pneumatic import homing_scenario
+    from cartseesaw.identification.homing import homing_estimate
+    from cartseesaw.params import OFFSET_BOUND_ANGLE, OFFSET_BOUND_POSITION
+    from cartseesaw.scenario import run_scenario
+
+    rng = np.random.default_rng(seed)
+    print("| draw | position offset [mm] | angle offset [deg] | error r [counts] | "
+          "error θ [counts] | s.e. r / θ [counts] |")  # fmt: skip
+    print("|---|---|---|---|---|---|")
+    worst = [0.0, 0.0]
+    t0 = time.perf_counter()
+    for k in range(n):
+        truth = {
+            "position_offset_error": float(rng.uniform(-1, 1) * OFFSET_BOUND_POSITION),
+            "angle_offset_error": float(rng.uniform(-1, 1) * OFFSET_BOUND_ANGLE),
+        }
+        scenario = homing_scenario("pneumatic", params=truth, seed=k)
+        result = run_scenario(scenario)
+        est = homing_estimate(result.time, result.measurements, scenario)
+        s = scenario.rig().sensors
+        err = (
+            (est.position_offset - s.position_offset_error) / s.position_quantum,
+            (est.angle_offset - s.angle_offset_error) / s.angle_quantum,
+        )
+        worst = [max(w, abs(e)) for w, e in zip(worst, err, strict=True)]
+        print(
+            f"| {k} | {s.position_offset_error * 1e3:+.3f} | "
+            f"{math.degrees(s.angle_offset_error):+.4f} | {err[0]:+.3f} | {err[1]:+.3f} | "
+            f"{est.position_se / s.position_quantum:.3f} / {est.angle_se / s.angle_quantum:.3f} |"
+        )
+    print(f"largest error: r {worst[0]:.3f}, theta {worst[1]:.3f} ADC counts (floor 1); "
+          f"{n} homing runs in {time.perf_counter() - t0:.0f} s")  # fmt: skip
+
+
 def main() -> None:
     """Record, fit, predict, print."""
     from cartseesaw.identification.data import load_run
@@ -85,7 +128,11 @@ def main() -> None:
     ap.add_argument("--n-sub", type=int, default=None)
     ap.add_argument("--duration", type=float, default=20.0)
     ap.add_argument("--max-nfev", type=int, default=40)
+    ap.add_argument("--homing", type=int, metavar="N", help="measure homing over N draws instead")
     args = ap.parse_args()
+    if args.homing:
+        homing_accuracy(args.homing, args.seed)
+        return
     truth = moved_parameters(args.seed)
     with TemporaryDirectory() as tmp:
         d = Path(tmp)

@@ -59,7 +59,14 @@ def test_reproduce_on_the_pneumatic_rig(tmp_path, capsys):
     stdout, err = capsys.readouterr()
     assert code == 0, err
     summary = json.loads(stdout)
-    assert set(summary) >= {"ideal", "pneumatic", "findings", "estimators"}
+    assert set(summary) >= {"ideal", "pneumatic", "findings", "estimators", "homing"}
+    # homed first: the zeros are the preset's offsets within one ADC count, and fig9 used them
+    s = PNEUMATIC.sensors
+    home = json.loads((out / "pneumatic" / "homing" / "homing.json").read_text())
+    assert abs(home["position_zero"] - s.position_offset_error) < s.position_quantum
+    assert abs(home["angle_zero"] - s.angle_offset_error) < s.angle_quantum
+    scen = (out / "pneumatic" / "fig9" / "mpc" / "scenario.toml").read_text()
+    assert f"position_zero = {home['position_zero']!r}" in scen
     assert "supervisory-smooth-retuned" in summary["pneumatic"]["fig9"]
     keys = {f["key"]: f["passed"] for f in summary["findings"]}
     assert keys["pneumatic_integral_action"] and keys["pneumatic_estimator"]

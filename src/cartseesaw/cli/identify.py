@@ -264,7 +264,12 @@ def run_excite(args: argparse.Namespace) -> int:
         def write(d: Path) -> None:
             write_run(d, result, metrics, dump_scenario(scenario), run_meta(scenario.seed, wall))
             if home is not None:
+                from ..controllers.excitation import homing_plan
+                from ..identification.report import homing_figure
+
                 (d / "homing.json").write_text(json.dumps(home.as_dict(), indent=2) + "\n")
+                plan = homing_plan(scenario.rig(), dict(scenario.controller_settings))
+                homing_figure(d, result.time, result.measurements, plan, home)
             if static:
                 ratio = static_slope(static, scenario.rig().seesaw.gravity)
                 text = json.dumps({"holds": static, "k_over_m_slope": ratio}, indent=2)

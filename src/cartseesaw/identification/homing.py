@@ -218,8 +218,9 @@ def swing_centre(
 ) -> dict[str, float]:
     """The seesaw's equilibrium reading at one stop from its swing (module docstring).
 
-    Returns ``angle_swing`` (the mean triple centre), ``angle_var`` (its variance) and
-    ``swings`` (the number of triples; 0 when the seesaw did not swing, and then nothing else).
+    Returns ``angle_swing`` (the mean triple centre), ``angle_var`` (its variance), ``swings``
+    (the number of triples; 0 when the seesaw did not swing, and then nothing else) and the
+    turning points used, ``turning_t`` [s] and ``turning_angle`` [rad] (for the figure).
     """
     s = rig.sensors
     side, t0, t1 = press
@@ -229,6 +230,7 @@ def swing_centre(
     if touching.size == 0:
         return {"swings": 0}
     th = th[touching[0] :]
+    t_th = time[sel][touching[0] :]
     dt = float(time[1] - time[0])
     period = seesaw_period(rig)
     w = max(int(round(SMOOTH_PERIODS * period / dt)), 1)
@@ -247,14 +249,17 @@ def swing_centre(
             idx.append(int(i))
     a = sm[idx]
     swing = s.angle_quantum * SWING_COUNTS or 1e-6
-    centres = [
-        0.25 * (a[i] + 2.0 * a[i + 1] + a[i + 2])
+    used = [
+        i
         for i in range(len(a) - 2)
         if min(abs(a[i + 1] - a[i]), abs(a[i + 2] - a[i + 1])) > swing
         and np.sign(a[i + 1] - a[i]) != np.sign(a[i + 2] - a[i + 1])
     ]
+    centres = [0.25 * (a[i] + 2.0 * a[i + 1] + a[i + 2]) for i in used]
     if not centres:
         return {"swings": 0}
+    points = sorted({j for i in used for j in (i, i + 1, i + 2)})
+    half_w = (w - 1) // 2  # the 'valid' average of w samples is centred on sample i + (w-1)/2
     c = np.array(centres)
     point_var = 0.375 * (s.angle_noise_std**2 + s.angle_quantum**2 / 12.0) / w
     spread = float(np.var(c, ddof=1)) if c.size > 1 else 0.0
@@ -262,6 +267,8 @@ def swing_centre(
         "swings": int(c.size),
         "angle_swing": float(c.mean()),
         "angle_var": (spread + point_var) / c.size,
+        "turning_t": [float(t_th[idx[j] + half_w]) for j in points],
+        "turning_angle": [float(a[j]) for j in points],
     }
 
 

@@ -139,3 +139,59 @@ def write_figures(
     fig.savefig(out / "residuals.png", dpi=dpi)
     plt.close(fig)
     return ["compare.png", "residuals.png"]
+
+
+def homing_figure(
+    out: Path, time: np.ndarray, measurements: np.ndarray, plan: Any, estimate: Any, dpi: int = 90
+) -> str:
+    """``homing.png``: the cart's reading over the run, and the seesaw's at each stop.
+
+    The top panel marks the press and read windows; the lower two show the angle reading of
+    each press with the turning points used, their equilibrium (the triple centres' mean) and
+    the resting mean that stiction biases. Returns the file name.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    deg = 180.0 / math.pi
+    fig = plt.figure(figsize=(10, 6.4))
+    grid = fig.add_gridspec(2, 2, height_ratios=(1.0, 1.2))
+    top = fig.add_subplot(grid[0, :])
+    top.plot(time, measurements[:, 0] * 1e3, lw=0.9, color="C0", label="r reading")
+    for side, t0, t1 in plan.press_windows():
+        top.axvspan(t0, t1, color="C1", alpha=0.12, lw=0, label="press" if side > 0 else None)
+    for side, t0, t1 in plan.read_windows():
+        top.axvspan(t0, t1, color="C1", alpha=0.3, lw=0, label="read" if side > 0 else None)
+    top.set_xlabel("t [s]")
+    top.set_ylabel("r [mm]")
+    top.set_title(
+        f"homing: {estimate.line()}; stop deflection {estimate.deflection * 1e3:+.3f} mm",
+        fontsize=9,
+    )
+    top.legend(fontsize=8, loc="upper right")
+    for k, (side, t0, t1) in enumerate(plan.press_windows()):
+        ax = fig.add_subplot(grid[1, k])
+        sel = (time >= t0) & (time < t1)
+        ax.plot(time[sel], measurements[sel, 1] * deg, lw=0.7, color="0.45", label="θ reading")
+        stop = next(st for st in estimate.stops if st["side"] == side)
+        if stop.get("swings"):
+            ax.plot(
+                stop["turning_t"],
+                np.array(stop["turning_angle"]) * deg,
+                "o",
+                ms=4,
+                color="C3",
+                label="turning points (smoothed)",
+            )
+            ax.axhline(stop["angle"] * deg, color="C3", lw=1.0, label="equilibrium from swing")
+            ax.axhline(stop["angle_rest"] * deg, color="C2", lw=1.0, ls="--", label="resting mean")
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel("θ [deg]")
+        ax.set_title(f"{'+' if side > 0 else '−'} stop: the seesaw swings, then sticks", fontsize=9)
+        ax.legend(fontsize=7, loc="upper right")
+    fig.tight_layout()
+    fig.savefig(out / "homing.png", dpi=dpi)
+    plt.close(fig)
+    return "homing.png"

@@ -366,9 +366,9 @@ def _fast_unsupported(
         return "it runs the ideal actuator on the nonlinear rigid plant without friction"
     s = SENSORS
     cols = [s.position_noise_std, s.angle_noise_std, s.adc_levels, s.position_offset_error,
-            s.angle_offset_error, s.angle_offset_drift]  # fmt: skip
+            s.angle_offset_error, s.angle_offset_drift, s.position_zero, s.angle_zero]  # fmt: skip
     if np.any(ps[:, cols] != 0.0):
-        return "it runs ideal sensors (no noise, quantisation, offsets or drift)"
+        return "it runs ideal sensors (no noise, quantisation, offsets, drift or zero correction)"
     if not isinstance(reference, SetPoint):
         return "it runs one constant set point"
     if dist_times.size > 1 or np.any(dist_values != 0.0):
