@@ -28,6 +28,9 @@ SIGNALS = ("chirp", "prbs", "pulse", "staircase", "static", "homing")
 RUNTIMES = ("sim", "virtual", "virtual-process", "nidaq")
 DEFAULT_LEVELS_MM = "-80,-40,0,40,80"
 """Set points of a staircase or static test [mm]."""
+HOMING_OVERTRAVEL = 0.005
+"""A live homing run's soft stroke limit lies this far beyond the stops (and the largest
+sensor offset) [m]: the stop's deflection under the press is a few hundredths of a mm."""
 STATIC_SETTLE_FRACTION = 0.5
 """Static test: the first half of each hold is left to settle; θ and r are averaged over the
 rest."""
@@ -321,6 +324,8 @@ def _excite_live(args: argparse.Namespace, scenario: Any) -> int:
     config = load_rig_config(args.rig_config) if args.rig_config else None
     if args.runtime == "nidaq" and (config is None or config.nidaq is None):
         raise field_error("--rig-config", args.rig_config, "a rig TOML with a [nidaq] table")
+    if args.signal == "homing":
+        config = _homing_config(config, scenario)
     out = args.out or f"runs/excite-{time.strftime('%Y%m%d-%H%M%S')}"
     session = LiveSession(
         scenario, rig=args.runtime, config=config, faults=[], out=out, overwrite=args.overwrite
@@ -338,6 +343,28 @@ def _excite_live(args: argparse.Namespace, scenario: Any) -> int:
         (Path(session.out) / "homing.json").write_text(json.dumps(home.as_dict(), indent=2) + "\n")
         print(f"  homing: {home.line()}")
     return code
+
+
+def _homing_config(config: Any, scenario: Any) -> Any:
+    """The live rig's configuration for a homing run, which rests against the end stops.
+
+    The soft stroke limit moves to the stops plus the largest sensor offset and
+    :data:`HOMING_OVERTRAVEL` (the runner checks the measured r), and the frozen-sensor check is
+    off (a cart pressed against a stop reads one ADC count for seconds). The watchdog, the angle
+    and supply limits and the e-stop stay as configured.
+    """
+    import dataclasses
+
+    from ..params import OFFSET_BOUND_POSITION
+    from ..rig.config import RigConfig
+
+    config = config or RigConfig()
+    stroke = scenario.rig().seesaw.half_stroke + OFFSET_BOUND_POSITION + HOMING_OVERTRAVEL
+    return dataclasses.replace(
+        config,
+        limits=dataclasses.replace(config.limits, stroke=stroke),
+        runner=dataclasses.replace(config.runner, stuck_samples=0),
+    )
 
 
 def run_identify(args: argparse.Namespace) -> int:

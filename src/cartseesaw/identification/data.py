@@ -4,7 +4,8 @@ A run folder (from ``simulate``, ``run``, ``excite`` or the web lab) holds ``tra
 ``scenario.toml``. Identification needs the measurements ``r_meas``, ``theta_meas`` and the
 inputs actually applied to the rig: the valve and transducer voltages (after the tube delay) on
 the pneumatic rig, the force on the ideal rig. The closed loop's own command is thus an input
-of the fit, never noise. Bad data is refused with one line naming the run and what is wrong.
+of the fit, never noise. A homing run needs only the measurements. Bad data is refused with one
+line naming the run and what is wrong.
 """
 
 from __future__ import annotations
@@ -25,6 +26,10 @@ PERIOD_RTOL = 1e-6
 PNEUMATIC_INPUTS = ("valve_a_volts", "valve_b_volts", "regulator_volts")
 IDEAL_INPUTS = ("force",)
 MEASUREMENTS = ("r_meas", "theta_meas")
+HOMING = "homing"
+"""The homing controller's name: its runs are read at rest against the stops
+(:mod:`.homing`), so they need only the measurements, on any sample times (a live run may
+miss periods)."""
 
 
 @dataclass(frozen=True)
@@ -74,6 +79,9 @@ def load_run(path: str | Path, min_duration: float = MIN_DURATION) -> RunData:
         raise field_error(f"{path}: trace.csv", "unreadable rows", f"numbers ({exc})") from None
     pneumatic = scenario.rig().actuator.kind == "pneumatic"
     inputs = PNEUMATIC_INPUTS if pneumatic else IDEAL_INPUTS
+    homing = scenario.controller == HOMING  # read at rest: no inputs, any sample times
+    if homing:
+        inputs = ()
     needed = ("t", *MEASUREMENTS, *inputs)
     missing = [c for c in needed if c not in cols]
     if missing:
@@ -95,7 +103,7 @@ def load_run(path: str | Path, min_duration: float = MIN_DURATION) -> RunData:
     if time.size < 2:
         raise field_error(f"{path}: trace.csv", f"{time.size} rows", "a recorded time series")
     steps = np.diff(time)
-    if np.max(np.abs(steps - dt)) > PERIOD_RTOL * dt + 1e-12:
+    if not homing and np.max(np.abs(steps - dt)) > PERIOD_RTOL * dt + 1e-12:
         raise field_error(
             f"{path}: sample period",
             f"{steps.min():.6g}..{steps.max():.6g} s",
@@ -111,6 +119,6 @@ def load_run(path: str | Path, min_duration: float = MIN_DURATION) -> RunData:
         scenario=scenario,
         time=time,
         measurements=np.column_stack([cols[n] for n in MEASUREMENTS]),
-        inputs=np.column_stack([cols[n] for n in inputs]),
+        inputs=np.column_stack([cols[n] for n in inputs]) if inputs else np.zeros((time.size, 0)),
         columns=cols,
     )

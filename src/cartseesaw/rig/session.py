@@ -100,7 +100,8 @@ class LiveSession:
             raise field_error("fault", "rig_died", "the virtual-process rig (a process to kill)")
         rig_params = scenario.rig()
         end_stop = rig_params.seesaw.half_stroke
-        if config.limits.stroke > end_stop:
+        # a homing run presses the cart against the stops by design (its caller widens the limit)
+        if config.limits.stroke > end_stop and scenario.controller != "homing":
             where = f"{config.source}: " if config.source else ""
             raise field_error(
                 f"{where}limits.stroke_mm",
