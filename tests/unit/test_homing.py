@@ -193,3 +193,41 @@ def test_identify_without_fit_or_homing_is_one_line(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert code == 2 and len(err.splitlines()) == 1
     assert "--fit: got ''" in err and "homing run" in err
+
+
+def test_fit_replays_each_run_with_its_recorded_zero():
+    from cartseesaw.identification.fit import _sensor_model
+    from cartseesaw.sensors import SENSORS
+
+    fitted = with_overrides(PNEUMATIC, {"position_zero": 3e-4, "angle_zero": 1e-3})
+    recorded = with_overrides(PNEUMATIC, {"position_zero": -1e-4})
+    ps = _sensor_model(fitted, recorded)
+    assert ps[SENSORS.position_zero] == -1e-4 and ps[SENSORS.angle_zero] == 0.0
+    assert ps[SENSORS.position_offset_error] == PNEUMATIC.sensors.position_offset_error
+    y = np.empty(2)
+    measure(np.array([0.01, 0.0, 0.0, 0.0]), np.zeros(N_NOISE), ps, y, 0.0)
+    assert y[0] == pytest.approx(0.01 + PNEUMATIC.sensors.position_offset_error + 1e-4, abs=1e-15)
+
+
+@pytest.mark.slow
+def test_identify_combines_homing_with_a_dynamic_fit(tmp_path, capsys):
+    # The ideal rig with a 12-bit ADC and offsets (cheap): the homing run gives the zeros, the
+    # chirp the cart mass, with the offsets held at the homing values; one fitted.toml has both.
+    from cartseesaw.identification.rigfile import load_rig_file
+
+    sensors = ["adc_bits=12", "position_noise_std=2e-5", "angle_noise_std=2e-5"]
+    sensors += ["position_offset_error=0.0005", "angle_offset_error=-0.002", "cart_mass=0.4"]
+    params = [a for p in sensors for a in ("--param", p)]
+    home, chirp, fit = tmp_path / "home", tmp_path / "chirp", tmp_path / "fit"
+    argv = ["excite", "homing", *params, "--controller", "lqr", "--estimator", "kalman"]
+    assert main([*argv, "--out", str(home)]) == 0
+    argv = ["excite", "chirp", *params, "--length", "3", "--duration", "3", "--start", "0.1"]
+    assert main([*argv, "--amplitude", "0.5", "--out", str(chirp)]) == 0
+    code = main(["identify", str(home), str(chirp), "--fit", "cart_mass", "--out", str(fit)])
+    assert code == 0
+    rig = load_rig_file(fit / "fitted.toml")
+    q = with_overrides(PAPER, {"adc_bits": 12}).sensors  # the recording's ADC
+    assert abs(rig.sensors.position_zero - 0.0005) < RECOVERY_OFFSET_COUNTS * q.position_quantum
+    assert abs(rig.sensors.angle_zero + 0.002) < RECOVERY_OFFSET_COUNTS * q.angle_quantum
+    assert rig.seesaw.cart_mass == pytest.approx(0.4, rel=0.02)
+    assert "sensor zeros from homing" in capsys.readouterr().out

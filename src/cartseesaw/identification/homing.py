@@ -53,6 +53,8 @@ failure; the proof of the stop is that the cart rests while an open-loop force p
 STILL_COUNTS = 8.0
 """Largest peak-to-peak of the position reading over a read window [ADC counts, plus 8 σ of
 noise]: more means the cart was not at rest against the stop."""
+STILL_IDEAL = 1e-4
+"""The same for an ideal sensor (no noise, no ADC) [m]."""
 SWING_COUNTS = 8.0
 """Smallest half swing [ADC counts of the angle] of a turning-point triple: below it the seesaw
 sticks at the turning points and the Coulomb centre rule no longer holds."""
@@ -168,7 +170,7 @@ def homing_estimate(
                 f"the cart pressed against the stop, beyond {side * reach * 1e3:+.1f} mm "
                 "(raise press_force or press)",
             )
-        still = STILL_COUNTS * (s.position_quantum + s.position_noise_std) or math.inf
+        still = STILL_COUNTS * (s.position_quantum + s.position_noise_std) or STILL_IDEAL
         spread = float(np.ptp(y[:, 0]))
         if spread > still:
             raise field_error(
