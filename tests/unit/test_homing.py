@@ -231,3 +231,28 @@ def test_identify_combines_homing_with_a_dynamic_fit(tmp_path, capsys):
     assert abs(rig.sensors.angle_zero + 0.002) < RECOVERY_OFFSET_COUNTS * q.angle_quantum
     assert rig.seesaw.cart_mass == pytest.approx(0.4, rel=0.02)
     assert "sensor zeros from homing" in capsys.readouterr().out
+
+
+def test_engines_and_batch_agree_with_a_zero_correction():
+    # One measure kernel: the interpreted and compiled engines read the same calibrated values,
+    # and the batch refuses its ideal-sensor fast kernel when a zero correction is set.
+    from numpy.testing import assert_array_equal
+
+    from cartseesaw.sim import simulate
+    from cartseesaw.sim.batch import _fast_unsupported
+    from cartseesaw.sim.model import build_model
+    from cartseesaw.trajectories import SetPoint
+
+    rig = with_overrides(PAPER, {"adc_bits": 12, "position_zero": 4e-4, "angle_zero": -1e-3})
+    ctl = make_controller("lqr", rig)
+    kw = {"duration": 0.3, "x0": (0.01, 0.0, 0.0, 0.0)}
+    a = simulate(rig, ctl, **kw)
+    b = simulate(rig, ctl, engine="compiled", **kw)
+    assert_array_equal(a.measurements, b.measurements)
+    assert_array_equal(a.states, b.states)
+    assert a.measurements[0, 0] == pytest.approx(0.01 - 4e-4, abs=rig.sensors.position_quantum)
+    model = build_model(with_overrides(PAPER, {"position_zero": 4e-4}))  # ideal but for the zero
+    why = _fast_unsupported(
+        [model], model.pp[None], model.ps[None], SetPoint(0.0), np.zeros(1), np.zeros((1, 2)), 0
+    )
+    assert "zero correction" in why
