@@ -28,8 +28,10 @@ swinging, and while it slides, Coulomb friction shifts each half swing's centre 
 turn. Three successive turning points a₀, a₁, a₂ then give the equilibrium exactly:
 (a₀ + 2a₁ + a₂)/4. ȳ is the mean over every such triple of the swing (half swings above
 :data:`SWING_COUNTS`), from turning points of the reading smoothed over :data:`SMOOTH_PERIODS`
-of the seesaw period. Without a swing (a rig without pivot friction settles at its
-equilibrium), the resting mean is used, as for the position.
+of the seesaw period. Its standard error counts the noise (averaged by the smoothing) and, in
+full, each turning point's rounding: the reading dwells within about a count around a turning
+point, so the ADC's rounding does not average out there. Without a swing (a rig without pivot
+friction settles at its equilibrium), the resting mean is used, as for the position.
 """
 
 from __future__ import annotations
@@ -263,7 +265,10 @@ def swing_centre(
     points = sorted({j for i in used for j in (i, i + 1, i + 2)})
     half_w = (w - 1) // 2  # the 'valid' average of w samples is centred on sample i + (w-1)/2
     c = np.array(centres)
-    point_var = 0.375 * (s.angle_noise_std**2 + s.angle_quantum**2 / 12.0) / w
+    # A turning point's reading: the noise averages over the w samples, its rounding does not
+    # (the reading dwells within about one count around a turning point, and noise of 0.12
+    # counts does not dither it). A triple's weights (1, 2, 1)/4 give 6/16 of a point's variance.
+    point_var = 0.375 * (s.angle_noise_std**2 / w + s.angle_quantum**2 / 12.0)
     spread = float(np.var(c, ddof=1)) if c.size > 1 else 0.0
     return {
         "swings": int(c.size),
