@@ -58,6 +58,25 @@ def sensor_vector(params: SensorParams) -> np.ndarray:
     return pack(SENSORS, values)
 
 
+FLICKER_NOISE_COUNTS = 0.5
+"""Noise (one standard deviation) of at least this many ADC counts moves a reading every few
+samples: from the middle of a count it stays put with probability 0.68 per sample, so 200 equal
+readings in a row (``RunnerSettings.stuck_samples``) happen about once in 1e34."""
+
+
+def readings_flicker(params: SensorParams) -> bool:
+    """Whether both channels' noise keeps their readings moving, so a frozen one is a fault.
+
+    Noise well under one ADC count (the ``pneumatic`` preset: 0.02 mm against a 0.12 mm count)
+    can hold a reading on one count for seconds; such channels do not flicker.
+    """
+    channels = (
+        (params.position_noise_std, params.position_quantum),
+        (params.angle_noise_std, params.angle_quantum),
+    )
+    return all(std > 0.0 and std >= FLICKER_NOISE_COUNTS * q for std, q in channels)
+
+
 @njit(cache=True, inline="always")
 def adc_counts(volts, levels, half_range):
     """ADC reading [counts] of a voltage on a bipolar range of ±``half_range``."""

@@ -111,6 +111,36 @@ def test_lockstep_run_equals_the_offline_simulation_bit_for_bit(kind, delay):
     np.testing.assert_array_equal(live, expected)
 
 
+def test_a_pneumatic_lockstep_run_equals_the_offline_simulation_bit_for_bit():
+    # The virtual pneumatic rig turns the runner's force into valve and transducer voltages
+    # through the same force adapter and tube delay line as simulate (it once wrote the force
+    # as valve A's voltage and left the regulator at 0 V: the pressures fell to atmosphere).
+    sc = scenario_from_dict(
+        {
+            "preset": "pneumatic",
+            "controller": {"name": "supervisory-smooth"},
+            "reference": {"setpoint_mm": 30.0},
+            "sim": {"duration": 0.6, "seed": 3},
+        }
+    )
+    offline = run_scenario(sc)
+    with VirtualRig.from_scenario(sc, lockstep=True) as rig:
+        outcome = make_runner(rig, sc).run()
+    assert outcome.ok, outcome.status
+    names, expected = trace_table(offline)
+    live_names, live = trace_table(outcome.result)
+    # the live trace records the rig's readings, not the offline trace's valve-voltage columns;
+    # its "force" is the force written to the rig, offline's the cylinder's A·(p_a - p_b)
+    shared = [n for n in live_names if n in names and n != "force"]
+    assert {"r", "theta", "p_a", "p_b", "p_reg", "z_seal", "r_meas", "mode"} <= set(shared)
+    live_cols = [live_names.index(n) for n in shared]
+    offline_cols = [names.index(n) for n in shared]
+    np.testing.assert_array_equal(live[:, live_cols], expected[:, offline_cols])
+    p_reg = live[:, live_names.index("p_reg")]
+    assert p_reg.min() > 0.99 * p_reg[0] > 5e5  # the regulator holds its ~5.5 bar abs
+    assert live[-1, live_names.index("r")] > 1e-3  # the cart moved toward the set point
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize(
     "controller", ["paper-lqr", "lqr-ff", "paper-supervisory", "supervisory-smooth", "pid", "place"]

@@ -32,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from ..sensors import readings_flicker
 from .base import AbstractRig, Reading, RigDisconnected, RigError
 from .virtual import Fault
 
@@ -110,8 +111,7 @@ class ProcessRig(AbstractRig):
         if self._n_state > N_STATE_MAX:
             raise RigError(f"a {self._n_state}-state rig does not fit the wire format")
         self.force_limit = float(model.rig.actuator.force_limit)
-        sensors = model.rig.sensors
-        self.channels_flicker = sensors.position_noise_std > 0 and sensors.angle_noise_std > 0
+        self.channels_flicker = readings_flicker(model.rig.sensors)
         self._faults = list(faults)
         self._closed = False
         self._broken = False

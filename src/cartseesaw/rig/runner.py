@@ -313,6 +313,7 @@ class Runner:
         exec_time = np.full(self.n + 1, np.nan)
         table = np.full((self.n + 1, len(self.columns)), np.nan)
         rows = 0
+        self.path.warm_up(self.refs[0])  # compile before the clock starts, not in sample 0
         try:
             self._state = "running"
             tele.start()

@@ -27,9 +27,10 @@ import numpy as np
 from ..disturbances import Disturbance
 from ..errors import field_error
 from ..scenario import Scenario
-from ..sensors import N_MEAS, N_NOISE, SENSORS, measure
+from ..sensors import N_MEAS, N_NOISE, measure, readings_flicker
 from ..sim.model import ACTUATOR, RigModel, advance, build_model
-from ..timing import check_initial_state
+from ..sim.sample import ACT, WIRE, actuate, actuation_vector, estimate_ideal, initial_actuation
+from ..timing import Timing, check_initial_state
 from ..units import BAR
 from .base import AbstractRig, Reading, RigDisconnected
 
@@ -59,8 +60,8 @@ class Fault:
 
     - ``sensor_stuck``: ``channel`` (``r`` or ``theta``) freezes at its current value;
     - ``sensor_nan``: ``channel`` reads NaN;
-    - ``valve_stuck``: the actuator holds ``value`` [N] (default: the force applied then) and
-      ignores commands;
+    - ``valve_stuck``: the actuator holds its input of then (on the pneumatic rig the valve and
+      transducer voltages), or the input that commands ``value`` [N], and ignores commands;
     - ``supply_lost``: the supply pressure drops to zero, and with it the actuator's force;
     - ``latency``: the next read is delayed by ``value`` [s] (a latency spike);
     - ``rig_died``: the rig process exits without a word (``virtual-process`` only).
@@ -162,14 +163,18 @@ class VirtualRig(AbstractRig):
         self.lockstep = bool(lockstep)
         self.clock = clock
         self.force_limit = float(model.pa[ACTUATOR.force_limit])
-        sensor_params = model.ps
-        self.channels_flicker = bool(
-            sensor_params[SENSORS.position_noise_std] > 0
-            and sensor_params[SENSORS.angle_noise_std] > 0
-        )
+        self.channels_flicker = readings_flicker(model.rig.sensors)
         self._x = model.initial_state(check_initial_state(x0, model.rig.seesaw.half_stroke))
         self._k = 0
-        self._u = np.zeros(model.nu)
+        # The command path behind write(force): the ideal actuator holds the force; the
+        # pneumatic rig's force adapter and tube delay line turn it into the valve and
+        # transducer voltages, as in simulate (the runner saturates and delays the force).
+        self._pw = actuation_vector(model, Timing(dt=self.dt, n_sub=self.n_sub))
+        self._q = np.ascontiguousarray(self._pw[WIRE.adapter :])
+        self._act = initial_actuation(self._pw)
+        self._u = self._act[ACT.pending : ACT.pending + model.nu].copy()
+        self._x_hat = np.zeros(4)
+        self._work = np.zeros(8)
         self._rng = np.random.default_rng(seed)
         self._noise = np.empty((0, N_NOISE))
         self._noise_base = 0
@@ -177,7 +182,7 @@ class VirtualRig(AbstractRig):
         self._faults = sorted(faults, key=lambda f: f.at)
         self._active: dict[str, Fault] = {}
         self._stuck_values: dict[str, float] = {}
-        self._stuck_force: float | None = None
+        self._stuck_input: np.ndarray | None = None
         self._t0: float | None = None
         self._started = False
         self._reads = 0
@@ -247,7 +252,17 @@ class VirtualRig(AbstractRig):
         """Hold ``force`` [N] from now on (ignored in the safe state or with a stuck valve)."""
         if self._safe:
             return
-        self._u[0] = float(force)
+        self._command(float(force), self._act, self._u)
+
+    def _command(self, force: float, act: np.ndarray, u: np.ndarray) -> None:
+        """The actuator input ``u`` for a force command [N] (the adapter's state ``act``)."""
+        if not self.model.is_pneumatic:
+            u[0] = force
+            return
+        x_hat = self._x_hat
+        estimate_ideal(self._y, self._x, x_hat)
+        actuate(force, x_hat[0], x_hat[1], self._x, np.zeros(2), self.model.ps, self._pw,
+                self._q, act, u, self._work)  # fmt: skip
 
     def set_disturbance(self, load_torque: float, cart_force: float) -> None:
         """Replace the disturbance from the current plant time on."""
@@ -310,6 +325,7 @@ class VirtualRig(AbstractRig):
         )
         measure(self._x, np.zeros(N_NOISE), self.model.ps, np.zeros(N_MEAS))
         self.model.force_from(self._x, self._u)
+        self._command(0.0, self._act.copy(), self._u.copy())
         self._noise_row(0)
         self._reading()
 
@@ -329,8 +345,11 @@ class VirtualRig(AbstractRig):
             index = SENSOR_CHANNELS.index(fault.channel)
             self._stuck_values[fault.channel] = float(self._y[index])
         if fault.kind == "valve_stuck":
-            current = float(self.model.force_from(self._x, self._u))
-            self._stuck_force = current if fault.value is None else float(fault.value)
+            # the valve holds its input now, or the input that gives the force ``value``
+            stuck = self._u.copy()
+            if fault.value is not None:
+                self._command(float(fault.value), self._act.copy(), stuck)
+            self._stuck_input = stuck
         self._active[fault.kind] = fault
 
     def _die(self) -> None:
@@ -339,8 +358,8 @@ class VirtualRig(AbstractRig):
     def _effective_input(self) -> np.ndarray:
         if self._safe or "supply_lost" in self._active:
             return np.zeros_like(self._u)
-        if self._stuck_force is not None:
-            return np.full_like(self._u, self._stuck_force)
+        if self._stuck_input is not None:
+            return self._stuck_input
         return self._u
 
     def _noise_row(self, k: int) -> np.ndarray:

@@ -71,6 +71,7 @@ class SamplePath:
         self.y = np.zeros(N_MEAS)
         self.x_hat = np.zeros(4)
         self.u = np.zeros(model.nu if model is not None else 1)
+        self.nx = model.nx if model is not None else 4
         self._work = np.zeros(8)
         self._no_pressure_noise = np.zeros(2)
         self.reset()
@@ -84,6 +85,22 @@ class SamplePath:
         if x_guess is not None:
             self.start_estimator(x_guess)
         self.force_applied = 0.0
+
+    def warm_up(self, reference: np.ndarray) -> None:
+        """One sample on a resting rig, then back to t = 0 (:meth:`reset`).
+
+        numba compiles (or loads from its cache) the estimator, controller and actuator kernels
+        on first use; a real-time loop calls this before its clock starts, so its first sample
+        is not seconds late on a fresh install.
+        """
+        rest = np.zeros(4)
+        self.y[:] = 0.0
+        if self.estimator is not None:
+            self.start_estimator(rest)
+        self.estimate(rest if self.estimator is None else None, 0.0)
+        self.control(reference, 0.0)
+        self.actuate(0.0, np.zeros(self.nx))
+        self.reset()
 
     def set_controller(self, controller: AbstractController) -> None:
         """Swap the controller; its state restarts unless the new one is of the same class."""

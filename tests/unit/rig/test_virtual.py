@@ -126,3 +126,38 @@ def test_parse_fault(text, expected):
 def test_bad_fault_names_the_field(text):
     with pytest.raises(ParameterError, match="fault"):
         parse_fault(text)
+
+
+def test_a_frozen_reading_is_a_fault_only_where_the_noise_moves_the_count():
+    from cartseesaw.params import PAPER, PNEUMATIC, with_overrides
+    from cartseesaw.sensors import FLICKER_NOISE_COUNTS, readings_flicker
+
+    s = PNEUMATIC.sensors  # 0.02 mm of noise against a 0.12 mm count: a count can hold for long
+    assert s.position_noise_std < FLICKER_NOISE_COUNTS * s.position_quantum
+    assert not readings_flicker(s)
+    assert not readings_flicker(PAPER.sensors)  # no noise at all
+    assert readings_flicker(with_overrides(PAPER, NOISY).sensors)  # no ADC: any noise moves it
+    loud = {"position_noise_std": s.position_quantum, "angle_noise_std": s.angle_quantum}
+    assert readings_flicker(with_overrides(PNEUMATIC, loud).sensors)
+
+
+def test_the_virtual_pneumatic_rig_drives_its_valves_and_a_stuck_valve_holds_them():
+    from cartseesaw.pneumatics import PNEUMATIC_STATE_NAMES
+    from cartseesaw.sim.model import I_PA
+
+    i_reg = I_PA + PNEUMATIC_STATE_NAMES.index("p_reg")
+    sc = scenario_from_dict({"preset": "pneumatic", "sim": {"duration": 0.5}})
+    rig = VirtualRig.from_scenario(sc, lockstep=True)
+    p_reg0 = rig.read().truth[i_reg]
+    for _ in range(50):
+        rig.read()
+        rig.write(5.0)
+    pushed = rig.read()
+    assert pushed.truth[i_reg] > 0.99 * p_reg0 > 5e5  # the regulator holds the supply
+    assert pushed.force > 1.0  # the adapter turned +5 N into a chamber pressure difference
+    rig.inject(Fault(kind="valve_stuck"))
+    held = rig._effective_input().copy()
+    rig.write(-5.0)
+    assert np.array_equal(rig._effective_input(), held)
+    rig.safe_state()
+    assert not np.any(rig._effective_input())
