@@ -30,18 +30,20 @@ def _episode(env, policy, x0):
 
 
 @pytest.mark.parametrize(
-    ("rig_name", "controller", "observation", "task"),
+    ("rig_name", "controller", "observation", "task", "kernel"),
     [
-        ("paper", "lqr", "state", "stabilise"),
-        ("paper", "supervisory-smooth", "state", "load"),
-        ("pneumatic", "supervisory-smooth", "estimate", "stabilise"),
+        ("paper", "lqr", "state", "stabilise", "exact"),
+        ("paper", "supervisory-smooth", "state", "load", "exact"),
+        ("pneumatic", "supervisory-smooth", "estimate", "stabilise", "exact"),
+        ("paper", "lqr", "estimate", "stabilise", "fast"),
+        ("paper", "supervisory-smooth", "state", "load", "fast"),
     ],
 )
-def test_episode_matches_simulate(rig_name, controller, observation, task):
+def test_episode_matches_simulate(rig_name, controller, observation, task, kernel):
     rig = with_overrides(preset(rig_name), {"force_limit": 10.0})  # the env's action scale
     ctl = make_controller(controller, rig)
     env = CartSeesawVectorEnv(1, rig=rig, duration=1.5, observation=observation, task=task,
-                              setpoint=0.03, load_torque=0.2)  # fmt: skip
+                              setpoint=0.03, load_torque=0.2, kernel=kernel)  # fmt: skip
     xs, info = _episode(env, ControllerPolicy(ctl, env), X0)
     disturbance = None
     if task == "load":
@@ -50,7 +52,8 @@ def test_episode_matches_simulate(rig_name, controller, observation, task):
     res = simulate(rig, ctl, x0=X0, reference=SetPoint(0.03), duration=1.5,
                    disturbance=disturbance, seed=int(info["noise_seed"][0]))  # fmt: skip
     assert res.status == "ok" and xs.shape[0] == res.states.shape[0] == 1501
-    assert_allclose(xs[:, :4], res.states[:, :4], rtol=0, atol=ENV_SIMULATE_ATOL)
+    atol = ENV_SIMULATE_ATOL if kernel == "exact" else ENV_FAST_ATOL
+    assert_allclose(xs[:, :4], res.states[:, :4], rtol=0, atol=atol)
 
 
 def test_valve_action_is_the_force_path_past_the_adapter():
@@ -85,23 +88,52 @@ def test_lqr_return_is_minus_its_own_cost_and_beats_doing_nothing():
     assert np.all(got["return"] < 0)
 
 
-@pytest.mark.parametrize("kw", [{}, {"task": "track", "action_repeat": 3},
-                                {"overrides": {"position_noise_std": 1e-4}}])  # fmt: skip
+@pytest.mark.parametrize(
+    "kw",
+    [
+        {},
+        {"task": "track", "action_repeat": 3, "observation": "sensors", "previous_action": True},
+        {"task": "load", "load_torque": 0.3, "delay_steps": 1, "n_sub": 2},
+        {"observation": "estimate", "overrides": {"position_noise_std": 1e-4}, "n_sub": 1,
+         "randomize": ["cart_mass=20%"], "randomize_pool": 5},
+    ],
+)  # fmt: skip
 def test_fast_kernel_agrees_with_exact_to_round_off(kw):
-    exact = CartSeesawVectorEnv(40, duration=1.0, **kw)
-    fast = CartSeesawVectorEnv(40, duration=1.0, kernel="fast", **kw)
+    # 70 envs: one full lane block and a partial one; actions up to ±1 make some fall over, and
+    # 1 s episodes end by the time limit, so resets and frozen lanes are covered too
+    exact = CartSeesawVectorEnv(70, duration=1.0, kernel="exact", **kw)
+    fast = CartSeesawVectorEnv(70, duration=1.0, **kw)
+    assert fast._core.kernel == "fast"
     assert_allclose(fast.reset(seed=3)[0], exact.reset(seed=3)[0], rtol=0, atol=0)
-    actions = np.random.default_rng(0).uniform(-0.3, 0.3, (1100, 40, 1))  # past one reset
+    actions = np.random.default_rng(0).uniform(-1.0, 1.0, (1100, 70, 1))
+    ended = 0
     for a in actions:
         got, want = fast.step(a), exact.step(a)
         assert_allclose(got[0], want[0], rtol=0, atol=ENV_FAST_ATOL)
         assert_allclose(got[1], want[1], rtol=0, atol=ENV_FAST_ATOL)
         assert np.array_equal(got[2], want[2]) and np.array_equal(got[3], want[3])
+        ended += int(got[2].sum())
+    assert ended > 0  # some episodes terminated early
 
 
-def test_fast_kernel_refuses_what_it_does_not_run():
+def test_threads_give_the_serial_result_bit_for_bit():
+    kw = {"duration": 0.5, "task": "track", "action_repeat": 2}
+    serial = CartSeesawVectorEnv(600, threads=False, **kw)
+    threaded = CartSeesawVectorEnv(600, threads=True, **kw)
+    assert threaded._core.parallel and not serial._core.parallel
+    serial.reset(seed=1)
+    threaded.reset(seed=1)
+    for a in np.random.default_rng(1).uniform(-1.0, 1.0, (300, 600, 1)):
+        got, want = threaded.step(a), serial.step(a)
+        for g, w in zip(got[:4], want[:4], strict=True):
+            assert np.array_equal(g, w)
+
+
+def test_fast_kernel_refuses_what_it_does_not_run_and_auto_falls_back():
     from cartseesaw.errors import ParameterError
 
-    for kw in ({"rig": "pneumatic"}, {"task": "load"}):
-        with pytest.raises(ParameterError, match="kernel"):
-            CartSeesawVectorEnv(2, kernel="fast", **kw)
+    with pytest.raises(ParameterError, match="kernel"):
+        CartSeesawVectorEnv(2, rig="pneumatic", kernel="fast")
+    assert CartSeesawVectorEnv(2, rig="pneumatic")._core.kernel == "exact"
+    assert CartSeesawVectorEnv(2)._core.kernel == "fast"
+    assert CartSeesawVectorEnv(2, kernel="exact")._core.kernel == "exact"

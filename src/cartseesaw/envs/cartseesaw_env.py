@@ -200,6 +200,8 @@ class CartSeesawVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         self._rngs: list[np.random.Generator | None] = [None] * self.num_envs
         self._autoreset = np.zeros(self.num_envs, dtype=np.bool_)
         self._ready = np.zeros(self.num_envs, dtype=np.bool_)
+        self._all_ready = False
+        self._pending = 0
         self._drawing: RigDrawing | None = None
 
     def _rng(self, i: int) -> np.random.Generator:
@@ -237,65 +239,76 @@ class CartSeesawVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
             raise field_error("options", sorted(options), "reset_mask and x0 only")
         x0_rows = None if x0 is None else np.broadcast_to(np.asarray(x0, dtype=float), (n, 4))
         core = self._core
+        core.fresh_outputs(keep=True)  # the arrays returned before stay as they were
         for i in np.flatnonzero(mask):
             if seeds[i] is not None:
                 self._rngs[i] = seeding.np_random(seeds[i])[0]
             core.reset_env(int(i), self._rng(int(i)), None if x0_rows is None else x0_rows[i])
         self._autoreset[mask] = False
+        self._pending = int(np.count_nonzero(self._autoreset))
         self._ready[mask] = True
+        self._all_ready = bool(self._ready.all())
         info = {"noise_seed": core.noise_seed.copy(), "_noise_seed": mask.copy()}
         return core.obs.copy(), info
 
     def step(
         self, actions: Any
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
-        """Step every environment once (one compiled call), then autoreset as the mode says."""
+        """Step every environment once (one compiled call), then autoreset as the mode says.
+
+        The arrays returned are the step's own (the kernel writes a fresh set each step, so no
+        copy is made and none is written again).
+        """
         core = self._core
         n, na = self.num_envs, core.action_size
-        a = np.asarray(actions, dtype=np.float64)
-        if a.shape == (n,) and na == 1:
-            a = a.reshape(n, 1)
+        a = actions
+        if not (isinstance(a, np.ndarray) and a.dtype == np.float64 and a.flags.c_contiguous):
+            a = np.ascontiguousarray(a, dtype=np.float64)
         if a.shape != (n, na):
-            raise field_error("actions", f"shape {a.shape}", f"shape ({n}, {na})")
-        if not np.isfinite(a).all():
+            if a.shape == (n,) and na == 1:
+                a = a.reshape(n, 1)
+            else:
+                raise field_error("actions", f"shape {a.shape}", f"shape ({n}, {na})")
+        total = float(a.sum())
+        if total - total != 0.0 and not np.isfinite(a).all():  # inf or NaN in the sum
             raise field_error("actions", "non-finite values", "finite numbers in [-1, 1]")
-        if not self._ready.all():
+        if not self._all_ready:
             raise gym.error.ResetNeeded("call reset() before step()")
-        a = np.ascontiguousarray(a)
         mode = self.autoreset_mode
-        if mode == AutoresetMode.DISABLED and self._autoreset.any():
+        if mode == AutoresetMode.DISABLED and self._pending:
             raise gym.error.ResetNeeded(
                 f"environments {np.flatnonzero(self._autoreset)[:5].tolist()} ended: reset them "
                 'with reset(options={"reset_mask": mask}) (autoreset_mode DISABLED)'
             )
-        core.step(a)
-        infos: dict[str, Any] = {}
+        core.fresh_outputs()
+        ended = core.step(a)
         if mode == AutoresetMode.NEXT_STEP:
-            for i in np.flatnonzero(self._autoreset):
-                core.reset_env(int(i), self._rng(int(i)))
-            self._autoreset = core.terminated | core.truncated
-        elif mode == AutoresetMode.SAME_STEP:
-            done = core.terminated | core.truncated
-            if done.any():
-                final = np.full(n, None, dtype=object)
-                obs, rew = core.obs.copy(), core.reward.copy()
-                term, trunc = core.terminated.copy(), core.truncated.copy()
-                for i in np.flatnonzero(done):
-                    final[i] = obs[i].copy()
+            if self._pending:
+                for i in np.flatnonzero(self._autoreset):
                     core.reset_env(int(i), self._rng(int(i)))
-                    obs[i] = core.obs[i]
-                infos = {"final_obs": final, "_final_obs": done, "final_info": {},
-                         "_final_info": done}  # fmt: skip
-                return obs, rew, term, trunc, infos
-        else:
-            self._autoreset = core.terminated | core.truncated
-        return (
-            core.obs.copy(),
-            core.reward.copy(),
-            core.terminated.copy(),
-            core.truncated.copy(),
-            infos,
-        )
+            self._mark_ended(ended)
+        elif mode == AutoresetMode.SAME_STEP and ended:
+            done = core.terminated | core.truncated
+            final = np.full(n, None, dtype=object)
+            rew, term, trunc = core.reward.copy(), core.terminated.copy(), core.truncated.copy()
+            for i in np.flatnonzero(done):
+                final[i] = core.obs[i].copy()
+                core.reset_env(int(i), self._rng(int(i)))
+            infos = {"final_obs": final, "_final_obs": done, "final_info": {},
+                     "_final_info": done}  # fmt: skip
+            return core.obs, rew, term, trunc, infos
+        elif mode == AutoresetMode.DISABLED:
+            self._mark_ended(ended)
+        return core.obs, core.reward, core.terminated, core.truncated, {}
+
+    def _mark_ended(self, ended: int) -> None:
+        # which environments ended this step (the kernel counted them: none, no array work)
+        if ended:
+            self._autoreset = self._core.terminated | self._core.truncated
+            self._pending = int(np.count_nonzero(self._autoreset))
+        elif self._pending:
+            self._autoreset[:] = False
+            self._pending = 0
 
     def render(self) -> tuple[np.ndarray, ...] | None:
         """RGB images of every environment's rig, to scale."""

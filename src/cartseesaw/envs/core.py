@@ -23,7 +23,7 @@ from ..disturbances import Disturbance, Pulse
 from ..errors import field_error
 from ..params import RigParams, preset, with_overrides
 from ..sensors import N_MEAS, N_NOISE
-from ..sim.model import RigModel, build_model
+from ..sim.model import PLANT, RigModel, build_model
 from ..sim.sample import actuation_vector, initial_actuation, reference_schedule, uses_noise
 from ..timing import MAX_ABS_ANGLE, Timing, check_initial_state
 from ..trajectories import SetPoint, SetPointSequence
@@ -33,9 +33,10 @@ from .kernel import ENV, NOISE_PAGE, OBS_MODES, REF_COLS, reset_obs, step_all
 
 TASKS = ("stabilise", "track", "load")
 """Tasks: hold a set point, track a random set-point sequence, reject a load-torque step."""
-KERNELS = ("exact", "fast")
-"""``exact``: the engine's sample, equal to ``simulate``; ``fast``: its RK4 across lanes of
-environments with the fast batch kernel's sin/cos (ideal rigid rig, no load torque)."""
+KERNELS = ("auto", "exact", "fast")
+"""``exact``: the engine's sample, equal to ``simulate``; ``fast``: the same sample across lanes of
+environments (SIMD) with the fast batch kernel's sin/cos, on the ideal rigid rig; ``auto``:
+``fast`` where it runs, else ``exact``."""
 ACTIONS = ("force", "valves")
 """Action kinds: the force command, or (pneumatic rig) the two valve voltages."""
 DEFAULT_FORCE_LIMIT = 10.0
@@ -46,6 +47,16 @@ DEFAULT_PENALTY = 100.0
 any episode LQR survives from the default starting states, so falling never pays."""
 PARALLEL_FROM = 64
 """Vector envs at least this large step in parallel threads (below, thread launch costs more)."""
+LANE_CHUNK = 8
+"""Lane blocks (of :data:`~cartseesaw.envs.kernel.LANES` envs) one parallel task steps."""
+
+
+def lanes_unsupported(models: Sequence[RigModel]) -> str:
+    """Why the lane kernel cannot run these rigs ('' when it can)."""
+    for m in models:
+        if m.nx != 4 or m.is_pneumatic or m.pp[PLANT.linear] != 0.0:
+            return "it runs the ideal actuator on the nonlinear rigid plant without friction"
+    return ""
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -95,11 +106,16 @@ class EnvSettings:
         Starting states: r uniform in ±init_r [m], θ in ±init_theta_deg [deg], at rest.
     r_dot_bound, theta_dot_bound : float
         Half-widths of the observation box for the velocities [m/s], [rad/s].
-    kernel : {"exact", "fast"}
+    kernel : {"auto", "exact", "fast"}
         ``exact`` runs the engine's sample (an episode equals ``simulate`` to 1e-12). ``fast``
-        (the ideal rig without friction, stabilise or track) runs the RK4 sub-steps across
-        lanes of environments with the fast batch kernel's polynomial sin/cos and FMA, as
+        (the ideal rig: rigid, no friction; every task, observation and noise setting) runs
+        the same sample for lanes of environments at once, each stage a SIMD loop over the
+        lanes, with the fast batch kernel's polynomial sin/cos and FMA, as
         ``simulate_batch(kernel="fast")`` does: it agrees with ``exact`` to round-off.
+        ``auto`` (default): ``fast`` where it runs, ``exact`` elsewhere (the pneumatic rig).
+    threads : bool or None
+        Step a vector env in numba's threads: None (default) from
+        :data:`PARALLEL_FROM` environments on, or always (True) or never (False).
     """
 
     rig: str | RigParams = "paper"
@@ -129,7 +145,8 @@ class EnvSettings:
     init_theta_deg: float = 2.0
     r_dot_bound: float = 5.0
     theta_dot_bound: float = 10.0
-    kernel: str = "exact"
+    kernel: str = "auto"
+    threads: bool | None = None
 
     def timing(self) -> Timing:
         """The sample grid; ``n_sub`` None takes the engine's default (``Timing().n_sub``)."""
@@ -298,14 +315,16 @@ class EnvCore:
         cfg[ENV.use_noise] = 1.0 if self.use_noise else 0.0
         cfg[ENV.use_p_noise] = 1.0 if self.use_p_noise else 0.0
         cfg[ENV.bound : ENV.bound + 4] = (r_bound, rd_bound, th_bound, thd_bound)
-        if _choice("kernel", spec.kernel, KERNELS) == "fast":
-            rigid = all(m.nx == 4 and not m.is_pneumatic for m in pool.models)
-            if not rigid or spec.task == "load":
-                raise field_error(
-                    "kernel", "fast", "'exact' here",
-                    hint="the fast kernel runs the ideal rig without friction or load torque",
-                )  # fmt: skip
-            cfg[ENV.lanes] = 1.0
+        kernel = _choice("kernel", spec.kernel, KERNELS)
+        why = lanes_unsupported(pool.models) if kernel != "exact" else ""
+        if kernel == "fast" and why:
+            raise field_error(
+                "kernel", "fast", "'exact' or 'auto' here", hint=f"the fast kernel: {why}"
+            )
+        self.kernel = "exact" if kernel == "exact" or why else "fast"
+        cfg[ENV.lanes] = 1.0 if self.kernel == "fast" else 0.0
+        cfg[ENV.measured] = 1.0 if spec.observation != "state" else 0.0
+        cfg[ENV.chunk] = LANE_CHUNK
         self.cfg = cfg
         self.limit = limit
 
@@ -367,7 +386,11 @@ class EnvCore:
         self.reward = np.zeros(n)
         self.terminated = np.zeros(n, dtype=np.bool_)
         self.truncated = np.zeros(n, dtype=np.bool_)
-        self.parallel = n >= PARALLEL_FROM
+        if spec.threads is not None and not isinstance(spec.threads, bool):
+            raise field_error(
+                "threads", spec.threads, "true, false or None (from PARALLEL_FROM envs)"
+            )
+        self.parallel = n >= PARALLEL_FROM if spec.threads is None else spec.threads and n > 1
         self._tables = (self.pp, self.pa, self.ps, self.pw)
         self._sched = (self.ref_t, self.ref_rows, self.dist_t, self.dist_v)
         self._out = (self.obs, self.reward, self.terminated, self.truncated)
@@ -451,15 +474,29 @@ class EnvCore:
                 self.p_noise[i, half : half + NOISE_PAGE] = draw
             self.page[i] = page
 
-    def step(self, actions: np.ndarray) -> None:
-        """Step every environment with ``actions`` (N, action_size); results in the out tables."""
+    def step(self, actions: np.ndarray) -> int:
+        """Step every environment with ``actions`` (N, action_size); results in the out tables.
+
+        Returns how many environments' episodes ended (terminated or truncated).
+        """
         if self.use_noise or self.use_p_noise:
             self._refill()
-        step_all(
+        return step_all(
             self.parallel, actions, self.x, self.act, self.x_hat, self.y, self.prev, self.k,
             self.ri, self.pool_row, self._tables, self.noise, self.p_noise, self._sched, self.cfg,
             self._out,
         )  # fmt: skip
+
+    def fresh_outputs(self, keep: bool = False) -> None:
+        """Give the step new output tables, so arrays handed out before are never written again.
+
+        ``keep`` copies the current contents (before resets write into them); otherwise the
+        tables are left uninitialised, for a step, which writes every row.
+        """
+        make = np.copy if keep else np.empty_like
+        self.obs, self.reward = make(self.obs), make(self.reward)
+        self.terminated, self.truncated = make(self.terminated), make(self.truncated)
+        self._out = (self.obs, self.reward, self.terminated, self.truncated)
 
     def time(self, i: int) -> float:
         """Simulated time of environment ``i`` [s]."""

@@ -27,7 +27,7 @@ from ..layout import declare
 from ..plant import SEESAW
 from ..sensors import N_MEAS, N_NOISE, measure
 from ..sim.fast import _acc_lane
-from ..sim.model import ACTUATOR, ACTUATOR_PNEUMATIC, cart_force
+from ..sim.model import ACTUATOR, ACTUATOR_PNEUMATIC, cart_force, disturbance_at
 from ..sim.rigid import rk4_rigid
 from ..sim.sample import (
     ACT,
@@ -57,20 +57,26 @@ ENV = declare(
     "use_p_noise",
     ("bound", 4),
     "lanes",
+    "measured",
+    "chunk",
 )
 """Layout of the settings vector ``cfg``: sample period [s], RK4 sub-steps, samples per step,
 samples per episode, the fall-over angle [rad], valve action (1.0) or force action, the valve
 voltage range [V], the observation mode (:data:`OBS_MODES`), previous action observed (1.0), the
 reward weights Q (4) and R, the termination penalty, noise on (1.0) for the sensors and for the
 pressure sensors, the observation box half-widths of r [m], ṙ [m/s], θ [rad], θ̇ [rad/s], then
-whether the lane-batched RK4 (:func:`_step_lanes`) runs."""
+whether the lane kernel (:func:`_step_lanes`) runs, whether it measures (1.0: the observation
+reads the measurement or the estimate; otherwise it leaves ``y`` and ``x_hat`` as they were, as
+nothing in the ideal rig's step reads them), and the lane blocks one parallel task of it steps."""
 
 OBS_MODES = ("state", "estimate", "sensors")
 """Observation modes: the true state, the ideal estimator's estimate, the two sensor readings."""
 NOISE_PAGE = 256
 """Samples of pre-drawn noise per page; each environment holds two pages (a ring)."""
 BLOCK = 32
-"""Environments one parallel task steps in turn, with its scratch arrays allocated once."""
+"""Environments one parallel task of the exact kernel steps in turn, its scratch allocated once."""
+LANES = 64
+"""Environments the lane kernel advances together: its inner loops run over them (SIMD)."""
 REF_COLS = 5
 """Columns of a reference row: r*, ṙ*, θ*, θ̇*, τ* (``AbstractController.step``'s reference)."""
 
@@ -123,6 +129,14 @@ def pass_valves(v_a, v_b, v_reg, pw, act, u):
 
 
 @njit(cache=True, inline="always")
+def _bounded(v, bound):
+    """(``v`` clipped to ±``bound``, NaN to 0; whether ``v`` was inside): one observation entry."""
+    inside = abs(v) <= bound
+    clipped = min(max(v, -bound), bound) if math.isfinite(v) else 0.0
+    return (v if inside else clipped), inside
+
+
+@njit(cache=True, inline="always")
 def _observe(i, x, x_hat, y, ref, prev, na, cfg, obs):
     """Write environment ``i``'s observation; whether it was inside the box (before clipping)."""
     mode = int(cfg[ENV.obs_mode])
@@ -130,21 +144,13 @@ def _observe(i, x, x_hat, y, ref, prev, na, cfg, obs):
     inside = True
     if mode == 2:
         for j in range(N_MEAS):
-            b = cfg[ENV.bound + 2 * j]
-            v = y[j]
-            if not abs(v) <= b:
-                inside = False
-                v = min(max(v, -b), b) if math.isfinite(v) else 0.0
-            obs[i, c] = v
+            obs[i, c], ok = _bounded(y[j], cfg[ENV.bound + 2 * j])
+            inside = inside and ok
             c += 1
     else:
         for j in range(4):
-            b = cfg[ENV.bound + j]
-            v = x[j] if mode == 0 else x_hat[j]
-            if not abs(v) <= b:
-                inside = False
-                v = min(max(v, -b), b) if math.isfinite(v) else 0.0
-            obs[i, c] = v
+            obs[i, c], ok = _bounded(x[j] if mode == 0 else x_hat[j], cfg[ENV.bound + j])
+            inside = inside and ok
             c += 1
     obs[i, c] = ref[0]
     obs[i, c + 1] = ref[2]
@@ -217,6 +223,7 @@ def _step_block(
     dti = np.empty(dist_t.shape[1])
     dvi = np.empty((dist_t.shape[1], 2))
     loaded = -1
+    n_done = 0
     dt = cfg[ENV.dt]
     n_sub = int(cfg[ENV.n_sub])
     repeat = int(cfg[ENV.repeat])
@@ -310,6 +317,7 @@ def _step_block(
         reward[i] = -cost - (cfg[ENV.penalty] if terminated else 0.0)
         term[i] = terminated
         trunc[i] = truncated
+        n_done += 1 if terminated or truncated else 0
         k[i] = kk
         ri[i] = rr
         for j in range(nx):
@@ -320,49 +328,53 @@ def _step_block(
             x_hat[i, j] = xh[j]
         for j in range(N_MEAS):
             y[i, j] = yi[j]
+    return n_done
 
 
 @njit(cache=True, fastmath={"contract"}, error_model="numpy")
 def _step_lanes(
     lo, hi, a, x, act, x_hat, y, prev, k, ri, rows, tables, noise, p_noise, sched, cfg, out
 ):
-    # The ideal rigid rig without disturbances (``kernel="fast"``): the sample of _step_block,
-    # with the RK4 sub-steps run across the block's environments as lanes, the stages of
-    # rk4_rigid around the fast batch kernel's Eq. (3) (sim/fast.py: polynomial sin/cos, FMA),
-    # so LLVM vectorises them. Everything else is the exact path's, per environment.
+    # The ideal rigid rig (``kernel="fast"``): the sample of _step_block for LANES environments
+    # at a time, every stage a loop over the lanes so that LLVM vectorises it: the held force
+    # (hold_force), the reward, the RK4 sub-steps (rk4_rigid around the fast batch kernel's
+    # Eq. (3): polynomial sin/cos, FMA), the end checks and the observation. Only the reference
+    # and disturbance look-ups (track and load tasks) and the measurement stay per lane. A lane
+    # that ends inside an action repeat is frozen by selects, not branches. Returns the number
+    # of environments that ended.
     pp, pa, ps, pw = tables
     ref_t, ref_rows, dist_t, dist_v = sched
     obs, reward, term, trunc = out
-    n = hi - lo
-    na = a.shape[1]
-    r = np.empty(n)
-    rd = np.empty(n)
-    th = np.empty(n)
-    thd = np.empty(n)
-    m = np.empty(n)
-    g = np.empty(n)
-    jj = np.empty(n)
-    ks = np.empty(n)
-    wl = np.empty(n)
-    cp = np.empty(n)
-    rmax = np.empty(n)
-    stops = np.empty(n)
-    k_stop = np.empty(n)
-    c_stop = np.empty(n)
-    force = np.zeros(n)
-    cmd = np.empty(n)
-    pending = np.empty(n)
-    cost = np.zeros(n)
-    steps = np.empty(n, dtype=np.int64)
-    refs = np.empty(n, dtype=np.int64)
-    alive = np.ones(n, dtype=np.bool_)
-    ended = np.zeros(n, dtype=np.bool_)
-    cut = np.zeros(n, dtype=np.bool_)
-    xi = np.empty(4)
-    yi = np.zeros(N_MEAS)
-    xh = np.empty((n, 4))
-    ym = np.empty((n, N_MEAS))
+    L = LANES
+    # lane state, rig (reloaded where a lane's pool row changes), command, reference, flags
+    s4 = np.empty((4, L))
+    rig = np.empty((12, L))
+    psr = np.empty(ps.shape[1])
+    ps_row = -1
+    row_of = np.full(L, -1, dtype=np.int64)
+    cmd = np.empty(L)
+    pend = np.empty(L)
+    force = np.empty(L)
+    cost = np.empty(L)
+    ref = np.empty((REF_COLS, L))
+    load = np.zeros((6, L))
+    t_sample = np.empty(L)
+    xh = np.empty((4, L))
+    ym = np.empty((N_MEAS, L))
+    sig = np.empty((4, L))
+    steps = np.empty(L, dtype=np.int64)
+    refs = np.empty(L, dtype=np.int64)
+    alive = np.empty(L, dtype=np.bool_)
+    ended = np.empty(L, dtype=np.bool_)
+    cut = np.empty(L, dtype=np.bool_)
+    inside = np.empty(L, dtype=np.bool_)
+    xl = np.empty(4)
+    yl = np.zeros(N_MEAS)
+    xhl = np.empty(4)
     nrow = np.zeros(N_NOISE)
+    r, rd, th, thd = s4[0], s4[1], s4[2], s4[3]
+    m, g, jj, ks, wl, cp = rig[0], rig[1], rig[2], rig[3], rig[4], rig[5]
+    rmax, stops, k_stop, c_stop, lim, delay = rig[6], rig[7], rig[8], rig[9], rig[10], rig[11]
     dt = cfg[ENV.dt]
     n_sub = int(cfg[ENV.n_sub])
     h = dt / n_sub
@@ -370,209 +382,201 @@ def _step_lanes(
     n_samples = int(cfg[ENV.n_samples])
     limit_angle = cfg[ENV.angle_limit]
     use_noise = cfg[ENV.use_noise] != 0.0
+    measured = cfg[ENV.measured] != 0.0
+    mode = int(cfg[ENV.obs_mode])
+    q0, q1, q2, q3 = cfg[ENV.q], cfg[ENV.q + 1], cfg[ENV.q + 2], cfg[ENV.q + 3]
+    rw = cfg[ENV.r_weight]
+    penalty = cfg[ENV.penalty]
+    n_sig = N_MEAS if mode == 2 else 4
+    na = a.shape[1]
     ring = noise.shape[1]
-    for ln in range(n):
-        i = lo + ln
-        r[ln] = x[i, 0]
-        rd[ln] = x[i, 1]
-        th[ln] = x[i, 2]
-        thd[ln] = x[i, 3]
-        m[ln] = pp[i, SEESAW.cart_mass]
-        g[ln] = pp[i, SEESAW.gravity]
-        jj[ln] = pp[i, SEESAW.seesaw_inertia]
-        ks[ln] = pp[i, SEESAW.spring_stiffness]
-        wl[ln] = pp[i, SEESAW.seesaw_weight] * pp[i, SEESAW.pivot_offset]
-        cp[ln] = pp[i, SEESAW.pivot_damping]
-        rmax[ln] = pp[i, SEESAW.half_stroke]
-        stops[ln] = pp[i, SEESAW.end_stops]
-        k_stop[ln] = pp[i, SEESAW.end_stop_stiffness]
-        c_stop[ln] = pp[i, SEESAW.end_stop_damping]
-        cmd[ln] = min(max(a[i, 0], -1.0), 1.0) * pw[i, WIRE.force_limit]
-        pending[ln] = act[i, ACT.pending]
-        steps[ln] = k[i]
-        refs[ln] = ri[i]
-        for j in range(4):
-            xh[ln, j] = x_hat[i, j]
-        for j in range(N_MEAS):
-            ym[ln, j] = y[i, j]
-    for _ in range(repeat):
-        for ln in range(n):
-            if not alive[ln]:
-                continue
-            i = lo + ln
-            t = steps[ln] * dt
-            rr = _ref_row(ref_t, i, refs[ln], t)
-            refs[ln] = rr
-            delay = pw[i, WIRE.delay_steps] != 0.0
-            f, pending[ln] = hold_force(cmd[ln], pw[i, WIRE.force_limit], delay, pending[ln])
-            force[ln] = f
-            e = 0.0
-            d = r[ln] - ref_rows[i, rr, 0]
-            e += cfg[ENV.q] * d * d
-            d = rd[ln] - ref_rows[i, rr, 1]
-            e += cfg[ENV.q + 1] * d * d
-            d = th[ln] - ref_rows[i, rr, 2]
-            e += cfg[ENV.q + 2] * d * d
-            d = thd[ln] - ref_rows[i, rr, 3]
-            e += cfg[ENV.q + 3] * d * d
-            df = f - ref_rows[i, rr, 4]
-            cost[ln] += dt * (e + cfg[ENV.r_weight] * df * df)
-        for _s in range(n_sub):
-            for ln in range(n):
-                f = force[ln]
-                p = (m[ln], g[ln], jj[ln], ks[ln], wl[ln], cp[ln], rmax[ln], stops[ln],
-                     k_stop[ln], c_stop[ln])  # fmt: skip
-                r[ln], rd[ln], th[ln], thd[ln] = rk4_rigid(
-                    r[ln], rd[ln], th[ln], thd[ln], h, f, 0.0, f, 0.0, f, 0.0, _acc_lane, p
-                )
-        for ln in range(n):
-            if not alive[ln]:
-                continue
-            i = lo + ln
-            steps[ln] += 1
-            kk = steps[ln]
-            xi[0] = r[ln]
-            xi[1] = rd[ln]
-            xi[2] = th[ln]
-            xi[3] = thd[ln]
-            if use_noise:
-                nrow[0] = noise[i, kk % ring, 0]
-                nrow[1] = noise[i, kk % ring, 1]
-            measure(xi, nrow, ps[i], yi, kk * dt)
-            ym[ln, 0] = yi[0]
-            ym[ln, 1] = yi[1]
-            xh[ln, 0] = yi[0]
-            xh[ln, 1] = xi[1]
-            xh[ln, 2] = yi[1]
-            xh[ln, 3] = xi[3]
-            finite = True
+    n_ref = ref_t.shape[1]
+    has_dist = dist_t.shape[1] > 1
+    n_done = 0
+    for b0 in range(lo, hi, L):
+        nl = min(L, hi - b0)
+        for ln in range(nl):
+            i = b0 + ln
+            if rows[i] != row_of[ln]:
+                row_of[ln] = rows[i]
+                m[ln] = pp[i, SEESAW.cart_mass]
+                g[ln] = pp[i, SEESAW.gravity]
+                jj[ln] = pp[i, SEESAW.seesaw_inertia]
+                ks[ln] = pp[i, SEESAW.spring_stiffness]
+                wl[ln] = pp[i, SEESAW.seesaw_weight] * pp[i, SEESAW.pivot_offset]
+                cp[ln] = pp[i, SEESAW.pivot_damping]
+                rmax[ln] = pp[i, SEESAW.half_stroke]
+                stops[ln] = pp[i, SEESAW.end_stops]
+                k_stop[ln] = pp[i, SEESAW.end_stop_stiffness]
+                c_stop[ln] = pp[i, SEESAW.end_stop_damping]
+                lim[ln] = pw[i, WIRE.force_limit]
+                delay[ln] = pw[i, WIRE.delay_steps]
             for j in range(4):
-                if not math.isfinite(xi[j]):
-                    finite = False
-            if not finite or abs(xi[2]) >= limit_angle or abs(xi[0]) >= rmax[ln]:
-                ended[ln] = True
-            elif kk >= n_samples:
-                cut[ln] = True
-            if ended[ln] or cut[ln]:
-                alive[ln] = False
-                _finish_lane(
-                    i,
-                    ln,
-                    xi,
-                    r,
-                    rd,
-                    th,
-                    thd,
-                    a,
-                    x,
-                    act,
-                    x_hat,
-                    y,
-                    prev,
-                    k,
-                    ri,
-                    pending,
-                    refs,
-                    steps,
-                    xh,
-                    ym,
-                    ref_t,
-                    ref_rows,
-                    cost,
-                    ended,
-                    cut,
-                    na,
-                    cfg,
-                    out,
-                )
-    for ln in range(n):
-        if alive[ln]:
-            _finish_lane(
-                lo + ln,
-                ln,
-                xi,
-                r,
-                rd,
-                th,
-                thd,
-                a,
-                x,
-                act,
-                x_hat,
-                y,
-                prev,
-                k,
-                ri,
-                pending,
-                refs,
-                steps,
-                xh,
-                ym,
-                ref_t,
-                ref_rows,
-                cost,
-                ended,
-                cut,
-                na,
-                cfg,
-                out,
-            )
+                s4[j, ln] = x[i, j]
+            if measured:
+                for j in range(4):
+                    xh[j, ln] = x_hat[i, j]
+                for j in range(N_MEAS):
+                    ym[j, ln] = y[i, j]
+            cmd[ln] = min(max(a[i, 0], -1.0), 1.0) * lim[ln]
+            pend[ln] = act[i, ACT.pending]
+            steps[ln] = k[i]
+            refs[ln] = ri[i]
+            for j in range(REF_COLS):
+                ref[j, ln] = ref_rows[i, ri[i], j]
+        for ln in range(nl):
+            cost[ln] = 0.0
+            alive[ln] = True
+            ended[ln] = False
+            cut[ln] = False
+        for _ in range(repeat):
+            if n_ref > 1:
+                _move_refs(b0, nl, ref_t, ref_rows, refs, steps, dt, ref)
+            # the held force and the sample's reward (a frozen lane keeps its values)
+            for ln in range(nl):
+                f, held = hold_force(cmd[ln], lim[ln], delay[ln] != 0.0, pend[ln])
+                d0 = r[ln] - ref[0, ln]
+                d1 = rd[ln] - ref[1, ln]
+                d2 = th[ln] - ref[2, ln]
+                d3 = thd[ln] - ref[3, ln]
+                e = q0 * d0 * d0 + q1 * d1 * d1 + q2 * d2 * d2 + q3 * d3 * d3
+                df = f - ref[4, ln]
+                c = cost[ln] + dt * (e + rw * df * df)
+                live = alive[ln]
+                cost[ln] = c if live else cost[ln]
+                pend[ln] = held if live else pend[ln]
+                force[ln] = f
+            # RK4 over the lanes: rk4_rigid's stages around Eq. (3) with the fast sin/cos
+            for sub in range(n_sub):
+                if has_dist:
+                    _lane_loads(b0, nl, steps, dt, sub, h, dist_t, dist_v, load, t_sample)
+                for ln in range(nl):
+                    f = force[ln]
+                    p = (m[ln], g[ln], jj[ln], ks[ln], wl[ln], cp[ln], rmax[ln], stops[ln],
+                         k_stop[ln], c_stop[ln])  # fmt: skip
+                    r1, rd1, th1, thd1 = rk4_rigid(
+                        r[ln], rd[ln], th[ln], thd[ln], h, f + load[1, ln], load[0, ln],
+                        f + load[3, ln], load[2, ln], f + load[5, ln], load[4, ln], _acc_lane, p,
+                    )  # fmt: skip
+                    live = alive[ln]
+                    r[ln] = r1 if live else r[ln]
+                    rd[ln] = rd1 if live else rd[ln]
+                    th[ln] = th1 if live else th[ln]
+                    thd[ln] = thd1 if live else thd[ln]
+            for ln in range(nl):
+                steps[ln] += 1 if alive[ln] else 0
+            # the next sample's measurement and estimate, when the observation reads them (per
+            # lane: numba counts references to the arrays measure takes, ~50 ns a call)
+            if measured:
+                for ln in range(nl):
+                    if not alive[ln]:
+                        continue
+                    kk = steps[ln]
+                    if row_of[ln] != ps_row:  # the lane's sensors (one copy per rig in turn)
+                        ps_row = row_of[ln]
+                        for j in range(psr.size):
+                            psr[j] = ps[b0 + ln, j]
+                    for j in range(4):
+                        xl[j] = s4[j, ln]
+                    if use_noise:
+                        nrow[0] = noise[b0 + ln, kk % ring, 0]
+                        nrow[1] = noise[b0 + ln, kk % ring, 1]
+                    measure(xl, nrow, psr, yl, kk * dt)
+                    estimate_ideal(yl, xl, xhl)
+                    for j in range(N_MEAS):
+                        ym[j, ln] = yl[j]
+                    for j in range(4):
+                        xh[j, ln] = xhl[j]
+            # episode ends: fall-over, end stop or not finite (terminated), time limit (truncated)
+            n_live = 0
+            for ln in range(nl):
+                # bitwise on bools: no branches in the loop
+                live = alive[ln]
+                finite = (math.isfinite(r[ln]) & math.isfinite(rd[ln]) & math.isfinite(th[ln])
+                          & math.isfinite(thd[ln]))  # fmt: skip
+                fell = ~finite | (abs(th[ln]) >= limit_angle) | (abs(r[ln]) >= rmax[ln])
+                end = live & fell
+                stop = live & ~fell & (steps[ln] >= n_samples)
+                ended[ln] = ended[ln] | end
+                cut[ln] = cut[ln] | stop
+                alive[ln] = live & ~(end | stop)
+                n_live += 1 if alive[ln] else 0
+            if n_live == 0:
+                break
+        if n_ref > 1:
+            _move_refs(b0, nl, ref_t, ref_rows, refs, steps, dt, ref)
+        # the observation: the signals clipped to the box, the set point, the previous action
+        for j in range(n_sig):
+            for ln in range(nl):
+                sig[j, ln] = s4[j, ln] if mode == 0 else (xh[j, ln] if mode == 1 else ym[j, ln])
+        for ln in range(nl):
+            inside[ln] = True
+        for j in range(n_sig):
+            bound = cfg[ENV.bound + (2 * j if mode == 2 else j)]
+            for ln in range(nl):
+                v, ok = _bounded(sig[j, ln], bound)
+                obs[b0 + ln, j] = v
+                inside[ln] = inside[ln] and ok
+        c = n_sig
+        for ln in range(nl):
+            i = b0 + ln
+            obs[i, c] = ref[0, ln]
+            obs[i, c + 1] = ref[2, ln]
+            for j in range(na):
+                prev[i, j] = min(max(a[i, j], -1.0), 1.0)
+            if cfg[ENV.prev_action] != 0.0:
+                for j in range(na):
+                    obs[i, c + 2 + j] = prev[i, j]
+            terminated = ended[ln] or not inside[ln]
+            truncated = cut[ln] and not terminated
+            reward[i] = -cost[ln] - (penalty if terminated else 0.0)
+            term[i] = terminated
+            trunc[i] = truncated
+            n_done += 1 if terminated or truncated else 0
+            k[i] = steps[ln]
+            ri[i] = refs[ln]
+            act[i, ACT.pending] = pend[ln]
+            for j in range(4):
+                x[i, j] = s4[j, ln]
+            if measured:
+                for j in range(4):
+                    x_hat[i, j] = xh[j, ln]
+                for j in range(N_MEAS):
+                    y[i, j] = ym[j, ln]
+    return n_done
+
+
+@njit(cache=True)
+def _lane_loads(b0, nl, steps, dt, sub, h, dist_t, dist_v, load, t_sample):
+    # (load torque, cart push) of each lane at the RK4 sub-step's three stage times, at the
+    # times advance_rigid computes, in the same order of operations and not under the lane
+    # kernel's fastmath: a load step at a stage time must fall on the same side of it
+    times = np.empty(dist_t.shape[1])
+    values = np.empty((dist_t.shape[1], 2))
+    for ln in range(nl):
+        i = b0 + ln
+        for j in range(times.size):
+            times[j] = dist_t[i, j]
+            values[j, 0] = dist_v[i, j, 0]
+            values[j, 1] = dist_v[i, j, 1]
+        t0 = steps[ln] * dt
+        t_sample[ln] = t0  # t0 used twice, as in _step_block: its product is not fused
+        t = t0 + sub * h
+        load[0, ln], load[1, ln] = disturbance_at(t, times, values)
+        load[2, ln], load[3, ln] = disturbance_at(t + 0.5 * h, times, values)
+        load[4, ln], load[5, ln] = disturbance_at(t + h, times, values)
 
 
 @njit(cache=True, inline="always")
-def _finish_lane(
-    i,
-    ln,
-    xi,
-    r,
-    rd,
-    th,
-    thd,
-    a,
-    x,
-    act,
-    x_hat,
-    y,
-    prev,
-    k,
-    ri,
-    pending,
-    refs,
-    steps,
-    xh,
-    ym,
-    ref_t,
-    ref_rows,
-    cost,
-    ended,
-    cut,
-    na,
-    cfg,
-    out,
-):
-    """Write lane ``ln``'s step results back into env ``i``'s rows (as _step_block's tail)."""
-    obs, reward, term, trunc = out
-    dt = cfg[ENV.dt]
-    rr = _ref_row(ref_t, i, refs[ln], steps[ln] * dt)
-    xi[0] = r[ln]
-    xi[1] = rd[ln]
-    xi[2] = th[ln]
-    xi[3] = thd[ln]
-    for j in range(na):
-        prev[i, j] = min(max(a[i, j], -1.0), 1.0)
-    inside = _observe(i, xi, xh[ln], ym[ln], ref_rows[i, rr], prev, na, cfg, obs)
-    terminated = ended[ln] or not inside
-    reward[i] = -cost[ln] - (cfg[ENV.penalty] if terminated else 0.0)
-    term[i] = terminated
-    trunc[i] = cut[ln] and not terminated
-    k[i] = steps[ln]
-    ri[i] = rr
-    for j in range(4):
-        x[i, j] = xi[j]
-        x_hat[i, j] = xh[ln, j]
-    for j in range(N_MEAS):
-        y[i, j] = ym[ln, j]
-    act[i, ACT.pending] = pending[ln]
+def _move_refs(b0, nl, ref_t, ref_rows, refs, steps, dt, ref):
+    # each lane's reference row in force at its time (the track task's set-point sequence)
+    for ln in range(nl):
+        i = b0 + ln
+        rr = _ref_row(ref_t, i, refs[ln], steps[ln] * dt)
+        if rr != refs[ln]:
+            refs[ln] = rr
+            for j in range(REF_COLS):
+                ref[j, ln] = ref_rows[i, rr, j]
 
 
 @njit(cache=True, parallel=True)
@@ -583,31 +587,33 @@ def _step_parallel(a, x, act, x_hat, y, prev, k, ri, rows, tables, noise, p_nois
     ref_t, ref_rows, dist_t, dist_v = sched
     obs, reward, term, trunc = out
     n = x.shape[0]
-    blocks = -(-n // BLOCK)
     lanes = cfg[ENV.lanes] != 0.0
-    for b in prange(blocks):
-        lo = b * BLOCK
-        hi = min(n, lo + BLOCK)
+    size = LANES * max(1, int(cfg[ENV.chunk])) if lanes else BLOCK
+    chunks = -(-n // size)
+    n_done = 0
+    for b in prange(chunks):
+        lo = b * size
+        hi = min(n, lo + size)
         tables_b = (pp, pa, ps, pw)
         sched_b = (ref_t, ref_rows, dist_t, dist_v)
         out_b = (obs, reward, term, trunc)
         if lanes:
-            _step_lanes(lo, hi, a, x, act, x_hat, y, prev, k, ri, rows, tables_b, noise, p_noise,
-                        sched_b, cfg, out_b)  # fmt: skip
+            n_done += _step_lanes(lo, hi, a, x, act, x_hat, y, prev, k, ri, rows, tables_b,
+                                  noise, p_noise, sched_b, cfg, out_b)  # fmt: skip
         else:
-            _step_block(lo, hi, a, x, act, x_hat, y, prev, k, ri, rows, tables_b, noise, p_noise,
-                        sched_b, cfg, out_b)  # fmt: skip
+            n_done += _step_block(lo, hi, a, x, act, x_hat, y, prev, k, ri, rows, tables_b,
+                                  noise, p_noise, sched_b, cfg, out_b)  # fmt: skip
+    return n_done
 
 
 def step_all(parallel, *args):
     """Step every environment once (the arguments of :func:`_step_block` after ``lo, hi``).
 
-    ``parallel`` spreads blocks of :data:`BLOCK` environments over the cores; a single
-    environment runs the block directly (no thread launch).
+    ``parallel`` spreads chunks of environments over numba's threads; otherwise one thread
+    steps them all. Returns the number of environments whose episode ended.
     """
     if parallel:
-        _step_parallel(*args)
-    elif args[-2][ENV.lanes] != 0.0:
-        _step_lanes(0, args[1].shape[0], *args)
-    else:
-        _step_block(0, args[1].shape[0], *args)
+        return _step_parallel(*args)
+    if args[-2][ENV.lanes] != 0.0:
+        return _step_lanes(0, args[1].shape[0], *args)
+    return _step_block(0, args[1].shape[0], *args)
