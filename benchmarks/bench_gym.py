@@ -2,16 +2,22 @@
 
 Side by side, at the same N and with the same step loop (a constant action, autoreset on):
 
-- ``CartPoleVectorEnv`` (NumPy, Euler at 20 ms, one evaluation of its equations per env-step);
+- ``CartPoleVectorEnv`` (NumPy, Euler at 20 ms, one evaluation of its equations per env-step),
+  timed first and again last (the machine's drift shows in the two);
 - ``cartseesaw/CartSeesaw-v0`` through ``gymnasium.make_vec(..., "vector_entry_point")`` at its
-  defaults (1 ms samples, RK4 with ``n_sub = 10``: 40 evaluations of Eq. (3) per env-step), in
-  one thread, with ``kernel="fast"`` (the RK4 across lanes of environments) and with
-  ``n_sub = 1``;
-- the same in one thread (on a loaded machine the parallel loop can lose to it);
+  defaults (1 ms samples, the lane kernel, one thread) with ``n_sub = 1`` (the ideal rig's
+  converged sub-step count, docs/batch.md) and with ``n_sub = 10``; then the same in numba's
+  threads (on a loaded machine the parallel loop can lose to one thread); then
+  ``kernel="exact"`` (the engine's sample, equal to ``simulate``), and the ``estimate``
+  observation (the lane kernel measures per environment);
 - ``cartseesaw/CartSeesawPneumatic-v0`` at its defaults (13 states, valves, adapter, noise);
 - one step of the single env (``CartSeesawEnv.step``, unwrapped and as ``gymnasium.make`` wraps
   it); its Python overhead is that time minus the compiled work of one env-step, measured as the
-  serial kernel's time per env over a whole block.
+  same (default) kernel's time per env in one thread over N envs (the lanes vectorise there, so
+  this overstates the overhead a little).
+
+Each row is the best of three timed windows (the machine is shared: the best is the least
+disturbed).
 
     PYTHONPATH=src python3 benchmarks/bench_gym.py            # N = 4096
     PYTHONPATH=src python3 benchmarks/bench_gym.py --n 1024 --seconds 2
@@ -38,17 +44,20 @@ from cartseesaw.envs import CartSeesawEnv
 
 
 def rate(env, actions: np.ndarray, seconds: float) -> float:
-    """Env-steps per second of ``env.step(actions)`` over about ``seconds`` (after a warm-up)."""
+    """Env-steps per second of ``env.step(actions)``: the best of 3 windows of ``seconds``/3."""
     env.reset(seed=0)
     for _ in range(3):
         env.step(actions)
-    steps = 0
-    start = time.perf_counter()
-    while time.perf_counter() - start < seconds:
-        for _ in range(10):
-            env.step(actions)
-        steps += 10
-    return steps * env.num_envs / (time.perf_counter() - start)
+    best = 0.0
+    for _ in range(3):
+        steps = 0
+        start = time.perf_counter()
+        while time.perf_counter() - start < seconds / 3:
+            for _ in range(10):
+                env.step(actions)
+            steps += 10
+        best = max(best, steps * env.num_envs / (time.perf_counter() - start))
+    return best
 
 
 def single_step_us(env, seconds: float) -> float:
@@ -67,11 +76,10 @@ def single_step_us(env, seconds: float) -> float:
 
 
 def kernel_ns_per_env(n: int, seconds: float) -> float:
-    """The compiled work of one env-step [ns]: the serial kernel over ``n`` envs, per env."""
-    venv = gym.make_vec("cartseesaw/CartSeesaw-v0", num_envs=n,
+    """The compiled work of one env-step [ns]: the default kernel in one thread over ``n`` envs."""
+    venv = gym.make_vec("cartseesaw/CartSeesaw-v0", num_envs=n, threads=False,
                         vectorization_mode="vector_entry_point", duration=1e4)  # fmt: skip
     core = venv.unwrapped._core
-    core.parallel = False
     venv.reset(seed=0)
     a = np.zeros((n, 1))
     core.step(a)
@@ -96,28 +104,34 @@ def main() -> None:
 
     rows = []
     cartpole = CartPoleVectorEnv(num_envs=n, max_episode_steps=500)
-    base = rate(cartpole, np.ones(n, dtype=np.int64), sec)
+    push = np.ones(n, dtype=np.int64)
+    base = rate(cartpole, push, sec)
     rows.append(("CartPoleVectorEnv (gymnasium, Euler 20 ms)", base))
 
-    def ours(env_id: str, parallel: bool = True, **kw):
+    def ours(env_id: str, **kw):
         env = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", **kw)
-        env.unwrapped._core.parallel = parallel
         return rate(env, np.zeros((n, 1)), sec)
 
     ideal = "cartseesaw/CartSeesaw-v0"
-    rows.append(("CartSeesaw-v0 (1 ms, RK4 n_sub = 10, default)", ours(ideal)))
-    rows.append(("CartSeesaw-v0 (default, one thread)", ours(ideal, parallel=False)))
-    rows.append(("CartSeesaw-v0 (kernel = fast)", ours(ideal, kernel="fast")))
-    rows.append(("CartSeesaw-v0 (n_sub = 1)", ours(ideal, n_sub=1)))
-    rows.append(("CartSeesaw-v0 (kernel = fast, n_sub = 1)", ours(ideal, kernel="fast", n_sub=1)))
+    rows.append(("CartSeesaw-v0 (default: lane kernel, 1 thread), n_sub = 1", ours(ideal, n_sub=1)))
+    rows.append(("CartSeesaw-v0 (default), n_sub = 10", ours(ideal, n_sub=10)))
+    rows.append(("CartSeesaw-v0 (threads), n_sub = 1", ours(ideal, n_sub=1, threads=True)))
+    rows.append(("CartSeesaw-v0 (threads), n_sub = 10", ours(ideal, n_sub=10, threads=True)))
+    rows.append(("CartSeesaw-v0 (kernel = exact, threads), n_sub = 1",
+                 ours(ideal, n_sub=1, kernel="exact")))  # fmt: skip
+    rows.append(("CartSeesaw-v0 (kernel = exact, 1 thread), n_sub = 1",
+                 ours(ideal, n_sub=1, kernel="exact", threads=False)))  # fmt: skip
+    rows.append(("CartSeesaw-v0 (observation = estimate), n_sub = 1",
+                 ours(ideal, n_sub=1, observation="estimate")))  # fmt: skip
     rows.append(
         ("CartSeesawPneumatic-v0 (1 ms, n_sub = 10, default)",
          ours("cartseesaw/CartSeesawPneumatic-v0", duration=1e3))
     )  # fmt: skip
+    rows.append(("CartPoleVectorEnv again (the machine's drift)", rate(cartpole, push, sec)))
     print(f"numba threading layer: {numba.threading_layer()}")
-    print(f"{'vector env':52s} {'env-steps/s':>12s} {'/ CartPole':>10s}")
+    print(f"{'vector env':60s} {'env-steps/s':>12s} {'/ CartPole':>10s}")
     for name, value in rows:
-        print(f"{name:52s} {value:12.3e} {value / base:10.3f}")
+        print(f"{name:60s} {value:12.3e} {value / base:10.3f}")
 
     raw = single_step_us(CartSeesawEnv(duration=1e4), sec)
     wrapped = single_step_us(gym.make("cartseesaw/CartSeesaw-v0", duration=1e4), sec)

@@ -8,6 +8,8 @@ from numpy.testing import assert_allclose
 
 pytest.importorskip("gymnasium", reason="the gym extra is not installed")
 
+from gymnasium.vector import AutoresetMode  # noqa: E402
+
 from cartseesaw import SetPoint, make_controller, simulate, with_overrides  # noqa: E402
 from cartseesaw.disturbances import Disturbance, Pulse  # noqa: E402
 from cartseesaw.envs import CartSeesawVectorEnv  # noqa: E402
@@ -137,3 +139,22 @@ def test_fast_kernel_refuses_what_it_does_not_run_and_auto_falls_back():
     assert CartSeesawVectorEnv(2, rig="pneumatic")._core.kernel == "exact"
     assert CartSeesawVectorEnv(2)._core.kernel == "fast"
     assert CartSeesawVectorEnv(2, kernel="exact")._core.kernel == "exact"
+
+
+@pytest.mark.parametrize("mode", list(AutoresetMode))
+def test_arrays_handed_out_are_never_written_again(mode):
+    # the vector env returns the kernel's own output tables (no copies): each step gets fresh
+    # ones, and resets (autoreset or reset_mask) write into new tables too
+    env = CartSeesawVectorEnv(3, duration=0.003, autoreset_mode=mode)
+    obs0, _ = env.reset(seed=0)
+    kept = [(obs0, obs0.copy())]
+    a = np.full((3, 1), 0.5)
+    for _ in range(7):
+        if mode == AutoresetMode.DISABLED and env._pending:
+            obs, _ = env.reset(options={"reset_mask": env._autoreset.copy()})
+            kept.append((obs, obs.copy()))
+            continue
+        out = env.step(a)
+        kept += [(x, x.copy()) for x in out[:4]]
+    for array, copy in kept:
+        assert np.array_equal(array, copy)

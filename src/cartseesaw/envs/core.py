@@ -114,8 +114,10 @@ class EnvSettings:
         ``simulate_batch(kernel="fast")`` does: it agrees with ``exact`` to round-off.
         ``auto`` (default): ``fast`` where it runs, ``exact`` elsewhere (the pneumatic rig).
     threads : bool or None
-        Step a vector env in numba's threads: None (default) from
-        :data:`PARALLEL_FROM` environments on, or always (True) or never (False).
+        Step a vector env in numba's threads (True) or in one (False). None (default): the
+        exact kernel from :data:`PARALLEL_FROM` environments on, the lane kernel in one thread
+        (its step costs ~30 ns per env, so a thread launch pays only on idle cores; on a
+        shared machine OpenMP's spinning workers made it several times slower, docs/gym.md).
     """
 
     rig: str | RigParams = "paper"
@@ -324,6 +326,8 @@ class EnvCore:
         self.kernel = "exact" if kernel == "exact" or why else "fast"
         cfg[ENV.lanes] = 1.0 if self.kernel == "fast" else 0.0
         cfg[ENV.measured] = 1.0 if spec.observation != "state" else 0.0
+        cfg[ENV.delayed] = 1.0 if timing.delay_steps else 0.0
+        cfg[ENV.fixed_ref] = 1.0 if spec.task != "track" else 0.0
         cfg[ENV.chunk] = LANE_CHUNK
         self.cfg = cfg
         self.limit = limit
@@ -387,10 +391,11 @@ class EnvCore:
         self.terminated = np.zeros(n, dtype=np.bool_)
         self.truncated = np.zeros(n, dtype=np.bool_)
         if spec.threads is not None and not isinstance(spec.threads, bool):
-            raise field_error(
-                "threads", spec.threads, "true, false or None (from PARALLEL_FROM envs)"
-            )
-        self.parallel = n >= PARALLEL_FROM if spec.threads is None else spec.threads and n > 1
+            raise field_error("threads", spec.threads, "true, false or None (the kernel's default)")
+        if spec.threads is None:  # the lane kernel's step is too cheap to pay for a launch
+            self.parallel = self.kernel == "exact" and n >= PARALLEL_FROM
+        else:
+            self.parallel = spec.threads and n > 1
         self._tables = (self.pp, self.pa, self.ps, self.pw)
         self._sched = (self.ref_t, self.ref_rows, self.dist_t, self.dist_v)
         self._out = (self.obs, self.reward, self.terminated, self.truncated)

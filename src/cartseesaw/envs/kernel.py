@@ -7,7 +7,9 @@ engine runs (:mod:`cartseesaw.sim.sample`): the action's force command goes thro
 computation delay), :func:`~cartseesaw.sim.sample.advance_sample` moves the rig over the sample,
 and :func:`~cartseesaw.sensors.measure` with :func:`~cartseesaw.sim.sample.estimate_ideal` give
 the next sample's measurement and estimate. So an episode driven by a controller equals
-``simulate`` with that controller.
+``simulate`` with that controller. On the ideal rig, :func:`_step_lanes` (``kernel="fast"``,
+the default there) runs the same sample for :data:`LANES` environments at once, each stage a
+loop over them that LLVM vectorises, in the style of :func:`cartseesaw.sim.fast.batch_fast`.
 
 Row ``i`` of every table belongs to environment ``i``: its rig (the ``pp, pa, ps, pw`` vectors
 of :mod:`cartseesaw.sim.model` and :mod:`cartseesaw.sim.sample`), its full state, actuation
@@ -58,6 +60,8 @@ ENV = declare(
     ("bound", 4),
     "lanes",
     "measured",
+    "delayed",
+    "fixed_ref",
     "chunk",
 )
 """Layout of the settings vector ``cfg``: sample period [s], RK4 sub-steps, samples per step,
@@ -67,7 +71,10 @@ reward weights Q (4) and R, the termination penalty, noise on (1.0) for the sens
 pressure sensors, the observation box half-widths of r [m], ṙ [m/s], θ [rad], θ̇ [rad/s], then
 whether the lane kernel (:func:`_step_lanes`) runs, whether it measures (1.0: the observation
 reads the measurement or the estimate; otherwise it leaves ``y`` and ``x_hat`` as they were, as
-nothing in the ideal rig's step reads them), and the lane blocks one parallel task of it steps."""
+nothing in the ideal rig's step reads them), whether the force is held one sample (a computation
+delay: otherwise the lane kernel neither reads nor writes ``act``), whether every env's reference
+is its rig's (1.0: the set point of each pool row, not drawn per episode), and the lane blocks
+one parallel task of it steps."""
 
 OBS_MODES = ("state", "estimate", "sensors")
 """Observation modes: the true state, the ideal estimator's estimate, the two sensor readings."""
@@ -353,17 +360,17 @@ def _step_lanes(
     ps_row = -1
     row_of = np.full(L, -1, dtype=np.int64)
     cmd = np.empty(L)
-    pend = np.empty(L)
+    pend = np.zeros(L)
     force = np.empty(L)
     cost = np.empty(L)
     ref = np.empty((REF_COLS, L))
     load = np.zeros((6, L))
     t_sample = np.empty(L)
     xh = np.empty((4, L))
+    ob = np.empty((obs.shape[1], L))
     ym = np.empty((N_MEAS, L))
-    sig = np.empty((4, L))
     steps = np.empty(L, dtype=np.int64)
-    refs = np.empty(L, dtype=np.int64)
+    refs = np.zeros(L, dtype=np.int64)
     alive = np.empty(L, dtype=np.bool_)
     ended = np.empty(L, dtype=np.bool_)
     cut = np.empty(L, dtype=np.bool_)
@@ -383,6 +390,8 @@ def _step_lanes(
     limit_angle = cfg[ENV.angle_limit]
     use_noise = cfg[ENV.use_noise] != 0.0
     measured = cfg[ENV.measured] != 0.0
+    delayed = cfg[ENV.delayed] != 0.0
+    fixed_ref = cfg[ENV.fixed_ref] != 0.0 and ref_t.shape[1] == 1
     mode = int(cfg[ENV.obs_mode])
     q0, q1, q2, q3 = cfg[ENV.q], cfg[ENV.q + 1], cfg[ENV.q + 2], cfg[ENV.q + 3]
     rw = cfg[ENV.r_weight]
@@ -395,6 +404,7 @@ def _step_lanes(
     n_done = 0
     for b0 in range(lo, hi, L):
         nl = min(L, hi - b0)
+        # the lanes' rigs, reloaded only where a lane's pool row changed (scalar, rarely runs)
         for ln in range(nl):
             i = b0 + ln
             if rows[i] != row_of[ln]:
@@ -411,24 +421,31 @@ def _step_lanes(
                 c_stop[ln] = pp[i, SEESAW.end_stop_damping]
                 lim[ln] = pw[i, WIRE.force_limit]
                 delay[ln] = pw[i, WIRE.delay_steps]
-            for j in range(4):
-                s4[j, ln] = x[i, j]
-            if measured:
-                for j in range(4):
-                    xh[j, ln] = x_hat[i, j]
-                for j in range(N_MEAS):
-                    ym[j, ln] = y[i, j]
-            cmd[ln] = min(max(a[i, 0], -1.0), 1.0) * lim[ln]
-            pend[ln] = act[i, ACT.pending]
-            steps[ln] = k[i]
-            refs[ln] = ri[i]
-            for j in range(REF_COLS):
-                ref[j, ln] = ref_rows[i, ri[i], j]
+                if fixed_ref:  # one set point per rig, like the rig's parameters
+                    for j in range(REF_COLS):
+                        ref[j, ln] = ref_rows[i, 0, j]
+        # state, command, counters, reference: branch-free gathers into the lanes
+        _from_rows(x, s4, b0, nl)
         for ln in range(nl):
+            cmd[ln] = min(max(a[b0 + ln, 0], -1.0), 1.0) * lim[ln]
+            steps[ln] = k[b0 + ln]
             cost[ln] = 0.0
             alive[ln] = True
             ended[ln] = False
             cut[ln] = False
+        # what only some settings move: the held force (delay), the set-point sequence (track)
+        if delayed:
+            for ln in range(nl):
+                pend[ln] = act[b0 + ln, ACT.pending]
+        if not fixed_ref:
+            for ln in range(nl):
+                refs[ln] = ri[b0 + ln]
+            for j in range(REF_COLS):
+                for ln in range(nl):
+                    ref[j, ln] = ref_rows[b0 + ln, refs[ln], j]
+        if measured:
+            _from_rows(x_hat, xh, b0, nl)
+            _from_rows(y, ym, b0, nl)
         for _ in range(repeat):
             if n_ref > 1:
                 _move_refs(b0, nl, ref_t, ref_rows, refs, steps, dt, ref)
@@ -505,45 +522,63 @@ def _step_lanes(
                 break
         if n_ref > 1:
             _move_refs(b0, nl, ref_t, ref_rows, refs, steps, dt, ref)
-        # the observation: the signals clipped to the box, the set point, the previous action
-        for j in range(n_sig):
-            for ln in range(nl):
-                sig[j, ln] = s4[j, ln] if mode == 0 else (xh[j, ln] if mode == 1 else ym[j, ln])
+        # the observation: the signals clipped to the box, the set point, the previous action;
+        # computed over the lanes into ``ob``, then copied row by row (no scatter stores)
+        src = s4 if mode == 0 else (xh if mode == 1 else ym)
         for ln in range(nl):
             inside[ln] = True
         for j in range(n_sig):
             bound = cfg[ENV.bound + (2 * j if mode == 2 else j)]
             for ln in range(nl):
-                v, ok = _bounded(sig[j, ln], bound)
-                obs[b0 + ln, j] = v
-                inside[ln] = inside[ln] and ok
-        c = n_sig
+                v, ok = _bounded(src[j, ln], bound)
+                ob[j, ln] = v
+                inside[ln] = inside[ln] & ok
         for ln in range(nl):
-            i = b0 + ln
-            obs[i, c] = ref[0, ln]
-            obs[i, c + 1] = ref[2, ln]
+            ob[n_sig, ln] = ref[0, ln]
+            ob[n_sig + 1, ln] = ref[2, ln]
+        if cfg[ENV.prev_action] != 0.0:  # (prev is only read by the observation)
             for j in range(na):
-                prev[i, j] = min(max(a[i, j], -1.0), 1.0)
-            if cfg[ENV.prev_action] != 0.0:
-                for j in range(na):
-                    obs[i, c + 2 + j] = prev[i, j]
-            terminated = ended[ln] or not inside[ln]
-            truncated = cut[ln] and not terminated
-            reward[i] = -cost[ln] - (penalty if terminated else 0.0)
-            term[i] = terminated
-            trunc[i] = truncated
-            n_done += 1 if terminated or truncated else 0
-            k[i] = steps[ln]
-            ri[i] = refs[ln]
-            act[i, ACT.pending] = pend[ln]
-            for j in range(4):
-                x[i, j] = s4[j, ln]
-            if measured:
-                for j in range(4):
-                    x_hat[i, j] = xh[j, ln]
-                for j in range(N_MEAS):
-                    y[i, j] = ym[j, ln]
+                for ln in range(nl):
+                    ob[n_sig + 2 + j, ln] = min(max(a[b0 + ln, j], -1.0), 1.0)
+            _to_rows(ob[n_sig + 2 :], prev, b0, nl)
+        _to_rows(ob, obs, b0, nl)
+        # reward, episode ends, and the state back into the tables
+        for ln in range(nl):
+            terminated = ended[ln] | ~inside[ln]
+            truncated = cut[ln] & ~terminated
+            reward[b0 + ln] = -cost[ln] - (penalty if terminated else 0.0)
+            term[b0 + ln] = terminated
+            trunc[b0 + ln] = truncated
+            n_done += 1 if terminated | truncated else 0
+            k[b0 + ln] = steps[ln]
+        if delayed:
+            for ln in range(nl):
+                act[b0 + ln, ACT.pending] = pend[ln]
+        if n_ref > 1:
+            for ln in range(nl):
+                ri[b0 + ln] = refs[ln]
+        _to_rows(s4, x, b0, nl)
+        if measured:
+            _to_rows(xh, x_hat, b0, nl)
+            _to_rows(ym, y, b0, nl)
     return n_done
+
+
+@njit(cache=True, inline="always")
+def _to_rows(lanes, table, b0, nl):
+    # lanes[j, ln] into table[b0 + ln, j]: the inner loop runs along a row, so the stores are
+    # contiguous (vectorised over the lanes they would be scatters, several times slower)
+    for ln in range(nl):
+        for j in range(lanes.shape[0]):
+            table[b0 + ln, j] = lanes[j, ln]
+
+
+@njit(cache=True, inline="always")
+def _from_rows(table, lanes, b0, nl):
+    # table[b0 + ln, j] into lanes[j, ln], row by row (no gathers)
+    for ln in range(nl):
+        for j in range(lanes.shape[0]):
+            lanes[j, ln] = table[b0 + ln, j]
 
 
 @njit(cache=True)
