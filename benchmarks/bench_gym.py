@@ -17,7 +17,8 @@ Side by side, at the same N and with the same step loop (a constant action, auto
   this overstates the overhead a little).
 
 Each row is the best of three timed windows (the machine is shared: the best is the least
-disturbed).
+disturbed). The floor's ratio is then measured once more with CartPole's windows and the default
+ideal env's taken in turn (6 each), so both see the same drift of the machine.
 
     PYTHONPATH=src python3 benchmarks/bench_gym.py            # N = 4096
     PYTHONPATH=src python3 benchmarks/bench_gym.py --n 1024 --seconds 2
@@ -57,6 +58,29 @@ def rate(env, actions: np.ndarray, seconds: float) -> float:
                 env.step(actions)
             steps += 10
         best = max(best, steps * env.num_envs / (time.perf_counter() - start))
+    return best
+
+
+def interleaved(pairs, seconds: float, rounds: int = 6) -> list[float]:
+    """Env-steps per second of each ``(env, actions)``, windows taken in turn ``rounds`` times.
+
+    Each env's best window of ``seconds / rounds``: the envs share every stretch of the machine's
+    drift, so their ratio is fairer than that of rows timed one after the other.
+    """
+    for env, actions in pairs:
+        env.reset(seed=0)
+        for _ in range(3):
+            env.step(actions)
+    best = [0.0] * len(pairs)
+    for _ in range(rounds):
+        for j, (env, actions) in enumerate(pairs):
+            steps = 0
+            start = time.perf_counter()
+            while time.perf_counter() - start < seconds / rounds:
+                for _ in range(10):
+                    env.step(actions)
+                steps += 10
+            best[j] = max(best[j], steps * env.num_envs / (time.perf_counter() - start))
     return best
 
 
@@ -132,6 +156,12 @@ def main() -> None:
     print(f"{'vector env':60s} {'env-steps/s':>12s} {'/ CartPole':>10s}")
     for name, value in rows:
         print(f"{name:60s} {value:12.3e} {value / base:10.3f}")
+
+    # the floor: the default ideal vector env against CartPole, windows in turn
+    ideal_env = gym.make_vec(ideal, num_envs=n, vectorization_mode="vector_entry_point", n_sub=1)
+    cp, mine = interleaved([(cartpole, push), (ideal_env, np.zeros((n, 1)))], 2 * sec)
+    print(f"floor, windows in turn: CartSeesaw-v0 (default, n_sub = 1) {mine:.3e} / CartPole "
+          f"{cp:.3e} = {mine / cp:.3f}")  # fmt: skip
 
     raw = single_step_us(CartSeesawEnv(duration=1e4), sec)
     wrapped = single_step_us(gym.make("cartseesaw/CartSeesaw-v0", duration=1e4), sec)

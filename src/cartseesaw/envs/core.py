@@ -416,13 +416,14 @@ class EnvCore:
         else:
             x_mech = check_initial_state(x0, model.rig.seesaw.half_stroke)
         seed = int(rng.integers(2**62))
-        self.pool_row[i] = p
-        self.pp[i], self.pa[i], self.ps[i], self.pw[i] = (
-            pool.pp[p],
-            pool.pa[p],
-            pool.ps[p],
-            pool.pw[p],
-        )
+        if len(pool.models) > 1:  # (one rig: every row is already it, since __init__)
+            self.pool_row[i] = p
+            self.pp[i], self.pa[i], self.ps[i], self.pw[i] = (
+                pool.pp[p],
+                pool.pa[p],
+                pool.ps[p],
+                pool.pw[p],
+            )
         self.x[i] = pool.x_rest[p]
         self.x[i, :4] = x_mech
         if spec.task == "track":
