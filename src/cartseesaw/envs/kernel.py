@@ -367,7 +367,6 @@ def _step_lanes(
     load = np.zeros((6, L))
     t_sample = np.empty(L)
     xh = np.empty((4, L))
-    ob = np.empty((obs.shape[1], L))
     ym = np.empty((N_MEAS, L))
     steps = np.empty(L, dtype=np.int64)
     refs = np.zeros(L, dtype=np.int64)
@@ -397,6 +396,9 @@ def _step_lanes(
     rw = cfg[ENV.r_weight]
     penalty = cfg[ENV.penalty]
     n_sig = N_MEAS if mode == 2 else 4
+    bounds = np.empty(n_sig)
+    for j in range(n_sig):
+        bounds[j] = cfg[ENV.bound + (2 * j if mode == 2 else j)]
     na = a.shape[1]
     ring = noise.shape[1]
     n_ref = ref_t.shape[1]
@@ -522,26 +524,24 @@ def _step_lanes(
                 break
         if n_ref > 1:
             _move_refs(b0, nl, ref_t, ref_rows, refs, steps, dt, ref)
-        # the observation: the signals clipped to the box, the set point, the previous action;
-        # computed over the lanes into ``ob``, then copied row by row (no scatter stores)
+        # the observation, row by row: the signals clipped to the box, the set point, the
+        # previous action (an inner loop along the row: contiguous stores, no scatters)
         src = s4 if mode == 0 else (xh if mode == 1 else ym)
         for ln in range(nl):
-            inside[ln] = True
-        for j in range(n_sig):
-            bound = cfg[ENV.bound + (2 * j if mode == 2 else j)]
-            for ln in range(nl):
-                v, ok = _bounded(src[j, ln], bound)
-                ob[j, ln] = v
-                inside[ln] = inside[ln] & ok
-        for ln in range(nl):
-            ob[n_sig, ln] = ref[0, ln]
-            ob[n_sig + 1, ln] = ref[2, ln]
+            i = b0 + ln
+            ok_all = True
+            for j in range(n_sig):
+                v, ok = _bounded(src[j, ln], bounds[j])
+                obs[i, j] = v
+                ok_all = ok_all & ok
+            inside[ln] = ok_all
+            obs[i, n_sig] = ref[0, ln]
+            obs[i, n_sig + 1] = ref[2, ln]
         if cfg[ENV.prev_action] != 0.0:  # (prev is only read by the observation)
-            for j in range(na):
-                for ln in range(nl):
-                    ob[n_sig + 2 + j, ln] = min(max(a[b0 + ln, j], -1.0), 1.0)
-            _to_rows(ob[n_sig + 2 :], prev, b0, nl)
-        _to_rows(ob, obs, b0, nl)
+            for ln in range(nl):
+                for j in range(na):
+                    prev[b0 + ln, j] = min(max(a[b0 + ln, j], -1.0), 1.0)
+                    obs[b0 + ln, n_sig + 2 + j] = prev[b0 + ln, j]
         # reward, episode ends, and the state back into the tables
         for ln in range(nl):
             terminated = ended[ln] | ~inside[ln]
