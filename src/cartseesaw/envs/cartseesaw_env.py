@@ -84,7 +84,8 @@ class CartSeesawEnv(gym.Env[np.ndarray, np.ndarray]):
     ``"pneumatic"``), ``overrides``, ``randomize`` (``montecarlo --vary`` syntax),
     ``task`` (``"stabilise"``, ``"track"``, ``"load"``), ``duration``, ``dt``, ``n_sub``,
     ``action_repeat``, ``observation``, ``previous_action``, ``action``, ``force_limit``, the
-    reward weights and the limits; plus ``render_mode`` (``"rgb_array"``, ``"human"``).
+    reward weights and the limits, ``kernel`` (``"auto"``: the lane kernel on the ideal rig) and
+    ``threads``; plus ``render_mode`` (``"rgb_array"``, ``"human"``).
 
     ## Version History
     * v0: initial release.
