@@ -14,6 +14,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, cast
 
+import numba
 import numpy as np
 
 from ..controllers.base import AbstractController
@@ -32,6 +33,7 @@ from .sample import (
     WIRE,
     actuation_vector,
     extra_log_names,
+    has_disturbance,
     is_piecewise,
     noise_table,
     pressure_noise_table,
@@ -121,7 +123,7 @@ def simulate_batch(
     n: int | None = None,
     trace_every: int = 0,
     parallel: bool = True,
-    kernel: str = "exact",
+    kernel: str = "fast",
 ) -> BatchResult:
     """Run N rollouts on the compiled engine, each with its own rig, controller, state and seed.
 
@@ -150,14 +152,16 @@ def simulate_batch(
         Keep every ``trace_every``-th sample of each rollout's trace (0: none).
     parallel : bool
         Spread rollouts over the cores (numba ``prange``).
-    kernel : {"exact", "fast"}
-        ``"exact"``: the loop of :func:`~cartseesaw.sim.rollout.rollout`, equal bit for bit to
-        ``simulate``. ``"fast"``: lanes of :data:`~cartseesaw.sim.fast.LANES` rollouts in
+    kernel : {"fast", "exact"}
+        ``"fast"`` (the default): lanes of :data:`~cartseesaw.sim.fast.LANES` rollouts in
         structure-of-arrays with a polynomial sin/cos and FMA contraction
         (:func:`~cartseesaw.sim.fast.batch_fast`), for every built-in controller on the ideal
-        rigid rig with ideal sensors, a constant set point, no disturbance and no traces; it
-        agrees with ``"exact"`` to round-off (docs/batch.md gives the measured difference) and
-        always runs in parallel.
+        rigid rig (sensor noise, ADC, offsets, any reference, disturbances, delay); it agrees
+        with ``"exact"`` to round-off (docs/batch.md gives the measured difference). Where it
+        does not cover the batch (the pneumatic rig, friction, the linear plant, traces) the
+        exact kernel runs instead, and ``info["kernel_note"]`` says why in one line.
+        ``"exact"``: the loop of :func:`~cartseesaw.sim.rollout.rollout`, equal bit for bit to
+        ``simulate``. ``info["kernel"]`` names the kernel that ran.
 
     Returns
     -------
@@ -287,22 +291,9 @@ def simulate_batch(
             hint=f"{count} rollouts x {m_rows} samples x {ncols} columns do not fit",
         )
     dist_times, dist_values = disturbance.schedule()
-    if kernel == "fast":
-        why = _fast_unsupported(uniq, pp, ps, reference, dist_times, dist_values, every)
-        if why:
-            raise field_error("kernel", kernel, "a scenario the fast kernel covers", hint=why)
-        out = _run_fast(family, pc, cs0, x_full, pp, pa, reference, first, timing, n_steps,
-                        period, logs)  # fmt: skip
-        return BatchResult(
-            metrics={name: out[:, i].copy() for i, name in enumerate(METRIC_NAMES)},
-            seeds=seeds_arr,
-            trace_time=np.zeros(0),
-            traces=None,
-            nx=first.nx,
-            info={"controller": ctl_items[0].describe(), "dt": timing.dt, "n_sub": timing.n_sub,
-                  "kernel": "fast"},
-        )  # fmt: skip
-    traces = np.full((count, m_rows, ncols), np.nan)
+    why = fast_unsupported(uniq, pp, every) if kernel == "fast" else ""
+    use_fast = kernel == "fast" and not why
+    traces = None if use_fast else np.full((count, m_rows, ncols), np.nan)
     out = np.zeros((count, N_METRICS))
     use_noise = uses_noise(ps)
     # Per-rollout tables (noise, a reference that is not piecewise constant) are made for
@@ -314,6 +305,9 @@ def simulate_batch(
         * ((N_NOISE if use_noise else 0) + (2 if use_pressure else 0) + (0 if piecewise else 5))
     )
     block = max(1, BLOCK_BYTES // per_rollout) if per_rollout else count
+    if use_fast:
+        block = max(LANES, block // LANES * LANES)
+    grid = (timing.dt, timing.n_sub, n_steps)
     for a in range(0, count, block):
         b = min(count, a + block)
         if piecewise:
@@ -328,6 +322,13 @@ def simulate_batch(
             noise = np.stack([noise_table(int(s), n_steps) for s in seeds_arr[a:b]])
         else:
             noise = np.zeros((b - a, 1, N_NOISE))
+        if use_fast:
+            _run_fast(
+                parallel, family, pc[a:b], cs0[a:b], x_full[a:b], (pp[a:b], pa[a:b], ps[a:b]),
+                (ref_times, ref_rows, ref_idx, dist_times, dist_values), noise, grid,
+                timing.delay_steps != 0, period[a:b], logs, out[a:b],
+            )  # fmt: skip
+            continue
         if use_pressure:
             p_noise = np.stack(
                 [pressure_noise_table(int(s), n_steps, True) for s in seeds_arr[a:b]]
@@ -337,73 +338,79 @@ def simulate_batch(
         batch(
             parallel, family, pc[a:b], cs0[a:b], x_full[a:b], (pp[a:b], pa[a:b], ps[a:b], pw[a:b]),
             (ref_times, ref_rows, np.ascontiguousarray(ref_idx), dist_times, dist_values), noise,
-            p_noise, (timing.dt, timing.n_sub, n_steps), period[a:b], logs, every, traces[a:b],
-            out[a:b],
+            p_noise, grid, period[a:b], logs, every, traces[a:b], out[a:b],
         )  # fmt: skip
     metrics = {name: out[:, i].copy() for i, name in enumerate(METRIC_NAMES)}
+    info = {"controller": ctl_items[0].describe(), "dt": timing.dt, "n_sub": timing.n_sub,
+            "kernel": "fast" if use_fast else "exact"}  # fmt: skip
+    if why:
+        info["kernel_note"] = fallback_note(why)
     return BatchResult(
         metrics=metrics,
         seeds=seeds_arr,
         trace_time=(np.arange(m_rows) * every) * timing.dt if every else np.zeros(0),
         traces=traces if every else None,
         nx=first.nx,
-        info={"controller": ctl_items[0].describe(), "dt": timing.dt, "n_sub": timing.n_sub},
+        info=info,
     )
 
 
-def _fast_unsupported(
-    models: Sequence[RigModel],
-    pp: np.ndarray,
-    ps: np.ndarray,
-    reference: Any,
-    dist_times: np.ndarray,
-    dist_values: np.ndarray,
-    every: int,
-) -> str:
-    """Why the fast kernel cannot run this batch ('' when it can)."""
+def fallback_note(why: str) -> str:
+    """The one line that says the exact kernel ran instead of the fast one, and why."""
+    return f"the fast kernel does not cover this batch ({why}); it ran on the exact kernel"
+
+
+def fast_unsupported(models: Sequence[RigModel], pp: np.ndarray, every: int = 0) -> str:
+    """Why the fast kernel cannot run a batch on ``models`` ('' when it can)."""
     rigid = all(m.nx == 4 and not m.is_pneumatic and not m.rig.friction.enabled for m in models)
     if not rigid or np.any(pp[:, PLANT.linear] != 0.0):
         return "it runs the ideal actuator on the nonlinear rigid plant without friction"
-    s = SENSORS
-    cols = [s.position_noise_std, s.angle_noise_std, s.adc_levels, s.position_offset_error,
-            s.angle_offset_error, s.angle_offset_drift]  # fmt: skip
-    if np.any(ps[:, cols] != 0.0):
-        return "it runs ideal sensors (no noise, quantisation, offsets or drift)"
-    if not isinstance(reference, SetPoint):
-        return "it runs one constant set point"
-    if dist_times.size > 1 or np.any(dist_values != 0.0):
-        return "it runs without disturbances"
     if every:
         return "it keeps no traces (trace_every = 0)"
     return ""
 
 
 def _run_fast(
+    parallel: bool,
     family: int,
     pc: np.ndarray,
     cs0: np.ndarray,
     x_full: np.ndarray,
-    pp: np.ndarray,
-    pa: np.ndarray,
-    reference: Any,
-    model: RigModel,
-    timing: Timing,
-    n_steps: int,
+    rig: tuple[np.ndarray, np.ndarray, np.ndarray],
+    schedule: tuple[np.ndarray, ...],
+    noise: np.ndarray,
+    grid: tuple[float, int, int],
+    delay: bool,
     period: np.ndarray,
     logs: tuple[int, int],
-) -> np.ndarray:
+    out: np.ndarray,
+) -> None:
+    """One block on :func:`batch_fast`, padded to whole lanes with copies of its last rollout."""
     count = x_full.shape[0]
     padded = -(-count // LANES) * LANES
-    take = np.minimum(np.arange(padded), count - 1)  # pad with copies of the last rollout
+    take = np.minimum(np.arange(padded), count - 1)
 
     def pad(a: np.ndarray) -> np.ndarray:
         return np.ascontiguousarray(a if padded == count else a[take])
 
-    ref_times, ref_rows = reference_schedule(reference, model, np.zeros(1))
-    out = np.zeros((padded, N_METRICS))
-    batch_fast(
-        family, pad(pc), pad(cs0), pad(x_full), pad(pp), pad(pa), ref_times, ref_rows,
-        (timing.dt, timing.n_sub, n_steps), timing.delay_steps != 0,
-        pad(np.asarray(period, dtype=float)), logs, out,
-    )  # fmt: skip
-    return out[:count]
+    pp, pa, ps = rig
+    ref_times, ref_rows, ref_idx, dist_times, dist_values = schedule
+    s = SENSORS
+    cols = [s.position_noise_std, s.angle_noise_std, s.adc_levels, s.position_offset_error,
+            s.angle_offset_error, s.angle_offset_drift]  # fmt: skip
+    sensed = bool(np.any(ps[:, cols] != 0.0))
+    flags = (bool(delay), sensed, bool(has_disturbance(dist_times, dist_values)))
+    res = np.zeros((padded, N_METRICS))
+    threads = numba.get_num_threads()
+    if not parallel:
+        numba.set_num_threads(1)
+    try:
+        batch_fast(
+            family, pad(pc), pad(cs0), pad(x_full), (pad(pp), pad(pa), pad(ps)),
+            (ref_times, ref_rows, pad(np.asarray(ref_idx, dtype=np.int64)), dist_times,
+             dist_values),
+            pad(noise), grid, flags, pad(np.asarray(period, dtype=float)), logs, res,
+        )  # fmt: skip
+    finally:
+        numba.set_num_threads(threads)
+    out[:] = res[:count]

@@ -6,9 +6,12 @@ so LLVM vectorises the plant and the integrator. It runs the same controller ker
 (:func:`cartseesaw.sim.sample.hold_force`), the same RK4 stages
 (:func:`cartseesaw.sim.rigid.rk4_rigid`) around the same Eq. (3)
 (:func:`cartseesaw.plant.eq3_accelerations`) and the same streaming metrics as the exact
-kernel; only sin/cos differ (:func:`fast_sincos`, within 2 ulp of libm), so its metrics agree with
-the exact kernel's to round-off. It covers the ideal rigid rig with ideal sensors, one constant set
-point, no disturbance and no traces.
+kernel, and the same measurement (:func:`cartseesaw.sensors.measure` on the same pre-drawn noise
+tables, then :func:`cartseesaw.sim.sample.estimate_ideal`); only sin/cos differ
+(:func:`fast_sincos`, within 2 ulp of libm) and FMA contraction, so its metrics agree with the
+exact kernel's to round-off. It covers the ideal rigid rig (no friction, the nonlinear plant) with
+any sensors, set points and set-point sequences, disturbances, a computation delay, and no
+traces; :func:`cartseesaw.sim.batch.simulate_batch` falls back to the exact kernel otherwise.
 """
 
 from __future__ import annotations
@@ -20,10 +23,11 @@ from numba import njit, prange
 
 from ..controllers.kernels import controller_logs, controller_step
 from ..plant import SEESAW, end_stop_contact, eq3_accelerations
+from ..sensors import N_MEAS, N_NOISE, measure
 from ..timing import MAX_ABS_ANGLE
-from .model import ACTUATOR
+from .model import ACTUATOR, disturbance_at
 from .rigid import rk4_rigid
-from .sample import hold_force
+from .sample import estimate_ideal, hold_force
 from .streaming import (
     ACC,
     STATUS_DIVERGED,
@@ -32,6 +36,7 @@ from .streaming import (
     STATUS_OK,
     finish,
     observe_at,
+    ref_index,
     start_accumulators,
 )
 
@@ -89,19 +94,37 @@ def _acc_lane(r, rd, th, thd, force, tau_d, p):
     return eq3_accelerations(r, rd, th, thd, sn, cs, f_total, tau_d, m, g, jj, kk, wl, cp)
 
 
-@njit(cache=True, parallel=True, fastmath={"contract"}, error_model="numpy")
-def batch_fast(
-    code, params, state0, x0, pp, pa, ref_times, ref_rows, grid, delay, period, logs, out
-):
-    """Run ``x0.shape[0]`` rollouts (a multiple of :data:`LANES`); write their metrics rows."""
+@njit(cache=True, inline="always")
+def _load(t, dist_times, dist_values, has_dist):
+    # (load torque, cart push) at t: rigid.advance_rigid's schedule lookup, shared by all lanes
+    if not has_dist:
+        return 0.0, 0.0
+    return disturbance_at(t, dist_times, dist_values)
+
+
+@njit(cache=True, parallel=True, nogil=True, fastmath={"contract"}, error_model="numpy")
+def batch_fast(code, params, state0, x0, rig, schedule, noise, grid, flags, period, logs, out):
+    """Run ``x0.shape[0]`` rollouts (a multiple of :data:`LANES`); write their metrics rows.
+
+    The arguments are those of :func:`cartseesaw.sim.rollout.batch`, without the traces:
+    ``rig = (pp, pa, ps)``, ``schedule = (ref_times, ref_rows, ref_idx, dist_times,
+    dist_values)`` with rollout i reading ``ref_rows[ref_idx[i]]``, ``noise`` (N, n + 1, 2) or
+    (N, 1, 2) (none), ``flags = (delay, sensed, has_dist)``: a one-sample computation delay,
+    sensors that are not ideal (measure every sample), a disturbance schedule.
+    """
+    pp, pa, ps = rig
+    ref_times, ref_rows, ref_idx, dist_times, dist_values = schedule
     dt, n_sub, n = grid
+    delay, sensed, has_dist = flags
     n_log, mode_col = logs
     n_blocks = x0.shape[0] // LANES
-    ref = ref_rows[0].copy()
+    n_ref = ref_times.size
+    use_noise = noise.shape[1] > 1
     h = dt / n_sub
-    state = state0.copy()
     for b in prange(n_blocks):
         a0 = b * LANES
+        prm = params[a0 : a0 + LANES]
+        state = state0[a0 : a0 + LANES].copy()
         r = np.empty(LANES)
         rd = np.empty(LANES)
         th = np.empty(LANES)
@@ -121,6 +144,12 @@ def batch_fast(
         cmd = np.empty(LANES)
         force = np.empty(LANES)
         pending = np.zeros(LANES)
+        refs = np.empty((LANES, 5))
+        ref = np.empty(5)
+        xl = np.zeros(4)
+        y = np.zeros(N_MEAS)
+        noise_row = np.zeros(N_NOISE)
+        x_hat = np.zeros(4)
         log_row = np.zeros(max(n_log, 1))
         alive = np.ones(LANES, dtype=np.bool_)
         status = np.zeros(LANES)
@@ -151,21 +180,50 @@ def batch_fast(
             k_stop[ln] = pp[i, SEESAW.end_stop_stiffness]
             c_stop[ln] = pp[i, SEESAW.end_stop_damping]
             lim[ln] = pa[i, ACTUATOR.force_limit]
-            start_accumulators(tmp, ref_times, ref_rows, n, dt, period[i])
+            for j in range(5):
+                refs[ln, j] = ref_rows[ref_idx[i], 0, j]
+            start_accumulators(tmp, ref_times, ref_rows[ref_idx[i]], n, dt, period[i])
             for s in range(2):
                 for j in range(ACC.size):
                     acc[2 * ln + s, j] = tmp[s, j]
         n_alive = LANES
+        ri = 0
         for k in range(n + 1):
             t = k * dt
-            # the controller kernel, over lanes (ideal sensors: the estimate is the state)
+            moved = False
+            while ri + 1 < n_ref and ref_times[ri + 1] <= t:
+                ri += 1  # the row np.searchsorted(ref_times, t, "right") - 1 finds
+                moved = True
+            if moved:
+                for ln in range(LANES):
+                    for j in range(5):
+                        refs[ln, j] = ref_rows[ref_idx[a0 + ln], ri, j]
+            # measure, estimate and the controller kernel, per lane
             for ln in range(LANES):
+                if not alive[ln]:
+                    continue
                 i = a0 + ln
-                cmd[ln] = controller_step(
-                    code, params, state, i, r[ln], rd[ln], th[ln], thd[ln], ref, t
-                )
+                for j in range(5):
+                    ref[j] = refs[ln, j]
+                if sensed:
+                    xl[0] = r[ln]
+                    xl[1] = rd[ln]
+                    xl[2] = th[ln]
+                    xl[3] = thd[ln]
+                    if use_noise:
+                        noise_row[0] = noise[i, k, 0]
+                        noise_row[1] = noise[i, k, 1]
+                    measure(xl, noise_row, ps[i], y, t)
+                    estimate_ideal(y, xl, x_hat)
+                    cmd[ln] = controller_step(
+                        code, prm, state, ln, x_hat[0], x_hat[1], x_hat[2], x_hat[3], ref, t
+                    )
+                else:  # ideal sensors: the estimate is the state
+                    cmd[ln] = controller_step(
+                        code, prm, state, ln, r[ln], rd[ln], th[ln], thd[ln], ref, t
+                    )
                 if mode_col >= 0:
-                    controller_logs(code, params, state, i, log_row)
+                    controller_logs(code, prm, state, ln, log_row)
                     mode[ln] = log_row[mode_col]
             # held force, metrics of sample k (scalar, per lane)
             for ln in range(LANES):
@@ -176,11 +234,12 @@ def batch_fast(
                     n_alive -= 1
                     status[ln] = STATUS_NONFINITE
                     t_stop[ln] = t
+                    force[ln] = 0.0
                     continue
                 f, pending[ln] = hold_force(cmd[ln], lim[ln], delay, pending[ln])
                 force[ln] = f
-                observe_at(acc, 2 * ln, 0, k, r[ln], ref[0], dt)
-                observe_at(acc, 2 * ln + 1, 1, k, th[ln], ref[2], dt)
+                observe_at(acc, 2 * ln, 0, k, r[ln], refs[ln, 0], dt)
+                observe_at(acc, 2 * ln + 1, 1, k, th[ln], refs[ln, 2], dt)
                 if abs(f) > peak[ln]:
                     peak[ln] = abs(f)
                 effort[ln] += f * f
@@ -197,15 +256,20 @@ def batch_fast(
                     prev_active[ln] = active
             if k == n or n_alive == 0:
                 break
-            # RK4 over lanes (the stages of advance_rigid, no disturbance)
-            for _ in range(n_sub):
+            # RK4 over lanes (the stages of advance_rigid)
+            for sub in range(n_sub):
+                ts = t + sub * h
+                tau1, push1 = _load(ts, dist_times, dist_values, has_dist)
+                tau2, push2 = _load(ts + 0.5 * h, dist_times, dist_values, has_dist)
+                tau4, push4 = _load(ts + h, dist_times, dist_values, has_dist)
                 for ln in range(LANES):
                     f = force[ln]
                     p = (m[ln], g[ln], jj[ln], kk[ln], wl[ln], cp[ln], rmax[ln], stops[ln],
                          k_stop[ln], c_stop[ln])  # fmt: skip
                     r[ln], rd[ln], th[ln], thd[ln] = rk4_rigid(
-                        r[ln], rd[ln], th[ln], thd[ln], h, f, 0.0, f, 0.0, f, 0.0, _acc_lane, p
-                    )
+                        r[ln], rd[ln], th[ln], thd[ln], h, f + push1, tau1, f + push2, tau2,
+                        f + push4, tau4, _acc_lane, p,
+                    )  # fmt: skip
             for ln in range(LANES):
                 if not alive[ln]:
                     continue
@@ -220,8 +284,9 @@ def batch_fast(
                     n_alive -= 1
                     status[ln] = STATUS_FELL
                     t_stop[ln] = t + dt
-                    observe_at(acc, 2 * ln, 0, k + 1, r[ln], ref[0], dt)
-                    observe_at(acc, 2 * ln + 1, 1, k + 1, th[ln], ref[2], dt)
+                    row = ref_rows[ref_idx[a0 + ln], ref_index(ref_times, (k + 1) * dt)]
+                    observe_at(acc, 2 * ln, 0, k + 1, r[ln], row[0], dt)
+                    observe_at(acc, 2 * ln + 1, 1, k + 1, th[ln], row[2], dt)
                     if abs(r[ln]) > max_r[ln]:
                         max_r[ln] = abs(r[ln])
                     if abs(th[ln]) > max_th[ln]:
