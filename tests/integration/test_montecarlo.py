@@ -13,7 +13,7 @@ import pytest
 
 from cartseesaw.cli import main
 from cartseesaw.sweep.executor import open_pool, run_chunks
-from tests.tolerances import STREAMING_METRICS_RTOL
+from tests.tolerances import FAST_KERNEL_ATOL, FAST_KERNEL_RTOL, STREAMING_METRICS_RTOL
 
 MC = ["montecarlo", "--controller", "state-feedback", "--x0", "0.08,0,0,0", "--duration", "1",
       "--n", "12", "--vary", "cart_mass=10%", "--vary", "spring_stiffness=normal:5%",
@@ -83,6 +83,36 @@ def test_resume_reruns_only_missing_chunks(tmp_path, capsys):
     assert read_rows(out / "samples.csv") == full
     code, _, err = run_cli(capsys, *[a if a != "12" else "13" for a in args], "--resume")
     assert code == 2 and "same command" in err
+
+
+def test_default_runs_in_process_on_the_fast_kernel_within_round_off_of_exact(tmp_path, capsys):
+    base = [a for a in MC if a not in ("--workers", "2")]
+    rows = {}
+    for kernel in ("fast", "exact"):
+        out = tmp_path / kernel
+        code, text, err = run_cli(capsys, *base, "--kernel", kernel, "--out", str(out), "--json")
+        assert code == 0, err
+        assert err == ""
+        summary = json.loads(text)
+        assert summary["executor"].startswith("in process") and summary["kernel"] == kernel
+        assert "kernel_note" not in summary
+        rows[kernel] = read_rows(out / "samples.csv")
+    assert len(rows["fast"]) == 12
+    for fast, exact in zip(rows["fast"], rows["exact"], strict=True):
+        for name in ("iae_r", "ise_theta", "peak_force", "max_abs_r", "settling_time_r"):
+            assert float(fast[name]) == pytest.approx(
+                float(exact[name]), rel=FAST_KERNEL_RTOL, abs=FAST_KERNEL_ATOL
+            ), name
+
+
+def test_pneumatic_rig_says_in_one_line_that_it_runs_the_exact_kernel(capsys):
+    code, text, err = run_cli(capsys, "montecarlo", "--rig", "pneumatic", "--controller",
+                              "paper-lqr", "--duration", "0.05", "--n", "2", "--json")  # fmt: skip
+    assert code == 0, err
+    summary = json.loads(text)
+    assert summary["kernel"] == "exact"
+    assert err.count("\n") == 1 and "fast kernel does not cover" in err
+    assert summary["kernel_note"] in err
 
 
 def die_once(task):
@@ -295,7 +325,7 @@ def test_compiling_message_only_on_a_cold_cache(monkeypatch):
     pool = Pool(lambda: cf.ThreadPoolExecutor(1), lambda: None, "threads")
     try:
         for cached, expected in ((False, 1), (True, 0)):
-            monkeypatch.setattr(tasks_mod, "kernels_cached", lambda c=cached: c)
+            monkeypatch.setattr(tasks_mod, "kernels_cached", lambda kernel="fast", c=cached: c)
             notes = []
             tasks_mod.run_plan([task], {"k": 1}, pool, label="t", progress=True,
                                notify=notes.append)  # fmt: skip

@@ -2,14 +2,18 @@
 
 import concurrent.futures as cf
 import shutil
+import threading
+import time
 
 import numpy as np
 import pytest
 
 from cartseesaw.sweep.executor import (
+    InProcessExecutor,
     Pool,
     check_chunk,
     chunk_path,
+    open_pool,
     plan_hash,
     run_chunks,
 )
@@ -21,11 +25,38 @@ def square(task):
     return {"index": np.array([task]), "value": np.array([float(task) ** 2])}
 
 
-@pytest.fixture()
-def pool():
-    p = Pool(lambda: cf.ThreadPoolExecutor(max_workers=1), lambda: None, "threads")
+@pytest.fixture(params=["threads", "in process"])
+def pool(request):
+    make = (
+        (lambda: cf.ThreadPoolExecutor(max_workers=1))
+        if request.param == "threads"
+        else (InProcessExecutor)
+    )
+    p = Pool(make, lambda: None, request.param, in_process=request.param == "in process")
     yield p
     p.close()
+
+
+def test_the_default_pool_runs_chunks_in_this_process(tmp_path):
+    with open_pool() as p:
+        assert p.in_process and p.label.startswith("in process")
+        results = run_chunks(square, list(range(5)), tmp_path, p)
+    assert [float(r["value"][0]) for r in results] == [0.0, 1.0, 4.0, 9.0, 16.0]
+    assert len(list(tmp_path.glob("chunk_*.npz"))) == 5
+
+
+def test_aborting_the_in_process_pool_does_not_wait_for_the_running_chunk():
+    started = threading.Event()
+    ex = InProcessExecutor()
+    running = ex.submit(lambda: (started.set(), time.sleep(5.0)))
+    queued = ex.submit(square, 3)
+    assert started.wait(10.0)
+    t = time.monotonic()
+    ex.shutdown(wait=False, cancel_futures=True)
+    assert time.monotonic() - t < 1.0
+    assert queued.cancelled() and not running.done()
+    with pytest.raises(RuntimeError, match="closed"):
+        ex.submit(square, 1)
 
 
 def run(folder, pool, resume=False, digest=DIGEST):

@@ -37,7 +37,10 @@ def _executor_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--overwrite", action="store_true", help="replace a previous sweep in --out")
     p.add_argument("--json", action="store_true", help="print the summary as JSON (SI)")
     p.add_argument(
-        "--workers", type=int, metavar="N", help="local worker processes (default: all cores)"
+        "--workers",
+        type=int,
+        metavar="N",
+        help="local worker processes (default: none; chunks run in this process on all cores)",
     )
     p.add_argument(
         "--dask-local", type=int, metavar="N", help="start a Dask LocalCluster of N workers"
@@ -46,6 +49,13 @@ def _executor_args(p: argparse.ArgumentParser) -> None:
         "--scheduler", metavar="tcp://HOST:PORT", help="send chunks to an existing Dask cluster"
     )
     p.add_argument("--chunk-size", type=int, metavar="N", help="rollouts per chunk")
+    p.add_argument(
+        "--kernel",
+        choices=["fast", "exact"],
+        default="fast",
+        help="batch kernel: fast (lanes; the exact one runs where it does not apply, and says "
+        "so) or exact (bit for bit with simulate) (default: %(default)s)",
+    )
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -121,7 +131,9 @@ def _workers(args: argparse.Namespace) -> int:
         raise field_error("--workers", args.workers, "an integer >= 1")
     if args.dask_local is not None:
         return max(1, args.dask_local)
-    return args.workers or os.cpu_count() or 1
+    if args.scheduler is not None:
+        return os.cpu_count() or 1
+    return args.workers or 1  # in process: one chunk at a time, on all cores
 
 
 def _check_out(args: argparse.Namespace) -> Path | None:
@@ -170,6 +182,7 @@ def run_montecarlo_cmd(args: argparse.Namespace) -> int:
             overwrite=args.overwrite,
             chunk_size=args.chunk_size,
             rerun_hint=hint,
+            kernel=args.kernel,
         )
     summary["wall_time_s"] = time.perf_counter() - start
     if args.json:
@@ -221,7 +234,7 @@ def _print_mc(s: dict[str, Any]) -> None:
     out.write(
         f"Monte-Carlo: controller {s['controller']}, N = {s['n']}, "
         f"{', '.join(s['variations']) or 'no variation'} ({s['executor']}, "
-        f"{s['wall_time_s']:.1f} s)\n"
+        f"{s['kernel']} kernel, {s['wall_time_s']:.1f} s)\n"
     )
     out.write(
         f"  ok {s['fraction_ok'] * 100:.1f} % (completed, settled, off the end stops); "
@@ -306,6 +319,7 @@ def run_sweep_cmd(args: argparse.Namespace) -> int:
             overwrite=args.overwrite,
             chunk_size=args.chunk_size,
             command_prefix=prefix,
+            kernel=args.kernel,
         )
     summary["wall_time_s"] = time.perf_counter() - start
     if args.json:
@@ -313,7 +327,8 @@ def run_sweep_cmd(args: argparse.Namespace) -> int:
         return 0
     print(
         f"sweep: controller {summary['controller']}, {summary['n']} points over "
-        f"{', '.join(summary['axes'])} ({summary['executor']}, {summary['wall_time_s']:.1f} s)"
+        f"{', '.join(summary['axes'])} ({summary['executor']}, {summary['kernel']} kernel, "
+        f"{summary['wall_time_s']:.1f} s)"
     )
     print(f"  {summary['fraction_settled'] * 100:.1f} % settled within the stroke")
     if summary["note"]:

@@ -305,7 +305,7 @@ def simulate_batch(
         * ((N_NOISE if use_noise else 0) + (2 if use_pressure else 0) + (0 if piecewise else 5))
     )
     block = max(1, BLOCK_BYTES // per_rollout) if per_rollout else count
-    if use_fast:
+    if use_fast and block < count:
         block = max(LANES, block // LANES * LANES)
     grid = (timing.dt, timing.n_sub, n_steps)
     for a in range(0, count, block):

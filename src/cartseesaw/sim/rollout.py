@@ -217,7 +217,7 @@ def rollout(
     )
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, nogil=True)
 def _batch_parallel(
     code, params, state0, x0, rigs, schedule, noise, p_noise, grid, period, logs, every, traces, out
 ):
@@ -231,7 +231,7 @@ def _batch_parallel(
         )  # fmt: skip
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _batch_serial(
     code, params, state0, x0, rigs, schedule, noise, p_noise, grid, period, logs, every, traces, out
 ):

@@ -1,8 +1,11 @@
 """Run chunked tasks on a ``concurrent.futures`` executor, write each result as it arrives.
 
-Three executors share one shape:
+Four executors share one shape:
 
-- a local process pool (the default, all cores);
+- in process (the default): one chunk at a time on a background thread, each chunk spread over
+  all cores by the batch kernels' own threads (numba ``prange``), so no worker starts, loads
+  the numba cache or unpickles a task;
+- a local process pool (``workers=N``), each worker running its chunk on one thread;
 - a Dask ``LocalCluster`` on 127.0.0.1 (``dask_local=N``) with its scratch folder in a
   temporary directory;
 - an existing Dask cluster (``scheduler="tcp://HOST:PORT"``) through ``client.get_executor()``.
@@ -55,6 +58,60 @@ _META = ("_chunk_index", "_plan_hash", "_checksum")
 """Integrity entries of a chunk file, next to its columns."""
 
 
+class InProcessExecutor(cf.Executor):
+    """Run submitted calls one at a time, in order, on one daemon thread of this process.
+
+    The batch kernels release the GIL, so the driver stays responsive (Ctrl-C, progress) while
+    a chunk runs; being a daemon, the thread never holds up the exit of an interrupted run.
+    """
+
+    def __init__(self) -> None:
+        import queue
+
+        self._queue: queue.SimpleQueue[Any] = queue.SimpleQueue()
+        self._closed = False
+        self._thread = threading.Thread(target=self._work, name="cartseesaw-chunks", daemon=True)
+        self._thread.start()
+
+    def _work(self) -> None:
+        while True:
+            item = self._queue.get()
+            if item is None:
+                return
+            fut, fn, args, kwargs = item
+            if not fut.set_running_or_notify_cancel():
+                continue
+            try:
+                fut.set_result(fn(*args, **kwargs))
+            except BaseException as exc:
+                fut.set_exception(exc)
+
+    def submit(self, fn: Callable[..., Any], /, *args: Any, **kwargs: Any) -> cf.Future:
+        """Queue ``fn(*args, **kwargs)``; its future completes when the thread has run it."""
+        if self._closed:
+            raise RuntimeError("cannot submit to a closed executor")
+        fut: cf.Future = cf.Future()
+        self._queue.put((fut, fn, args, kwargs))
+        return fut
+
+    def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:
+        """Stop taking work; with ``cancel_futures`` drop what is queued; ``wait`` for the rest."""
+        self._closed = True
+        if cancel_futures:
+            import queue
+
+            while True:
+                try:
+                    item = self._queue.get_nowait()
+                except queue.Empty:
+                    break
+                if item is not None:
+                    item[0].cancel()
+        self._queue.put(None)
+        if wait:
+            self._thread.join()
+
+
 class Pool:
     """An executor that can be rebuilt after a worker died, and closed."""
 
@@ -65,9 +122,12 @@ class Pool:
         label: str,
         local: bool = True,
         processes: Callable[[], Sequence[Any]] | None = None,
+        in_process: bool = False,
     ):
         self.local = local
         """Whether the workers run on this machine (and share its numba cache)."""
+        self.in_process = in_process
+        """Whether chunks run in this process, each one on all cores (numba threads)."""
         self._make = make
         self._close_extra = close
         self._processes = processes
@@ -142,16 +202,29 @@ def open_pool(
     scheduler: str | None = None,
     scratch_dir: str | Path | None = None,
 ) -> Iterator[Pool]:
-    """Open the executor the flags ask for; close it (and any cluster) afterwards."""
+    """Open the executor the flags ask for; close it (and any cluster) afterwards.
+
+    No flag: chunks run in this process (:class:`InProcessExecutor`). ``workers``: a local pool
+    of that many worker processes.
+    """
     if scheduler is not None and dask_local is not None:
         raise field_error("--scheduler", scheduler, "either --scheduler or --dask-local")
     if scheduler is not None:
         pool = _scheduler_pool(scheduler)
     elif dask_local is not None:
         pool = _local_cluster_pool(dask_local, scratch_dir)
+    elif workers is None:
+        import numba
+
+        pool = Pool(
+            InProcessExecutor,
+            lambda: None,
+            f"in process, {numba.get_num_threads()} threads",
+            in_process=True,
+        )
     else:
-        count = workers or os.cpu_count() or 1
-        if count < 1:
+        count = workers
+        if isinstance(count, bool) or not isinstance(count, int) or count < 1:
             raise field_error("--workers", workers, "an integer >= 1")
         import multiprocessing
 

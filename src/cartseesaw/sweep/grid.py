@@ -21,7 +21,7 @@ from ..analysis.verdict import settled_flags
 from ..sim.compiled import STATUS_OK
 from .executor import Pool
 from .spec import GridAxis
-from .tasks import ChunkTask, chunk_size_for, run_plan, write_table
+from .tasks import ChunkTask, chunk_size_for, kernel_in_use, message, run_plan, write_table
 
 OBJECTIVES = ("settling_time_r", "overshoot_r", "force_effort")
 """Minimised together; NaN overshoot (a step too small to measure) counts as 0."""
@@ -100,6 +100,7 @@ def run_sweep(
     overwrite: bool = False,
     chunk_size: int | None = None,
     progress: bool | None = None,
+    kernel: str = "fast",
     command_prefix: str = "cartseesaw simulate",
 ) -> dict[str, Any]:
     """Run every grid point; return the front, the best design and its command."""
@@ -107,6 +108,9 @@ def run_sweep(
     from ..errors import field_error
     from .spec import apply_setting
 
+    used, note = kernel_in_use(plan.scenario, kernel)
+    if note:
+        message(note)
     n = plan.n
     if n > MAX_POINTS:
         raise field_error("--grid", f"{n} points", f"at most {MAX_POINTS} points")
@@ -124,12 +128,13 @@ def run_sweep(
             params={k: points[k][s : s + size] for k in params},
             settings={k: points[k][s : s + size] for k in settings},
             design_on_nominal=False,
+            kernel=kernel,
         )
         for s in range(0, n, size)
     ]
     metrics = run_plan(
         tasks,
-        plan.manifest(size),
+        plan.manifest(size) | {"kernel": kernel},
         pool,
         label="sweep",
         out=out,
@@ -160,7 +165,10 @@ def run_sweep(
         "front": [],
         "best": None,
         "executor": pool.label,
+        "kernel": used,
     }
+    if note:
+        summary["kernel_note"] = note
 
     base = {**controller_spec(plan.scenario.controller).settings,
             **plan.scenario.controller_settings}  # fmt: skip

@@ -19,7 +19,15 @@ from ..analysis.verdict import judge_metrics, settled_flags
 from ..sim.compiled import METRIC_NAMES, STATUS_OK
 from .executor import Pool
 from .spec import Variation, draw_values
-from .tasks import ChunkTask, chunk_size_for, distribution, run_plan, write_table
+from .tasks import (
+    ChunkTask,
+    chunk_size_for,
+    distribution,
+    kernel_in_use,
+    message,
+    run_plan,
+    write_table,
+)
 
 WORST_COUNT = 5
 """Worst cases listed in the summary."""
@@ -74,9 +82,17 @@ def run_montecarlo(
     overwrite: bool = False,
     chunk_size: int | None = None,
     progress: bool | None = None,
+    kernel: str = "fast",
     rerun_hint: str = "",
 ) -> dict[str, Any]:
-    """Run the plan on ``pool``; return the summary (and write the run folder if ``out``)."""
+    """Run the plan on ``pool``; return the summary (and write the run folder if ``out``).
+
+    ``kernel`` is the batch kernel (``"fast"``, or ``"exact"``); where the fast kernel does not
+    cover the scenario the exact one runs and one line on stderr says so.
+    """
+    used, note = kernel_in_use(plan.scenario, kernel)
+    if note:
+        message(note)
     values = plan.values()
     seeds = plan.seeds()
     size = chunk_size_for(plan.n, workers, chunk_size)
@@ -87,12 +103,13 @@ def run_montecarlo(
             start=a,
             seeds=seeds[a : a + size],
             params={k: v[a : a + size] for k, v in values.items()},
+            kernel=kernel,
         )
         for a in range(0, plan.n, size)
     ]
     metrics = run_plan(
         tasks,
-        plan.manifest(size),
+        plan.manifest(size) | {"kernel": kernel},
         pool,
         label="montecarlo",
         out=out,
@@ -103,6 +120,9 @@ def run_montecarlo(
     summary = summarize(plan, values, seeds, metrics, rerun_hint)
     summary["executor"] = pool.label
     summary["chunks"] = len(tasks)
+    summary["kernel"] = used
+    if note:
+        summary["kernel_note"] = note
     if out is not None:
         columns: dict[str, np.ndarray] = {"index": np.arange(plan.n), "seed": seeds}
         columns |= values

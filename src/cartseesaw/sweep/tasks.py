@@ -44,6 +44,8 @@ class ChunkTask:
     """Controller settings per rollout [SI]."""
     design_on_nominal: bool = True
     """Build the controller once on the nominal rig (robustness), or on each rollout's rig."""
+    kernel: str = "fast"
+    """The batch kernel (:func:`~cartseesaw.sim.batch.simulate_batch`'s ``kernel``)."""
 
 
 def check_compiled(scenario: Any) -> None:
@@ -61,8 +63,35 @@ def check_compiled(scenario: Any) -> None:
     kernel_of(make_controller(scenario.controller, scenario.rig(), scenario.controller_settings))
 
 
-def run_chunk(task: ChunkTask) -> dict[str, np.ndarray]:
-    """Run one chunk on the compiled engine; return its metrics columns and its index range."""
+def kernel_in_use(scenario: Any, kernel: str = "fast") -> tuple[str, str]:
+    """(the kernel a sweep of ``scenario`` runs on, the one-line note of a fall-back or '').
+
+    Decided on the nominal rig, as :func:`~cartseesaw.sim.batch.simulate_batch` decides it for
+    each chunk.
+    """
+    from ..sim.batch import KERNELS, fallback_note, fast_unsupported
+    from ..sim.model import build_model
+
+    if kernel not in KERNELS:
+        raise field_error("--kernel", kernel, "'fast' or 'exact'")
+    if kernel == "exact":
+        return "exact", ""
+    model = build_model(scenario.rig(), scenario.plant, scenario.linearize_at)
+    why = fast_unsupported([model], model.pp[None, :])
+    return ("exact", fallback_note(why)) if why else ("fast", "")
+
+
+def run_chunk_threaded(task: ChunkTask) -> dict[str, np.ndarray]:
+    """:func:`run_chunk` on all cores (the in-process executor's chunks)."""
+    return run_chunk(task, parallel=True)
+
+
+def run_chunk(task: ChunkTask, parallel: bool = False) -> dict[str, np.ndarray]:
+    """Run one chunk on the compiled engine; return its metrics columns and its index range.
+
+    ``parallel`` spreads the chunk over the cores (numba threads); a worker process of a pool
+    runs its chunk on one thread.
+    """
     from ..controllers.registry import controller_spec, make_controller
     from ..params import with_overrides
     from ..scenario import scenario_from_dict
@@ -102,7 +131,8 @@ def run_chunk(task: ChunkTask) -> dict[str, np.ndarray]:
         timing=scenario.timing,
         disturbance=scenario.disturbance,
         seeds=task.seeds,
-        parallel=False,
+        parallel=parallel,
+        kernel=task.kernel,
     )
     out = dict(res.metrics)
     out["index"] = task.start + np.arange(m)
@@ -126,26 +156,30 @@ def warm_up(task: ChunkTask) -> None:
         params={k: v[:1] for k, v in task.params.items()},
         settings={k: v[:1] for k, v in task.settings.items()},
         design_on_nominal=task.design_on_nominal,
+        kernel=task.kernel,
     )
     run_chunk(one)
 
 
-def kernels_cached() -> bool | None:
+def kernels_cached(kernel: str = "fast") -> bool | None:
     """Whether numba's on-disk cache holds the batch kernel for this machine (None: unknown).
 
     False means the first chunk compiles it (about half a minute); later runs load it.
     """
     try:
+        from ..sim.fast import batch_fast
         from ..sim.rollout import _batch_serial
 
-        magic = _batch_serial.targetctx.codegen().magic_tuple()
-        index = _batch_serial._cache._cache_file._load_index()
+        dispatcher = batch_fast if kernel == "fast" else _batch_serial
+        magic = dispatcher.targetctx.codegen().magic_tuple()
+        index = dispatcher._cache._cache_file._load_index()
         return any(key[1] == magic for key in index)
     except Exception:  # numba internals moved: say nothing rather than guess
         return None
 
 
-def _message(text: str) -> None:
+def message(text: str) -> None:
+    """One line on stderr, prefixed ``cartseesaw:``."""
     sys.stderr.write(f"cartseesaw: {text}\n")
     sys.stderr.flush()
 
@@ -165,15 +199,16 @@ def run_plan(
     """Run a plan's chunks on ``pool``, in ``out/chunks`` (resumable) or a temporary folder.
 
     Returns every metric column of :data:`~cartseesaw.sim.compiled.METRIC_NAMES`, in rollout
-    order. On a local pool one worker first runs a two-sample warm-up, so numba compiles (or
-    loads) the kernels once and the other workers find them cached; when the cache is cold and
-    the progress bar is on, it says so. ``notify`` (default: a line on stderr) hears what a
+    order. On a local process pool one worker first runs a two-sample warm-up, so numba compiles
+    (or loads) the kernels once and the other workers find them cached; when the cache is cold
+    and the progress bar is on, it says so. In process, chunks run one after another on all
+    cores. ``notify`` (default: a line on stderr) hears what a
     resume reused and every damaged chunk recomputed.
     """
     from ..sim.compiled import METRIC_NAMES
     from .executor import Progress, plan_hash, run_chunks
 
-    notify = notify or _message
+    notify = notify or message
     if out is not None:
         prepare_folder(out, manifest, resume, overwrite)
     bar = Progress(len(tasks), label, enabled=progress)
@@ -181,8 +216,10 @@ def run_plan(
     def warm() -> None:
         if not pool.local:
             return
-        if bar.enabled and kernels_cached() is False:
+        if bar.enabled and kernels_cached(tasks[0].kernel) is False:
             notify("compiling kernels (first run only, about 30 s) ...")
+        if pool.in_process:
+            return  # the first chunk compiles or loads them, in this process
         start = time.perf_counter()
         pool.executor.submit(warm_up, tasks[0]).result()
         bar.start += time.perf_counter() - start  # the bar times the chunks, not the warm-up
@@ -190,7 +227,7 @@ def run_plan(
     with tempfile.TemporaryDirectory(prefix=f"cartseesaw-{label}-") as tmp:
         folder = (out / "chunks") if out is not None else Path(tmp)
         results = run_chunks(
-            run_chunk,
+            run_chunk_threaded if getattr(pool, "in_process", False) else run_chunk,
             tasks,
             folder,
             pool,
