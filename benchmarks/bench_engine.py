@@ -1,10 +1,13 @@
 """The compiled engine against its peers, side by side in one run.
 
-Scenario for every row: the ideal rig (Table I), 10 s at 1 ms, one RK4 step per sample
-(n_sub = 1), start at r = 0.08 m, target r* = 0, the paper's printed gains as state feedback
-(``--controller`` picks another registered controller with a compiled twin). Each row reports
-the wall time, state-steps/s (rollouts x samples / s), the ratio to the python-control recipe and
-the error against a tight-tolerance reference (max |r - r_ref| over the run).
+Scenario of the single-rollout and batch rows: the ideal rig (Table I), 10 s at 1 ms, start at
+r = 0.08 m, target r* = 0, the paper's printed gains as state feedback (``--controller`` picks
+another registered compiled controller). The montecarlo rows run the issue #11 floor command
+(``cartseesaw montecarlo --n N --duration 10 --vary cart_mass=10% --vary spring_stiffness=5%``,
+defaults otherwise) as a whole process, with the breakdown of where its time went. Each row
+states its n_sub (RK4 sub-steps per sample) and reports the wall time, state-steps/s (rollouts x
+samples / s), the ratio to the python-control recipe and the error against a tight-tolerance
+reference (max |r - r_ref| over the run).
 
 Run:  PYTHONPATH=src python3 benchmarks/bench_engine.py [--quick] [--batch-n 100000]
 
@@ -243,6 +246,102 @@ def batch_subprocess(n, duration, name, settings, cache_dir, kernel="exact"):
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+MC_DRIVER = textwrap.dedent(
+    """
+    import contextlib, io, json, sys, time
+    T0 = time.perf_counter()
+    import numba.core.dispatcher as nd
+    import cartseesaw.cli as cli
+    import cartseesaw.controllers.registry as registry
+    import cartseesaw.params as params
+    import cartseesaw.sim.batch as batch
+    import cartseesaw.sim.model as model
+    import cartseesaw.sweep.montecarlo as mc
+    import cartseesaw.sweep.report as report
+    import cartseesaw.sweep.tasks as tasks
+    acc = dict(import_s=time.perf_counter() - T0, numba_load_s=0.0, rigs_s=0.0, design_s=0.0,
+               batch_s=0.0, kernel_s=0.0, chunks_s=0.0, write_s=0.0)
+    n_sub = set()
+
+    def timed(key, fn, net=False):
+        def wrapper(*a, **k):
+            t, c = time.perf_counter(), acc["numba_load_s"]
+            try:
+                return fn(*a, **k)
+            finally:
+                acc[key] += time.perf_counter() - t - ((acc["numba_load_s"] - c) if net else 0)
+        return wrapper
+
+    nd.Dispatcher._compile_for_args = timed("numba_load_s", nd.Dispatcher._compile_for_args)
+    params.with_overrides = timed("rigs_s", params.with_overrides)
+    model.build_model = timed("rigs_s", model.build_model)
+    registry.make_controller = timed("design_s", registry.make_controller)
+    batch.batch_fast = timed("kernel_s", batch.batch_fast, net=True)
+    batch.batch = timed("kernel_s", batch.batch, net=True)
+    simulate_batch = batch.simulate_batch
+
+    def recording(*a, **k):
+        n_sub.add(k["timing"].n_sub)
+        return simulate_batch(*a, **k)
+
+    batch.simulate_batch = timed("batch_s", recording, net=True)
+    tasks.run_chunk = timed("chunks_s", tasks.run_chunk, net=True)
+    mc.write_table = timed("write_s", mc.write_table)
+    report.montecarlo_report = timed("write_s", report.montecarlo_report)
+    out = io.StringIO()
+    t = time.perf_counter()
+    with contextlib.redirect_stdout(out):
+        code = cli.main(["montecarlo", *sys.argv[1:], "--json"])
+    acc["run_s"] = time.perf_counter() - t
+    summary = json.loads(out.getvalue())
+    print(json.dumps({**acc, "code": code, "n_sub": sorted(n_sub), "kernel": summary["kernel"],
+                      "executor": summary["executor"], "driver_s": time.perf_counter() - T0}))
+    """
+)
+MC_ARGS = ["--duration", "10", "--vary", "cart_mass=10%", "--vary", "spring_stiffness=5%"]
+"""The floor command of issue #11: ``cartseesaw montecarlo --n N`` plus these, defaults else."""
+
+
+def montecarlo_subprocess(extra):
+    """One whole ``cartseesaw montecarlo`` process, timed outside, with its breakdown inside."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
+    t = time.perf_counter()
+    out = subprocess.run(
+        [sys.executable, "-c", MC_DRIVER, *MC_ARGS, *extra], capture_output=True, text=True,
+        env=env, check=True,
+    )  # fmt: skip
+    info = json.loads(out.stdout.strip().splitlines()[-1])
+    info["process_s"] = time.perf_counter() - t
+    return info
+
+
+def breakdown(b):
+    """The breakdown of a montecarlo process as one line (seconds)."""
+    chunks = b["chunks_s"]
+    if not chunks:  # the chunks ran in worker processes, out of the driver's sight
+        parts = [
+            ("interpreter start", b["process_s"] - b["driver_s"]),
+            ("imports", b["import_s"]),
+            ("worker start, their cache loads and the chunks", b["run_s"] - b["write_s"]),
+            ("writing results", b["write_s"]),
+        ]
+        return "; ".join(f"{name} {value:.2f}" for name, value in parts)
+    other_chunk = chunks - b["batch_s"] - b["rigs_s"] - b["design_s"]
+    parts = [
+        ("interpreter start", b["process_s"] - b["driver_s"]),
+        ("imports", b["import_s"]),
+        ("numba cache load", b["numba_load_s"]),
+        ("rig models", b["rigs_s"]),
+        ("controller design", b["design_s"]),
+        ("simulate_batch tables and packing", b["batch_s"] - b["kernel_s"]),
+        ("kernel", b["kernel_s"]),
+        ("rest of the chunks", other_chunk),
+        ("writing results", b["write_s"]),
+        ("rest (draws, summary, chunk files)", b["run_s"] - chunks - b["write_s"]),
+    ]
+    return "; ".join(f"{name} {value:.2f}" for name, value in parts)
+
+
 def flops_per_second():
     """Sustained double-precision rate of this machine: a 2048 x 2048 matrix product (BLAS)."""
     a = np.random.default_rng(0).random((2048, 2048))
@@ -262,10 +361,10 @@ def pneumatic_rows(repeats):
 
     rig = preset("pneumatic")
     ctl = make_controller("paper-supervisory", rig)
-    timing = Timing(dt=DT, n_sub=10)
+    timing = Timing(dt=DT, n_sub=PNEUMATIC_N_SUB)
     rows = []
     wall, _ = best_of(lambda: simulate(rig, ctl, x0=X0, duration=DURATION, timing=timing), 1)
-    rows.append(("pneumatic rig: interpreted simulate() (n_sub = 10)", wall, 1))
+    rows.append(("pneumatic rig: interpreted simulate()", wall, 1))
     simulate(rig, ctl, x0=X0, duration=0.01, timing=timing, engine="compiled")
     wall, _ = best_of(
         lambda: simulate(rig, ctl, x0=X0, duration=DURATION, timing=timing, engine="compiled"),
@@ -275,20 +374,35 @@ def pneumatic_rows(repeats):
     n = 1000
     simulate_batch(rig, ctl, x0=X0, duration=0.01, n=2, timing=timing)
     t = time.perf_counter()
-    simulate_batch(rig, ctl, x0=X0, duration=DURATION, n=n, timing=timing)
-    rows.append((f"pneumatic rig: simulate_batch, N = {n:,}", time.perf_counter() - t, n))
+    res = simulate_batch(rig, ctl, x0=X0, duration=DURATION, n=n, timing=timing)
+    rows.append(
+        (f"pneumatic rig: simulate_batch, N = {n:,} ({res.info['kernel']} kernel)",
+         time.perf_counter() - t, n)
+    )  # fmt: skip
     return rows
+
+
+PNEUMATIC_N_SUB = 10
+"""RK4 sub-steps per sample of the pneumatic rows (the preset's default when measured)."""
 
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--quick", action="store_true", help="fewer repeats, N = 10,000")
-    ap.add_argument("--batch-n", type=int, default=100_000)
+    ap.add_argument("--quick", action="store_true", help="fewer repeats")
+    ap.add_argument("--batch-n", type=int, default=100_000, help="rollouts of the fast batch")
+    ap.add_argument("--exact-n", type=int, default=10_000, help="rollouts of the exact batch")
+    ap.add_argument("--mc-n", type=int, default=20_000, help="rollouts of the montecarlo rows")
+    ap.add_argument("--mc-pneumatic-n", type=int, default=2_000)
+    ap.add_argument(
+        "--no-legacy",
+        action="store_true",
+        help="skip the montecarlo row on worker processes and the exact kernel",
+    )
     ap.add_argument("--controller", default="state-feedback")
     ap.add_argument("--json", metavar="FILE")
     args = ap.parse_args()
     repeats = 1 if args.quick else 3
-    batch_n = 10_000 if args.quick else args.batch_n
+    batch_n = args.batch_n
     settings = {"gains": GAINS.tolist()} if args.controller == "state-feedback" else {}
     ctl = make_controller(args.controller, PAPER, settings)
     plant = CartSeesawPlant(PAPER.seesaw)
@@ -301,10 +415,11 @@ def main():
     def err(xs):
         return float(np.max(np.abs(xs[:, 0] - ref[:, 0])))
 
-    def add(name, wall, rollouts, xs=None, note=""):
+    def add(name, wall, rollouts, xs=None, note="", n_sub=1):
         rows.append(
             {
                 "approach": name,
+                "n_sub": n_sub,
                 "wall_s": wall,
                 "state_steps_per_s": rollouts * N_STEPS / wall,
                 "max_err_r_m": err(xs) if xs is not None else math.nan,
@@ -316,24 +431,27 @@ def main():
     print("peers ...", flush=True)
     try:
         wall, xs = best_of(lambda: run_python_control(plant), 1)
-        add("python-control sampled-data recipe (nlsys RK4 + discrete controller)", wall, 1, xs)
+        add("python-control sampled-data recipe (nlsys RK4 + discrete controller)", wall, 1, xs,
+            n_sub="1 (its RK4 step)")  # fmt: skip
     except ImportError:
         rows.append({"approach": "python-control", "note": "not installed"})
     wall, xs = best_of(lambda: run_solve_ivp(plant), 1)
-    add("scipy solve_ivp ZOH loop (RK45, rtol 1e-8)", wall, 1, xs)
+    add("scipy solve_ivp ZOH loop (RK45, rtol 1e-8)", wall, 1, xs, n_sub="adaptive")
     try:
         wall, xs = best_of(run_mujoco_step, repeats)
-        add("MuJoCo mj_step + Python controller (RK4)", wall, 1, xs)
+        add("MuJoCo mj_step + Python controller (RK4)", wall, 1, xs, n_sub="1 (timestep = dt)")
         n_mj = 200
         wall = min(run_mujoco_rollout(n_mj, os.cpu_count() or 1) for _ in range(repeats))
-        add(f"MuJoCo rollout, N = {n_mj}, open loop (no feedback possible)", wall, n_mj)
+        add(f"MuJoCo rollout, N = {n_mj}, open loop (no feedback possible)", wall, n_mj,
+            n_sub="1 (timestep = dt)")  # fmt: skip
     except ImportError:
         rows.append({"approach": "MuJoCo", "note": "not installed (pip install mujoco)"})
     n_gym, gym_steps = 1000, 1000
     wall = min(run_gym_cartpole(n_gym, gym_steps) for _ in range(repeats))
     rows.append(
         {
-            "approach": f"Gymnasium CartPoleVectorEnv, {n_gym} envs (another plant, Euler 20 ms)",
+            "approach": f"Gymnasium CartPoleVectorEnv, {n_gym} envs (another plant)",
+            "n_sub": "n/a (Euler, 20 ms)",
             "wall_s": wall,
             "state_steps_per_s": n_gym * gym_steps / wall,
             "max_err_r_m": math.nan,
@@ -354,77 +472,100 @@ def main():
 
     # iae_r of the tight reference, by the streaming metrics' rule (samples 0..n-1 times dt)
     iae_ref = float(np.sum(np.abs(ref[:-1, 0])) * DT)
+    exact_n = args.exact_n
     with tempfile.TemporaryDirectory() as cache:
-        cold = batch_subprocess(2, 0.01, args.controller, settings, cache)
-        warm = batch_subprocess(batch_n, DURATION, args.controller, settings, cache)
+        cold = batch_subprocess(2, 0.01, args.controller, settings, cache, "exact")
+        warm = batch_subprocess(exact_n, DURATION, args.controller, settings, cache, "exact")
         cold_fast = batch_subprocess(2, 0.01, args.controller, settings, cache, "fast")
         fast = batch_subprocess(batch_n, DURATION, args.controller, settings, cache, "fast")
-    for label, w in (("", warm), (", kernel='fast'", fast)):
-        add(f"cartseesaw simulate_batch{label}, N = {batch_n:,} (prange, {os.cpu_count()} cores)",
-            w["wall"], batch_n, None,
+    for label, w, count in (("kernel='exact'", warm, exact_n), ("kernel='fast'", fast, batch_n)):
+        add(f"cartseesaw simulate_batch({label}), N = {count:,} (prange, {os.cpu_count()} cores)",
+            w["wall"], count, None,
             f"peak RSS {w['maxrss_mb']:.0f} MB; |iae_r - reference| = "
             f"{abs(w['iae_r'] - iae_ref):.1e} m s")  # fmt: skip
     batch_row = rows[-2]
     fast_row = rows[-1]
     print("pneumatic rig ...", flush=True)
     for name, wall, count in pneumatic_rows(repeats):
-        add(name, wall, count, None, "no python-control peer")
+        add(name, wall, count, None, "no python-control peer", n_sub=PNEUMATIC_N_SUB)
+    print("cartseesaw montecarlo, whole process ...", flush=True)
+    mc_runs = [("paper rig (defaults)", args.mc_n, [])]
+    if not args.no_legacy:
+        mc_runs.append(("paper rig, --workers 2 --kernel exact (the previous default)", args.mc_n,
+                        ["--workers", "2", "--kernel", "exact"]))  # fmt: skip
+    mc_runs.append(("--rig pneumatic", args.mc_pneumatic_n, ["--rig", "pneumatic"]))
+    mc_info = []
+    for label, n, extra in mc_runs:
+        b = montecarlo_subprocess(["--n", str(n), *extra])
+        mc_info.append(b)
+        add(f"cartseesaw montecarlo --n {n:,} {label}, whole process ({b['executor']}, "
+            f"{b['kernel']} kernel)", b["process_s"], n, None,
+            "breakdown [s]: " + breakdown(b), n_sub=", ".join(map(str, b["n_sub"])))  # fmt: skip
     base = next((r["wall_s"] for r in rows if r["approach"].startswith("python-control")), None)
     flops = flops_per_second()
     limit = flops / FLOP_PER_STATE_STEP
     batch_rate = batch_row["state_steps_per_s"]
     single = next(r for r in rows if "engine='compiled'" in r["approach"])
+    load = os.getloadavg()
     lines = [
         f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
-        f"Python {platform.python_version()}; shared with other engineers while measured.",
+        f"Python {platform.python_version()}; shared with other engineers while measured "
+        f"(load average at the end {load[0]:.2f}, {load[1]:.2f}, {load[2]:.2f}).",
         "",
-        "| approach | wall [s] | state-steps/s | vs python-control | max abs r error vs reference "
-        "[m] | note |",
-        "|---|---|---|---|---|---|",
+        "| approach | n_sub | wall [s] | state-steps/s | vs python-control | max abs r error vs "
+        "reference [m] | note |",
+        "|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         if "wall_s" not in r:
-            lines.append(f"| {r['approach']} | | | | | {r['note']} |")
+            lines.append(f"| {r['approach']} | | | | | | {r['note']} |")
             continue
         ratio = f"{r['state_steps_per_s'] / (N_STEPS / base):,.4g}x" if base else ""
         e = "" if math.isnan(r["max_err_r_m"]) else f"{r['max_err_r_m']:.2e}"
         lines.append(
-            f"| {r['approach']} | {r['wall_s']:.4g} | {r['state_steps_per_s']:.3g} | {ratio} | "
-            f"{e} | {r['note']} |"
+            f"| {r['approach']} | {r['n_sub']} | {r['wall_s']:.4g} | {r['state_steps_per_s']:.3g} "
+            f"| {ratio} | {e} | {r['note']} |"
         )
     lines += [
         "",
-        "The ratio compares throughput (state-steps/s) with the python-control recipe's.",
+        "The ratio compares throughput (state-steps/s, one state-step = one 1 ms sample of one "
+        "rollout, whatever n_sub is) with the python-control recipe's.",
         f"- compiled single rollout vs python-control: {base / single['wall_s']:,.0f}x "
-        "(target >= 2,000x)"
+        "(floor >= 2,000x)"
         if base
         else "",
-        f"- batch: {batch_rate:.3g} state-steps/s of wall time (target >= 4e7); "
-        f"{batch_n * N_STEPS / warm['cpu']:.3g} state-steps per CPU-second, so "
-        f"{2 * batch_n * N_STEPS / warm['cpu']:.3g}/s on 2 cores the batch had to itself; "
-        f"peak RSS of the process "
-        f"{warm['maxrss_mb']:.0f} MB (target < 1 GB), {warm['stable'] * 100:.0f} % stable",
-        f"- batch, kernel='fast': {fast_row['state_steps_per_s']:.3g} state-steps/s of wall time, "
-        f"{batch_n * N_STEPS / fast['cpu']:.3g} per CPU-second "
+        f"- exact batch: {batch_rate:.3g} state-steps/s of wall time; "
+        f"{exact_n * N_STEPS / warm['cpu']:.3g} state-steps per CPU-second; peak RSS "
+        f"{warm['maxrss_mb']:.0f} MB",
+        f"- fast batch, N = {batch_n:,}: {fast_row['state_steps_per_s']:.3g} state-steps/s of "
+        f"wall time (floor >= 8e7), {batch_n * N_STEPS / fast['cpu']:.3g} per CPU-second "
         f"({2 * batch_n * N_STEPS / fast['cpu']:.3g}/s on 2 free cores), "
         f"{fast_row['state_steps_per_s'] / batch_rate:.2f}x the exact kernel; peak RSS "
         f"{fast['maxrss_mb']:.0f} MB; compile {cold_fast['first_call']:.2f} s, cached start "
         f"{fast['first_call']:.3f} s",
         f"- first call with an empty numba cache: {cold['first_call']:.2f} s (compile); "
         f"cached start in a new process: {warm['first_call']:.3f} s for the first call after "
-        f"{warm['import']:.2f} s of imports (target < 1 s)",
-        f"- arithmetic limit: {flops:.3g} flop/s measured (BLAS dgemm, all cores) / "
-        f"{FLOP_PER_STATE_STEP} flop per state-step = {limit:.3g} state-steps/s; the batch runs "
-        f"at {batch_rate / limit * 100:.1f} % of it, kernel='fast' at "
-        f"{fast_row['state_steps_per_s'] / limit * 100:.1f} %",
+        f"{warm['import']:.2f} s of imports",
     ]
+    for (label, n, _), b in zip(mc_runs, mc_info, strict=True):
+        lines.append(
+            f"- montecarlo --n {n:,} {label}: {n * N_STEPS / b['process_s']:.3g} samples/s "
+            f"over the whole process ({b['process_s']:.1f} s)"
+        )
+    lines.append(
+        f"- arithmetic limit: {flops:.3g} flop/s measured (BLAS dgemm, all cores) / "
+        f"{FLOP_PER_STATE_STEP} flop per state-step = {limit:.3g} state-steps/s; the exact batch "
+        f"runs at {batch_rate / limit * 100:.1f} % of it, the fast one at "
+        f"{fast_row['state_steps_per_s'] / limit * 100:.1f} %"
+    )
     text = "\n".join(lines)
     print()
     print(text)
     if args.json:
         Path(args.json).write_text(
-            json.dumps({"rows": rows, "cold": cold, "warm": warm, "fast": fast}, indent=2)
-        )
+            json.dumps({"rows": rows, "cold": cold, "warm": warm, "fast": fast,
+                        "montecarlo": mc_info}, indent=2)
+        )  # fmt: skip
 
 
 if __name__ == "__main__":

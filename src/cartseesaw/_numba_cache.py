@@ -19,6 +19,7 @@ import hashlib
 import os
 import sys
 from pathlib import Path
+from typing import Any
 
 PACKAGE_DIR = Path(__file__).resolve().parent
 HASH_CHARS = 16
@@ -57,6 +58,23 @@ def configure() -> str | None:
     if numba is not None:  # already imported (by the user): its config has read the environment
         numba.config.CACHE_DIR = folder
     return folder
+
+
+def is_cached(dispatcher: Any) -> bool | None:
+    """Whether numba's on-disk cache holds ``dispatcher`` for this machine (None: unknown).
+
+    False means its first call compiles it; with ``cache=True`` later processes load it.
+    """
+    try:
+        magic = dispatcher.targetctx.codegen().magic_tuple()
+        index = dispatcher._cache._cache_file._load_index()
+        return any(key[1] == magic for key in index)
+    except Exception:  # numba internals moved: say nothing rather than guess
+        return None
+
+
+COMPILING_NOTICE = "compiling kernels (first run only) ..."
+"""What a command prints on stderr before its first run compiles the numba kernels."""
 
 
 NUMBA_CACHE_FOLDER = configure()

@@ -110,3 +110,27 @@ def test_the_hash_covers_every_source_file(tmp_path):
     assert _numba_cache.source_hash(pkg) == before
     (pkg / "c.txt").write_text("not a source")
     assert _numba_cache.source_hash(pkg) == before
+
+
+@pytest.mark.parametrize("cached", [False, True])
+def test_simulate_says_in_one_line_when_it_compiles(monkeypatch, capsys, cached):
+    from cartseesaw.cli import main
+
+    monkeypatch.setattr(_numba_cache, "is_cached", lambda dispatcher: cached)
+    assert main(["simulate", "--duration", "0.01"]) == 0
+    err = capsys.readouterr().err
+    if cached:
+        assert err == ""
+    else:
+        assert err == f"cartseesaw: {_numba_cache.COMPILING_NOTICE}\n"
+        assert "compiling kernels (first run only)" in err
+
+
+def test_a_dispatcher_never_compiled_here_is_not_cached():
+    from numba import njit
+
+    @njit(cache=False)
+    def never(x):
+        return x
+
+    assert _numba_cache.is_cached(never) is None  # no cache at all: unknown, no notice

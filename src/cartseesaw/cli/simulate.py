@@ -40,6 +40,21 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+def _say_if_compiling(engine: str) -> None:
+    """One line on stderr when this run is the one that compiles the numba kernels."""
+    import sys
+
+    from .._numba_cache import COMPILING_NOTICE, is_cached
+
+    if engine == "compiled":
+        from ..sim.rollout import rollout as probe
+    else:
+        from ..sim.sample import actuate as probe
+    if is_cached(probe) is False:
+        sys.stderr.write(f"cartseesaw: {COMPILING_NOTICE}\n")
+        sys.stderr.flush()
+
+
 def run(args: argparse.Namespace) -> int:
     """Simulate and report."""
     import numpy as np
@@ -59,6 +74,7 @@ def run(args: argparse.Namespace) -> int:
         )
     if args.out:
         prepare_out_dir(args.out, args.overwrite)
+    _say_if_compiling(engine)
     start = time.perf_counter()
     result = run_scenario(scenario, engine=engine)
     wall = time.perf_counter() - start

@@ -166,16 +166,11 @@ def kernels_cached(kernel: str = "fast") -> bool | None:
 
     False means the first chunk compiles it (about half a minute); later runs load it.
     """
-    try:
-        from ..sim.fast import batch_fast
-        from ..sim.rollout import _batch_serial
+    from .._numba_cache import is_cached
+    from ..sim.fast import batch_fast
+    from ..sim.rollout import _batch_serial
 
-        dispatcher = batch_fast if kernel == "fast" else _batch_serial
-        magic = dispatcher.targetctx.codegen().magic_tuple()
-        index = dispatcher._cache._cache_file._load_index()
-        return any(key[1] == magic for key in index)
-    except Exception:  # numba internals moved: say nothing rather than guess
-        return None
+    return is_cached(batch_fast if kernel == "fast" else _batch_serial)
 
 
 def message(text: str) -> None:
