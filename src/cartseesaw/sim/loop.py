@@ -20,7 +20,14 @@ from ..estimators import AbstractEstimator
 from ..sensors import N_MEAS, SENSORS
 from ..timing import Timing
 from .model import RigModel
-from .sample import ACT, WIRE, actuate, actuation_vector, estimate_ideal, initial_actuation
+from .sample import (
+    ACT,
+    WIRE,
+    actuate_sample,
+    actuation_vector,
+    estimate_ideal,
+    initial_actuation,
+)
 
 
 class SamplePath:
@@ -118,7 +125,7 @@ class SamplePath:
         ``p_noise``) on a pneumatic rig with pressure sensors; otherwise it is unused.
         """
         noise = self._no_pressure_noise if p_noise is None else p_noise
-        actuate(
+        actuate_sample(
             cmd,
             self.x_hat[0],
             self.x_hat[1],

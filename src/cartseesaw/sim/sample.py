@@ -136,6 +136,26 @@ def hold_force(cmd, limit, delay, pending):
 
 
 @njit(cache=True, inline="always")
+def actuate_ideal(cmd, pw, act, u):
+    """:func:`actuate` on the ideal actuator: ``u = [F]``, the held force; returns the command."""
+    pend = ACT.pending
+    delay = pw[WIRE.delay_steps] != 0.0
+    u[0], act[pend] = hold_force(cmd, pw[WIRE.force_limit], delay, act[pend])
+    return act[pend]
+
+
+def actuate_sample(cmd, r_hat, r_dot_hat, x, p_noise, ps, pw, q, act, u, work):
+    """:func:`actuate` for a caller in Python (:class:`~cartseesaw.sim.loop.SamplePath`).
+
+    The same arithmetic; the ideal actuator's branch is its own compiled function, so a run on
+    the ideal rig never compiles the pneumatic adapter (a first run starts seconds sooner).
+    """
+    if pw[WIRE.pneumatic] == 0.0:
+        return actuate_ideal(cmd, pw, act, u)
+    return actuate(cmd, r_hat, r_dot_hat, x, p_noise, ps, pw, q, act, u, work)
+
+
+@njit(cache=True, inline="always")
 def actuate(cmd, r_hat, r_dot_hat, x, p_noise, ps, pw, q, act, u, work):
     """The command path of one sample: saturate ``cmd`` [N], then the actuator input into ``u``.
 
@@ -146,11 +166,10 @@ def actuate(cmd, r_hat, r_dot_hat, x, p_noise, ps, pw, q, act, u, work):
     vector (``pw[WIRE.adapter:]``) and ``work`` a scratch array of 8. Returns the saturated
     force command [N].
     """
+    if pw[WIRE.pneumatic] == 0.0:
+        return actuate_ideal(cmd, pw, act, u)
     delay = pw[WIRE.delay_steps] != 0.0
     pend = ACT.pending
-    if pw[WIRE.pneumatic] == 0.0:
-        u[0], act[pend] = hold_force(cmd, pw[WIRE.force_limit], delay, act[pend])
-        return act[pend]
     limit = pw[WIRE.force_limit]
     u_force = min(max(cmd, -limit), limit)
     use_p = pw[WIRE.use_pressure] != 0.0
@@ -224,19 +243,34 @@ def rigid_ideal(x, pp, pa):
     return x.size == 4 and pp[PLANT.linear] == 0.0 and pa[ACTUATOR.kind] == ACTUATOR_IDEAL
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
+def _advance_rigid_sample(x, force, t, dt, n_sub, pp, dist_times, dist_values):
+    advance_rigid(
+        x, force, t, dt, n_sub, pp, dist_times, dist_values,
+        has_disturbance(dist_times, dist_values),
+    )  # fmt: skip
+
+
+@njit(cache=True)
+def _advance_model_sample(x, u, t, dt, n_sub, pp, pa, dist_times, dist_values, k1, k2, k3, k4, xs):
+    advance_into(x, u, t, dt, n_sub, pp, pa, dist_times, dist_values, k1, k2, k3, k4, xs, x)
+
+
 def advance_sample(x, u, force, t, dt, n_sub, pp, pa, dist_times, dist_values, k1, k2, k3, k4, xs):
     """Advance the rig in place over [t, t + dt) with the input held (RK4, ``n_sub`` steps).
 
     The rigid rig with the ideal actuator takes :func:`cartseesaw.sim.rigid.advance_rigid` (the
     same stages in scalars, the same double); every other rig
-    :func:`cartseesaw.sim.model.advance_into`. ``force`` is the held actuator force [N].
+    :func:`cartseesaw.sim.model.advance_into`. ``force`` is the held actuator force [N]. Called
+    from Python; each branch is its own compiled function, so a run compiles only the one its
+    rig needs. (The compiled rollout makes the same choice once per rollout.)
     """
     if rigid_ideal(x, pp, pa):
-        has = has_disturbance(dist_times, dist_values)
-        advance_rigid(x, force, t, dt, n_sub, pp, dist_times, dist_values, has)
+        _advance_rigid_sample(x, force, t, dt, n_sub, pp, dist_times, dist_values)
     else:
-        advance_into(x, u, t, dt, n_sub, pp, pa, dist_times, dist_values, k1, k2, k3, k4, xs, x)
+        _advance_model_sample(
+            x, u, t, dt, n_sub, pp, pa, dist_times, dist_values, k1, k2, k3, k4, xs
+        )
 
 
 @njit(cache=True, inline="always")
