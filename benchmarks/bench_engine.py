@@ -490,6 +490,8 @@ def main():
         add(name, wall, count, None, "no python-control peer", n_sub=PNEUMATIC_N_SUB)
     print("cartseesaw montecarlo, whole process ...", flush=True)
     mc_runs = [("paper rig (defaults)", args.mc_n, [])]
+    if Timing().n_sub != 1:
+        mc_runs.append(("paper rig, --n-sub 1", args.mc_n, ["--n-sub", "1"]))
     if not args.no_legacy:
         mc_runs.append(("paper rig, --workers 2 --kernel exact (the previous default)", args.mc_n,
                         ["--workers", "2", "--kernel", "exact"]))  # fmt: skip

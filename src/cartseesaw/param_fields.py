@@ -67,15 +67,14 @@ def validate_fields(obj: Any) -> None:
         value = getattr(obj, f.name)
         if "unit" not in meta:
             continue
-        expected = _describe_range(meta)
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise field_error(f.name, value, expected)
+            raise field_error(f.name, value, _describe_range(meta))
         v = float(value)
         if math.isnan(v) or (math.isinf(v) and not meta.get("allow_inf")):
-            raise field_error(f.name, value, expected)
+            raise field_error(f.name, value, _describe_range(meta))
         lo, hi = meta.get("min"), meta.get("max")
         if lo is not None and (v < lo or (meta.get("min_exclusive") and v <= lo)):
-            raise field_error(f.name, value, expected)
+            raise field_error(f.name, value, _describe_range(meta))
         if hi is not None and v > hi:
-            raise field_error(f.name, value, expected)
+            raise field_error(f.name, value, _describe_range(meta))
         object.__setattr__(obj, f.name, v)

@@ -293,7 +293,7 @@ def simulate_batch(
     dist_times, dist_values = disturbance.schedule()
     why = fast_unsupported(uniq, pp, every) if kernel == "fast" else ""
     use_fast = kernel == "fast" and not why
-    traces = None if use_fast else np.full((count, m_rows, ncols), np.nan)
+    traces = np.full((count, m_rows, ncols), np.nan)  # (N, 0, ncols) without traces
     out = np.zeros((count, N_METRICS))
     use_noise = uses_noise(ps)
     # Per-rollout tables (noise, a reference that is not piecewise constant) are made for
