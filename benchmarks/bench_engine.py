@@ -285,7 +285,8 @@ MC_DRIVER = textwrap.dedent(
         return simulate_batch(*a, **k)
 
     batch.simulate_batch = timed("batch_s", recording, net=True)
-    tasks.run_chunk = timed("chunks_s", tasks.run_chunk, net=True)
+    # in process only: a process pool pickles run_chunk, which must stay the module's own
+    tasks.run_chunk_threaded = timed("chunks_s", tasks.run_chunk_threaded, net=True)
     mc.write_table = timed("write_s", mc.write_table)
     report.montecarlo_report = timed("write_s", report.montecarlo_report)
     out = io.StringIO()
@@ -322,7 +323,11 @@ def breakdown(b):
         parts = [
             ("interpreter start", b["process_s"] - b["driver_s"]),
             ("imports", b["import_s"]),
-            ("worker start, their cache loads and the chunks", b["run_s"] - b["write_s"]),
+            (
+                "worker start, their cache loads and the chunks",
+                b["run_s"] - b["write_s"] - b["numba_load_s"],
+            ),
+            ("numba cache load in the driver", b["numba_load_s"]),
             ("writing results", b["write_s"]),
         ]
         return "; ".join(f"{name} {value:.2f}" for name, value in parts)
@@ -337,7 +342,10 @@ def breakdown(b):
         ("kernel", b["kernel_s"]),
         ("rest of the chunks", other_chunk),
         ("writing results", b["write_s"]),
-        ("rest (draws, summary, chunk files)", b["run_s"] - chunks - b["write_s"]),
+        (
+            "rest (draws, summary, chunk files)",
+            b["run_s"] - chunks - b["write_s"] - b["numba_load_s"],
+        ),
     ]
     return "; ".join(f"{name} {value:.2f}" for name, value in parts)
 
@@ -363,6 +371,7 @@ def pneumatic_rows(repeats):
     ctl = make_controller("paper-supervisory", rig)
     timing = Timing(dt=DT, n_sub=PNEUMATIC_N_SUB)
     rows = []
+    simulate(rig, ctl, x0=X0, duration=0.01, timing=timing)  # compile or load its kernels
     wall, _ = best_of(lambda: simulate(rig, ctl, x0=X0, duration=DURATION, timing=timing), 1)
     rows.append(("pneumatic rig: interpreted simulate()", wall, 1))
     simulate(rig, ctl, x0=X0, duration=0.01, timing=timing, engine="compiled")
@@ -460,6 +469,7 @@ def main():
     )
 
     print("cartseesaw ...", flush=True)
+    simulate(PAPER, ctl, x0=X0, duration=0.01, timing=timing)  # compile or load its kernels
     wall, res = best_of(lambda: simulate(PAPER, ctl, x0=X0, duration=DURATION, timing=timing),
                         repeats)  # fmt: skip
     add("cartseesaw interpreted simulate()", wall, 1, res.states)
