@@ -285,6 +285,13 @@ MC_DRIVER = textwrap.dedent(
         return simulate_batch(*a, **k)
 
     batch.simulate_batch = timed("batch_s", recording, net=True)
+    run_montecarlo = mc.run_montecarlo
+
+    def planned(plan, *a, **k):  # the n_sub of the plan, also when the chunks run in workers
+        n_sub.add(plan.scenario.timing.n_sub)
+        return run_montecarlo(plan, *a, **k)
+
+    mc.run_montecarlo = planned
     # in process only: a process pool pickles run_chunk, which must stay the module's own
     tasks.run_chunk_threaded = timed("chunks_s", tasks.run_chunk_threaded, net=True)
     mc.write_table = timed("write_s", mc.write_table)
