@@ -44,7 +44,7 @@ WORKLOADS = {
         from cartseesaw.sim import Timing
         c = make_controller("lqr", PAPER)
         run = lambda: simulate_batch(PAPER, c, x0=X0, n=2000, duration=10.0,
-                                     timing=Timing(n_sub=1))
+                                     timing=Timing(n_sub=1), kernel="exact")
     """,
     "batch fast, N 20000, paper-lqr, 10 s, n_sub 1": """
         from cartseesaw.sim import Timing

@@ -115,6 +115,25 @@ def test_pneumatic_rig_says_in_one_line_that_it_runs_the_exact_kernel(capsys):
     assert summary["kernel_note"] in err
 
 
+def test_sweep_runs_in_process_on_both_kernels_alike(tmp_path, capsys):
+    rows = {}
+    for kernel in ("fast", "exact"):
+        out = tmp_path / kernel
+        code, text, err = run_cli(capsys, "sweep", "--controller", "lqr", "--x0", "0.05,0,0,0",
+                                  "--duration", "1", "--grid", "q_r=1,100", "--kernel", kernel,
+                                  "--out", str(out), "--json")  # fmt: skip
+        assert code == 0, err
+        summary = json.loads(text)
+        assert summary["executor"].startswith("in process") and summary["kernel"] == kernel
+        rows[kernel] = read_rows(out / "points.csv")
+    assert len(rows["fast"]) == 2
+    for fast, exact in zip(rows["fast"], rows["exact"], strict=True):
+        assert float(fast["iae_r"]) == pytest.approx(
+            float(exact["iae_r"]), rel=FAST_KERNEL_RTOL, abs=FAST_KERNEL_ATOL
+        )
+    assert rows["fast"][0]["iae_r"] != rows["fast"][1]["iae_r"]  # the designs differ
+
+
 def die_once(task):
     """Kill the worker process the first time a chunk runs (a marker file remembers)."""
     marker, value = task
