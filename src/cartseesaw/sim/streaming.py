@@ -107,12 +107,17 @@ def _tail_starts(ref_times, ref_rows, n, dt, period, acc):
     This mirrors ``step_metrics`` for a run that completes: the steady window is the last
     min(2 s, segment) rounded down to whole seesaw periods.
     """
+    n_ref = ref_times.size
     for s in range(2):
         col = _SIG_STATE[s]
         i0 = 0
-        prev = ref_rows[ref_index(ref_times, 0.0), col]
-        for k in range(1, n + 1):
-            v = ref_rows[ref_index(ref_times, k * dt), col]
+        ri = ref_index(ref_times, 0.0)
+        prev = ref_rows[ri, col]
+        for k in range(1, n + 1 if n_ref > 1 else 1):  # one row: nothing changes
+            t = k * dt
+            while ri + 1 < n_ref and ref_times[ri + 1] <= t:
+                ri += 1  # ref_index(ref_times, t), stepped as the sample loops step it
+            v = ref_rows[ri, col]
             if v != prev:
                 i0 = k
             prev = v
@@ -121,7 +126,8 @@ def _tail_starts(ref_times, ref_rows, n, dt, period, acc):
         n_periods = math.floor(window / period)
         span = n_periods * period if n_periods >= 1 else window
         threshold = t_end - span
-        start = i0
+        # The first sample at or after the threshold; start a little before it, not at i0.
+        start = max(i0, int(math.floor(threshold / dt)) - 2)
         while start <= n and start * dt < threshold:
             start += 1
         acc[s, ACC.tail] = start
