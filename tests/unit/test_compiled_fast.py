@@ -122,3 +122,12 @@ def test_traces_take_the_exact_kernel_and_bad_kernels_are_refused():
         simulate_batch(PAPER, Scripted(), n=2, duration=0.1)
     with pytest.raises(CartSeesawError, match="kernel"):
         simulate_batch(PAPER, ctl, n=2, duration=0.1, kernel="quick")
+
+
+def test_one_specialisation_of_the_fast_kernel_whatever_the_batch_size():
+    from cartseesaw.sim.fast import batch_fast
+
+    ctl = make_controller("paper-lqr", PAPER)  # no controller state: an empty state row
+    for n in (1, 2, LANES, 2 * LANES + 1):
+        simulate_batch(PAPER, ctl, n=n, duration=0.01)
+    assert len(batch_fast.signatures) == 1, batch_fast.signatures

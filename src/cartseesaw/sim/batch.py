@@ -236,6 +236,9 @@ def simulate_batch(
         schedules = [reference_schedule(reference, m, time) for m in uniq]
         ref_times = schedules[0][0]
         ref_all = np.ascontiguousarray(np.stack([rows for _, rows in schedules]))
+        ref_of = rig_index
+        if np.array_equal(ref_all, np.broadcast_to(ref_all[:1], ref_all.shape)):
+            ref_all, ref_of = ref_all[:1], np.zeros_like(rig_index)  # one table for all
     else:
         ref_times = time
 
@@ -251,8 +254,10 @@ def simulate_batch(
             raise field_error("controller", c.name, f"the same family as '{ctl_items[0].name}'")
         packed.append((k.params[0], k.initial_state()))
     if len(packed) == 1:
-        pc = np.ascontiguousarray(np.broadcast_to(packed[0][0], (count, packed[0][0].size)))
-        cs0 = np.ascontiguousarray(np.broadcast_to(packed[0][1], (count, packed[0][1].size)))
+        # Writable copies always (a broadcast of an empty state row stays a read-only view,
+        # and a read-only argument is another numba specialisation: a second compile).
+        pc = np.repeat(packed[0][0].reshape(1, -1), count, axis=0)
+        cs0 = np.repeat(packed[0][1].reshape(1, -1), count, axis=0)
     else:
         pc = np.ascontiguousarray(np.stack([p for p, _ in packed]))
         cs0 = np.ascontiguousarray(np.stack([c for _, c in packed]))
@@ -311,7 +316,7 @@ def simulate_batch(
     for a in range(0, count, block):
         b = min(count, a + block)
         if piecewise:
-            ref_rows, ref_idx = ref_all, rig_index[a:b]
+            ref_rows, ref_idx = ref_all, ref_of[a:b]
         else:
             used, ref_idx = np.unique(rig_index[a:b], return_inverse=True)
             ref_rows = np.ascontiguousarray(
@@ -391,7 +396,8 @@ def _run_fast(
     take = np.minimum(np.arange(padded), count - 1)
 
     def pad(a: np.ndarray) -> np.ndarray:
-        return np.ascontiguousarray(a if padded == count else a[take])
+        # C-contiguous and writable, padded or not: one numba specialisation
+        return np.require(a if padded == count else a[take], requirements=("C", "W"))
 
     pp, pa, ps = rig
     ref_times, ref_rows, ref_idx, dist_times, dist_values = schedule

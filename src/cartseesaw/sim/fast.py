@@ -188,6 +188,12 @@ def batch_fast(code, params, state0, x0, rig, schedule, noise, grid, flags, peri
                     acc[2 * ln + s, j] = tmp[s, j]
         n_alive = LANES
         ri = 0
+        same_ref = True  # every lane reads one reference table: one row for all
+        for ln in range(LANES):
+            if ref_idx[a0 + ln] != ref_idx[a0]:
+                same_ref = False
+        for j in range(5):
+            ref[j] = refs[0, j]
         for k in range(n + 1):
             t = k * dt
             moved = False
@@ -198,13 +204,16 @@ def batch_fast(code, params, state0, x0, rig, schedule, noise, grid, flags, peri
                 for ln in range(LANES):
                     for j in range(5):
                         refs[ln, j] = ref_rows[ref_idx[a0 + ln], ri, j]
+                for j in range(5):
+                    ref[j] = refs[0, j]
             # measure, estimate and the controller kernel, per lane
             for ln in range(LANES):
                 if not alive[ln]:
                     continue
                 i = a0 + ln
-                for j in range(5):
-                    ref[j] = refs[ln, j]
+                if not same_ref:
+                    for j in range(5):
+                        ref[j] = refs[ln, j]
                 if sensed:
                     xl[0] = r[ln]
                     xl[1] = rd[ln]
@@ -238,8 +247,9 @@ def batch_fast(code, params, state0, x0, rig, schedule, noise, grid, flags, peri
                     continue
                 f, pending[ln] = hold_force(cmd[ln], lim[ln], delay, pending[ln])
                 force[ln] = f
-                observe_at(acc, 2 * ln, 0, k, r[ln], refs[ln, 0], dt)
-                observe_at(acc, 2 * ln + 1, 1, k, th[ln], refs[ln, 2], dt)
+                r_ref, th_ref = (ref[0], ref[2]) if same_ref else (refs[ln, 0], refs[ln, 2])
+                observe_at(acc, 2 * ln, 0, k, r[ln], r_ref, dt)
+                observe_at(acc, 2 * ln + 1, 1, k, th[ln], th_ref, dt)
                 if abs(f) > peak[ln]:
                     peak[ln] = abs(f)
                 effort[ln] += f * f
