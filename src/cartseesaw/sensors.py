@@ -45,10 +45,27 @@ SENSORS = declare(
 """Layout of the sensor vector (:func:`sensor_vector`); ``adc_levels`` is 2^bits − 1, or 0 for an
 ideal ADC."""
 N_SENSOR_PARAMS = SENSORS.size
+IMPERFECTIONS = [
+    SENSORS.position_noise_std,
+    SENSORS.angle_noise_std,
+    SENSORS.adc_levels,
+    SENSORS.position_offset_error,
+    SENSORS.angle_offset_error,
+    SENSORS.angle_offset_drift,
+    SENSORS.position_zero,
+    SENSORS.angle_zero,
+]
+"""Entries of the sensor vector that make a reading differ from the state: with all of them 0 the
+sensors are ideal (:func:`measure` returns r and θ), and a kernel may skip the measurement."""
 N_MEAS = 2
 """Measured outputs: r [m] and θ [rad]."""
 N_NOISE = 2
 """Standard normal numbers drawn per sample (pressure noise has its own stream)."""
+
+
+def imperfect(ps: np.ndarray) -> bool:
+    """Whether a sensor vector (a row of ``ps``, or a table of rows) reads other than the state."""
+    return bool(np.any(np.asarray(ps)[..., IMPERFECTIONS] != 0.0))
 
 
 def sensor_vector(params: SensorParams) -> np.ndarray:

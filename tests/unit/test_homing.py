@@ -18,7 +18,7 @@ from cartseesaw.params import (
     with_overrides,
 )
 from cartseesaw.sensors import N_NOISE, measure, sensor_vector
-from tests.tolerances import RECOVERY_OFFSET_COUNTS
+from tests.tolerances import FAST_KERNEL_ATOL, FAST_KERNEL_RTOL, RECOVERY_OFFSET_COUNTS
 
 SWING_COULOMB = 1.5
 """Synthetic swing: the Coulomb shift of each half swing's centre [ADC counts of the angle]."""
@@ -235,13 +235,11 @@ def test_identify_combines_homing_with_a_dynamic_fit(tmp_path, capsys):
 
 def test_engines_and_batch_agree_with_a_zero_correction():
     # One measure kernel: the interpreted and compiled engines read the same calibrated values,
-    # and the batch refuses its ideal-sensor fast kernel when a zero correction is set.
+    # and the batch's fast kernel applies the zero as the exact one does.
     from numpy.testing import assert_array_equal
 
     from cartseesaw.sim import simulate
-    from cartseesaw.sim.batch import _fast_unsupported
-    from cartseesaw.sim.model import build_model
-    from cartseesaw.trajectories import SetPoint
+    from cartseesaw.sim.batch import simulate_batch
 
     rig = with_overrides(PAPER, {"adc_bits": 12, "position_zero": 4e-4, "angle_zero": -1e-3})
     ctl = make_controller("lqr", rig)
@@ -251,8 +249,15 @@ def test_engines_and_batch_agree_with_a_zero_correction():
     assert_array_equal(a.measurements, b.measurements)
     assert_array_equal(a.states, b.states)
     assert a.measurements[0, 0] == pytest.approx(0.01 - 4e-4, abs=rig.sensors.position_quantum)
-    model = build_model(with_overrides(PAPER, {"position_zero": 4e-4}))  # ideal but for the zero
-    why = _fast_unsupported(
-        [model], model.pp[None], model.ps[None], SetPoint(0.0), np.zeros(1), np.zeros((1, 2)), 0
-    )
-    assert "zero correction" in why
+    # a zero correction alone (ideal otherwise) is measured by the fast batch kernel too
+    zeroed = with_overrides(PAPER, {"position_zero": 4e-4})
+    runs = {
+        (z, kernel): simulate_batch(rg, ctl, kernel=kernel, n=2, **kw).metrics[
+            "steady_state_error_r"
+        ]
+        for z, rg in (("zero", zeroed), ("none", PAPER))
+        for kernel in ("fast", "exact")
+    }
+    fast, exact = runs["zero", "fast"], runs["zero", "exact"]
+    assert np.allclose(fast, exact, rtol=FAST_KERNEL_RTOL, atol=FAST_KERNEL_ATOL)
+    assert abs(runs["zero", "fast"][0] - runs["none", "fast"][0]) > 1e-4  # the zero moved r

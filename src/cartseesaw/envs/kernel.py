@@ -4,10 +4,10 @@ One call of :func:`step_all` advances every environment of a vector env by one s
 samples with the action held), in parallel over the environments. Each sample is the one the
 engine runs (:mod:`cartseesaw.sim.sample`): the action's force command goes through
 :func:`~cartseesaw.sim.sample.actuate` (saturation, force adapter, tube delay line,
-computation delay), :func:`~cartseesaw.sim.sample.advance_sample` moves the rig over the sample,
-and :func:`~cartseesaw.sensors.measure` with :func:`~cartseesaw.sim.sample.estimate_ideal` give
-the next sample's measurement and estimate. So an episode driven by a controller equals
-``simulate`` with that controller. On the ideal rig, :func:`_step_lanes` (``kernel="fast"``,
+computation delay), :func:`~cartseesaw.sim.sample.advance_sample_compiled` moves the rig over
+the sample, and :func:`~cartseesaw.sensors.measure` with
+:func:`~cartseesaw.sim.sample.estimate_ideal` give the next sample's measurement and estimate.
+So an episode driven by a controller equals ``simulate`` with that controller. On the ideal rig, :func:`_step_lanes` (``kernel="fast"``,
 the default there) runs the same sample for :data:`LANES` environments at once, each stage a
 loop over them that LLVM vectorises, in the style of :func:`cartseesaw.sim.fast.batch_fast`.
 
@@ -36,7 +36,7 @@ from ..sim.sample import (
     N_INPUTS_MAX,
     WIRE,
     actuate,
-    advance_sample,
+    advance_sample_compiled,
     estimate_ideal,
     hold_force,
 )
@@ -293,7 +293,7 @@ def _step_block(
                 e += cfg[ENV.q + j] * d * d
             df = force - ref_rows[i, rr, 4]
             cost += dt * (e + cfg[ENV.r_weight] * df * df)
-            advance_sample(
+            advance_sample_compiled(
                 xi, u, force, t, dt, n_sub, ppi, pai, dti, dvi, k1, k2, k3, k4, xs
             )  # fmt: skip
             kk += 1
