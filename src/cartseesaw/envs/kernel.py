@@ -7,8 +7,9 @@ engine runs (:mod:`cartseesaw.sim.sample`): the action's force command goes thro
 computation delay), :func:`~cartseesaw.sim.sample.advance_sample_compiled` moves the rig over
 the sample, and :func:`~cartseesaw.sensors.measure` with
 :func:`~cartseesaw.sim.sample.estimate_ideal` give the next sample's measurement and estimate.
-So an episode driven by a controller equals ``simulate`` with that controller. On the ideal rig, :func:`_step_lanes` (``kernel="fast"``,
-the default there) runs the same sample for :data:`LANES` environments at once, each stage a
+So an episode driven by a controller equals ``simulate`` with that controller. On the ideal
+rig, :func:`_step_lanes` (``kernel="fast"``, the default there) runs the same sample for
+:data:`LANES` environments at once, each stage a
 loop over them that LLVM vectorises, in the style of :func:`cartseesaw.sim.fast.batch_fast`.
 
 Row ``i`` of every table belongs to environment ``i``: its rig (the ``pp, pa, ps, pw`` vectors
