@@ -166,3 +166,23 @@ RECOVERY_OFFSET_COUNTS = 1.0
 """Issue 15 floor: sensor offsets within one ADC count of their channel."""
 PREDICTION_FIT_MIN = 90.0
 """Issue 15 floor: NRMSE fit [%] of r and θ on a held-out closed-loop run, in simulation."""
+
+# -- pneumatic state-step speed-up (issue 11) --------------------------------------------------
+STEP_REFERENCE_ATOL = {
+    "r": 1e-9,
+    "r_dot": 1e-8,
+    "theta": 1e-9,
+    "theta_dot": 1e-8,
+    "p_a": 1.0,
+    "p_b": 1.0,
+    "spool_a": 1e-9,
+    "spool_b": 1e-9,
+    "p_reg": 1.0,
+    "temp_a": 1e-6,
+    "temp_b": 1e-6,
+    "z_seal": 1e-9,
+    "z_pivot": 1e-9,
+}
+"""How far [SI] a state may move from the code before the state-step was optimised: reciprocals
+and shared sub-expressions change the last bits of each stage (1e-16 relative), which RK4 and the
+closed loop carry over 1–2 s to far below these (1 nm, 1 nrad, 1 Pa, 1 µK)."""

@@ -289,7 +289,7 @@ def regulator_target(volts, gain, p_atm, p_supply):
     return p
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def pneumatic_rates(r, r_dot, p_a, p_b, s_a, s_b, p_reg, t_a, t_b, v_a, v_b, v_reg, q, o):
     """Time derivatives of (p_a, p_b, spool_a, spool_b, p_reg, temp_a, temp_b) for ``q`` at ``o``.
 

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
+from numba.np.unsafe.ndarray import to_fixed_tuple
 
 from ..errors import field_error
 from ..friction import (
@@ -74,6 +75,8 @@ ACTUATOR = declare(
 )
 """Layout of ``pa``: the actuator kind and force limit [N], whether friction is on and where its
 states start in the full state, then the pneumatic and the friction blocks (zeros when unused)."""
+N_PLANT_PARAMS = PLANT.size
+N_ACTUATOR_PARAMS = ACTUATOR.size
 ACTUATOR_IDEAL = 0.0
 ACTUATOR_PNEUMATIC = 1.0
 I_PA = N_MECH
@@ -83,10 +86,21 @@ temp_b follow)."""
 PLANT_KINDS = ("nonlinear", "linear")
 
 
+@njit(cache=True, inline="always")
+def schedule_row(t, times):
+    """Row of a piecewise-constant schedule that holds at time ``t`` (−1 before ``times[0]``).
+
+    A schedule of one row (no disturbance: ``times`` is ``[0]``) needs no search.
+    """
+    if times.size == 1:
+        return 0 if t >= times[0] else -1
+    return np.searchsorted(times, t, side="right") - 1
+
+
 @njit(cache=True)
 def piecewise(t, times, values, col):
     """Value of column ``col`` of a piecewise-constant schedule at time ``t``."""
-    i = np.searchsorted(times, t, side="right") - 1
+    i = schedule_row(t, times)
     if i < 0:
         return 0.0
     return values[i, col]
@@ -94,11 +108,14 @@ def piecewise(t, times, values, col):
 
 @njit(cache=True, inline="always")
 def disturbance_at(t, times, values):
-    """(load torque τ_d [N·m], cart push [N]) of a disturbance schedule at ``t``."""
-    return piecewise(t, times, values, 0), piecewise(t, times, values, 1)
+    """(load torque τ_d [N·m], cart push [N]) of a disturbance schedule at ``t`` (one search)."""
+    i = schedule_row(t, times)
+    if i < 0:
+        return 0.0, 0.0
+    return values[i, 0], values[i, 1]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def cart_force(x, u, pa):
     """Actuator force on the cart [N] for state ``x`` and actuator input ``u``.
 
@@ -109,7 +126,7 @@ def cart_force(x, u, pa):
     return u[0]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def friction_forces(x, pa):
     """(seal friction [N], pivot friction torque [N·m], ż_seal, ż_pivot) at state ``x``."""
     if pa[ACTUATOR.friction_on] == 0.0:
@@ -120,16 +137,25 @@ def friction_forces(x, pa):
     return f_seal, t_pivot, dz_seal, dz_pivot
 
 
-@njit(cache=True)
-def derivative(t, x, u, pp, pa, dist_times, dist_values, dx):
-    """Write dx/dt of the full rig state into ``dx``."""
-    tau_d, push = disturbance_at(t, dist_times, dist_values)
-    force = cart_force(x, u, pa)
+@njit(cache=True, inline="always")
+def rates_into(x, u0, u1, u2, tau_d, push, pp, pa, dx):
+    """Write dx/dt of the full rig state into ``dx``, the disturbance already evaluated.
+
+    ``u0, u1, u2`` are the actuator inputs (the force [N] in ``u0`` for ``ideal``), ``tau_d`` and
+    ``push`` the load torque [N·m] and the cart push [N] at this instant. ``pp`` and ``pa`` may
+    be the parameter arrays or the same values as tuples (:func:`advance_into` passes tuples:
+    numba counts no references on them, which on this rig costs more than its arithmetic).
+    """
+    if pa[ACTUATOR.kind] == ACTUATOR_PNEUMATIC:
+        force = cylinder_force(x[I_PA], x[I_PA + 1], pa[ACTUATOR.pneumatic + PN_AREA])
+    else:
+        force = u0
     if pa[ACTUATOR.friction_on] != 0.0:
-        f_seal, t_pivot, dz_seal, dz_pivot = friction_forces(x, pa)
+        iz = int(pa[ACTUATOR.friction_index])
+        f_seal, dz_seal = seal_friction(x[1], x[iz], pa, ACTUATOR.friction)
+        t_pivot, dz_pivot = pivot_friction(x[3], x[iz + 1], pa, ACTUATOR.friction)
         force -= f_seal
         tau_d -= t_pivot
-        iz = int(pa[ACTUATOR.friction_index])
         dx[iz] = dz_seal
         dx[iz + 1] = dz_pivot
     if pa[ACTUATOR.kind] == ACTUATOR_PNEUMATIC:
@@ -143,9 +169,9 @@ def derivative(t, x, u, pp, pa, dist_times, dist_values, dx):
             x[I_PA + 4],
             x[I_PA + 5],
             x[I_PA + 6],
-            u[0],
-            u[1],
-            u[2],
+            u0,
+            u1,
+            u2,
             pa,
             ACTUATOR.pneumatic,
         )
@@ -173,29 +199,53 @@ def derivative(t, x, u, pp, pa, dist_times, dist_values, dx):
     dx[3] = theta_ddot
 
 
+@njit(cache=True, inline="always")
+def held_inputs(u):
+    """The actuator input ``u`` as three scalars (zeros past its length)."""
+    u1 = u[1] if u.size > 1 else 0.0
+    u2 = u[2] if u.size > 2 else 0.0
+    return u[0], u1, u2
+
+
+@njit(cache=True)
+def derivative(t, x, u, pp, pa, dist_times, dist_values, dx):
+    """Write dx/dt of the full rig state into ``dx``."""
+    tau_d, push = disturbance_at(t, dist_times, dist_values)
+    u0, u1, u2 = held_inputs(u)
+    rates_into(x, u0, u1, u2, tau_d, push, pp, pa, dx)
+
+
 @njit(cache=True)
 def advance_into(x, u, t0, dt, n_sub, pp, pa, dist_times, dist_values, k1, k2, k3, k4, xs, y):
     """Advance the rig over [t0, t0 + dt) with the input held, by n_sub RK4 steps, into ``y``.
 
     The work arrays ``k1 … k4``, ``xs`` and the result ``y`` have the state's length; ``y`` may be
     ``x`` itself. Nothing is allocated, so the compiled batch engine calls this in its inner loop.
+    The stages are those of :func:`derivative`, in the same order and the same arithmetic; the
+    parameter vectors are read once into tuples and the disturbance once per stage time.
     """
     n = x.size
     h = dt / n_sub
+    qp = to_fixed_tuple(pp, N_PLANT_PARAMS)
+    qa = to_fixed_tuple(pa, N_ACTUATOR_PARAMS)
+    u0, u1, u2 = held_inputs(u)
     for i in range(n):
         y[i] = x[i]
     for s in range(n_sub):
         t = t0 + s * h
-        derivative(t, y, u, pp, pa, dist_times, dist_values, k1)
+        tau1, push1 = disturbance_at(t, dist_times, dist_values)
+        tau2, push2 = disturbance_at(t + 0.5 * h, dist_times, dist_values)
+        tau4, push4 = disturbance_at(t + h, dist_times, dist_values)
+        rates_into(y, u0, u1, u2, tau1, push1, qp, qa, k1)
         for i in range(n):
             xs[i] = y[i] + 0.5 * h * k1[i]
-        derivative(t + 0.5 * h, xs, u, pp, pa, dist_times, dist_values, k2)
+        rates_into(xs, u0, u1, u2, tau2, push2, qp, qa, k2)
         for i in range(n):
             xs[i] = y[i] + 0.5 * h * k2[i]
-        derivative(t + 0.5 * h, xs, u, pp, pa, dist_times, dist_values, k3)
+        rates_into(xs, u0, u1, u2, tau2, push2, qp, qa, k3)
         for i in range(n):
             xs[i] = y[i] + h * k3[i]
-        derivative(t + h, xs, u, pp, pa, dist_times, dist_values, k4)
+        rates_into(xs, u0, u1, u2, tau4, push4, qp, qa, k4)
         for i in range(n):
             y[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
