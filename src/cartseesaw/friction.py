@@ -75,13 +75,16 @@ def lugre(v, z, f_coulomb, f_static, v_stribeck, sigma0, sigma1, sigma2, rate_li
     """
     if f_static <= 0.0:
         return sigma2 * v, 0.0
-    x = v / v_stribeck
+    # Divisions by parameters as products with reciprocals, which the integrator computes once
+    # per sample; the sign of z_ss as a product, not a branch.
+    x = v * (1.0 / v_stribeck)
     fade = math.exp(-x * x)
     g = f_coulomb + (f_static - f_coulomb) * fade
     rate = sigma0 * abs(v) / g
     if rate > rate_limit:
         rate = rate_limit
-    z_ss = g / sigma0 if v > 0.0 else (-g / sigma0 if v < 0.0 else 0.0)
+    sign = 1.0 if v > 0.0 else (-1.0 if v < 0.0 else 0.0)
+    z_ss = sign * g * (1.0 / sigma0)
     z_dot = rate * (z_ss - z)
     return sigma0 * z + sigma1 * fade * z_dot + sigma2 * v, z_dot
 

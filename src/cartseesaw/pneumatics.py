@@ -145,14 +145,18 @@ def iso6358_flow(p_up, p_down, conductance, b, laminar_ratio, temperature):
     """
     if p_up <= p_down or p_up <= 0.0 or conductance <= 0.0:
         return 0.0
+    # Divisions by parameters are written as products with their reciprocals: inlined into the
+    # integrator, the reciprocals (and the laminar branch's constant) are computed once per
+    # sample instead of at every stage.
     choked = conductance * p_up * RHO0 * math.sqrt(T0 / temperature)
     ratio = p_down / p_up
     if ratio <= b:
         return choked
+    inv_1mb = 1.0 / (1.0 - b)
     if ratio > laminar_ratio:
-        s = (laminar_ratio - b) / (1.0 - b)
-        return choked * math.sqrt(1.0 - s * s) * (1.0 - ratio) / (1.0 - laminar_ratio)
-    s = (ratio - b) / (1.0 - b)
+        s = (laminar_ratio - b) * inv_1mb
+        return choked * (math.sqrt(1.0 - s * s) / (1.0 - laminar_ratio)) * (1.0 - ratio)
+    s = (ratio - b) * inv_1mb
     return choked * math.sqrt(1.0 - s * s)
 
 
@@ -182,7 +186,7 @@ def valve_opening(spool, dead_band):
     a = abs(spool)
     if a <= dead_band:
         return 0.0
-    o = (a - dead_band) / (1.0 - dead_band)
+    o = (a - dead_band) * (1.0 / (1.0 - dead_band))
     if o > 1.0:
         o = 1.0
     return o if spool > 0.0 else -o
@@ -191,7 +195,7 @@ def valve_opening(spool, dead_band):
 @njit(cache=True, inline="always")
 def spool_rate(spool, command, tau):
     """ds/dt of the first-order spool lag towards the (saturated) command."""
-    return (command - spool) / tau
+    return (command - spool) * (1.0 / tau)
 
 
 @njit(cache=True, inline="always")
@@ -241,12 +245,13 @@ def chamber_rates(p, temp, volume, volume_rate, m_in, m_out, temp_in, heat_in, g
 
     ``heat_in`` is the heat flow from the wall into the air [W].
     """
+    inv_v = 1.0 / volume
     dp = (
-        gamma * gas_r / volume * (temp_in * m_in - temp * m_out)
-        + (gamma - 1.0) * heat_in / volume
-        - gamma * p / volume * volume_rate
-    )
-    dtemp = temp * (dp / p + volume_rate / volume - gas_r * temp * (m_in - m_out) / (p * volume))
+        gamma * gas_r * (temp_in * m_in - temp * m_out)
+        + (gamma - 1.0) * heat_in
+        - gamma * p * volume_rate
+    ) * inv_v
+    dtemp = temp * ((dp - gas_r * temp * (m_in - m_out) * inv_v) / p + volume_rate * inv_v)
     return dp, dtemp
 
 
@@ -331,7 +336,7 @@ def pneumatic_rates(r, r_dot, p_a, p_b, s_a, s_b, p_reg, t_a, t_b, v_a, v_b, v_r
     ds_a = spool_rate(s_a, spool_command(v_a, v_max), tau_s)
     ds_b = spool_rate(s_b, spool_command(v_b, v_max), tau_s)
     target = regulator_target(v_reg, q[o + PN_REG_GAIN], p_atm, q[o + PN_P_SUPPLY])
-    dp_reg = (target - p_reg) / q[o + PN_TAU_REG]
+    dp_reg = (target - p_reg) * (1.0 / q[o + PN_TAU_REG])
     return dp_a, dp_b, ds_a, ds_b, dp_reg, dt_a, dt_b
 
 

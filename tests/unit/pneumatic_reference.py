@@ -47,6 +47,12 @@ def open_loop_run(n_sub: int = 10, duration: float = OPEN_LOOP_DURATION) -> np.n
     return xs
 
 
+def _load_pulse():
+    from cartseesaw.disturbances import Disturbance, Pulse
+
+    return Disturbance((Pulse(channel="load_torque", start=0.8, value=0.02, duration=0.3),))
+
+
 def closed_loop_run(plant: str = "nonlinear") -> np.ndarray:
     """States of a compiled closed loop: the pneumatic rig with ideal sensors, a load pulse.
 
@@ -55,7 +61,6 @@ def closed_loop_run(plant: str = "nonlinear") -> np.ndarray:
     plant instead (the other rig that takes ``advance_into``).
     """
     from cartseesaw.controllers import make_controller
-    from cartseesaw.disturbances import Disturbance, Pulse
     from cartseesaw.params import PAPER, PNEUMATIC, SensorParams
     from cartseesaw.sim import Timing, build_model, simulate
 
@@ -67,7 +72,7 @@ def closed_loop_run(plant: str = "nonlinear") -> np.ndarray:
         x0=[0.05, 0.0, 0.0, 0.0],
         duration=2.0,
         timing=Timing(n_sub=10),
-        disturbance=Disturbance((Pulse(channel="load_torque", start=0.8, value=0.02, duration=0.3),)),
+        disturbance=_load_pulse(),
         engine="compiled",
     )
     return np.hstack([res.states, res.actuator_states]) if res.actuator_states.size else res.states

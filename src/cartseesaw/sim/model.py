@@ -75,6 +75,8 @@ ACTUATOR = declare(
 )
 """Layout of ``pa``: the actuator kind and force limit [N], whether friction is on and where its
 states start in the full state, then the pneumatic and the friction blocks (zeros when unused)."""
+STEP_FASTMATH = {"contract"}
+"""LLVM fast-math flags of the state-step (see :func:`advance_into`)."""
 N_PLANT_PARAMS = PLANT.size
 N_ACTUATOR_PARAMS = ACTUATOR.size
 ACTUATOR_IDEAL = 0.0
@@ -143,8 +145,9 @@ def rates_into(x, u0, u1, u2, tau_d, push, pp, pa, dx):
 
     ``u0, u1, u2`` are the actuator inputs (the force [N] in ``u0`` for ``ideal``), ``tau_d`` and
     ``push`` the load torque [N·m] and the cart push [N] at this instant. ``pp`` and ``pa`` may
-    be the parameter arrays or the same values as tuples (:func:`advance_into` passes tuples:
-    numba counts no references on them, which on this rig costs more than its arithmetic).
+    be the parameter arrays or the same values as tuples: :func:`advance_into` reads them into
+    tuples once per sample, because numba counts a reference on every array argument of an
+    inlined call (an atomic operation), which on this rig costs more than its arithmetic.
     """
     if pa[ACTUATOR.kind] == ACTUATOR_PNEUMATIC:
         force = cylinder_force(x[I_PA], x[I_PA + 1], pa[ACTUATOR.pneumatic + PN_AREA])
@@ -215,27 +218,33 @@ def derivative(t, x, u, pp, pa, dist_times, dist_values, dx):
     rates_into(x, u0, u1, u2, tau_d, push, pp, pa, dx)
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=STEP_FASTMATH)
 def advance_into(x, u, t0, dt, n_sub, pp, pa, dist_times, dist_values, k1, k2, k3, k4, xs, y):
     """Advance the rig over [t0, t0 + dt) with the input held, by n_sub RK4 steps, into ``y``.
 
     The work arrays ``k1 … k4``, ``xs`` and the result ``y`` have the state's length; ``y`` may be
     ``x`` itself. Nothing is allocated, so the compiled batch engine calls this in its inner loop.
     The stages are those of :func:`derivative`, in the same order and the same arithmetic; the
-    parameter vectors are read once into tuples and the disturbance once per stage time.
+    disturbance is read once per stage time, or once for the whole sample when the schedule
+    has a single row (no disturbance).
     """
     n = x.size
     h = dt / n_sub
     qp = to_fixed_tuple(pp, N_PLANT_PARAMS)
     qa = to_fixed_tuple(pa, N_ACTUATOR_PARAMS)
     u0, u1, u2 = held_inputs(u)
+    steady = dist_times.size == 1 and t0 >= dist_times[0]
+    tau1, push1 = disturbance_at(t0, dist_times, dist_values)
+    tau2, push2 = tau1, push1
+    tau4, push4 = tau1, push1
     for i in range(n):
         y[i] = x[i]
     for s in range(n_sub):
         t = t0 + s * h
-        tau1, push1 = disturbance_at(t, dist_times, dist_values)
-        tau2, push2 = disturbance_at(t + 0.5 * h, dist_times, dist_values)
-        tau4, push4 = disturbance_at(t + h, dist_times, dist_values)
+        if not steady:
+            tau1, push1 = disturbance_at(t, dist_times, dist_values)
+            tau2, push2 = disturbance_at(t + 0.5 * h, dist_times, dist_values)
+            tau4, push4 = disturbance_at(t + h, dist_times, dist_values)
         rates_into(y, u0, u1, u2, tau1, push1, qp, qa, k1)
         for i in range(n):
             xs[i] = y[i] + 0.5 * h * k1[i]
