@@ -47,9 +47,9 @@ TOP_KEYS = (
     "sim",
 )
 MAX_N_SUB = 1000
-"""Most RK4 sub-steps per sample: 1 µs steps at dt = 1 ms, 100x the default 10, which already
-converges to 0.02 Pa on the pneumatic rig. A 10 s run at the cap costs about 100x a default run
-(minutes); 1e8 would run for days with no output."""
+"""Most RK4 sub-steps per sample: 1 µs steps at dt = 1 ms, 250x the pneumatic rig's default 4,
+which already converges to 0.3 Pa (docs/pneumatic.md). A 10 s run at the cap costs minutes; 1e8
+would run for days with no output."""
 SIM_KEYS = ("duration", "dt", "n_sub", "delay_steps", "seed")
 
 
@@ -71,6 +71,12 @@ class Scenario:
     duration: float = 10.0
     timing: Timing = Timing()
     seed: int = 0
+
+    def __post_init__(self) -> None:
+        # A timing without n_sub takes the rig's (timing.default_n_sub), here and after every
+        # replace(), so a scenario moved to another preset gets that preset's sub-steps.
+        if self.timing.follows_rig:
+            object.__setattr__(self, "timing", self.timing.for_rig(self.rig()))
 
     def rig(self) -> RigParams:
         """The rig: the preset with the overrides applied."""
@@ -314,7 +320,7 @@ def validate(s: Scenario) -> Scenario:
             "sim.n_sub",
             s.timing.n_sub,
             f"at most {MAX_N_SUB} RK4 sub-steps per sample",
-            hint="n_sub = 10 already converges on the pneumatic rig, see docs/pneumatic.md",
+            hint="the rig's default n_sub (1 ideal, 4 pneumatic) converges, see docs/pneumatic.md",
         )
     from .plant import CartSeesawPlant
 

@@ -17,6 +17,7 @@ from cartseesaw.pneumatics import (
 )
 from cartseesaw.sim import build_model
 from cartseesaw.sim.model import ACTUATOR, advance
+from cartseesaw.timing import default_n_sub
 from tests.tolerances import (
     CLOSED_CHAMBER_RTOL,
     FLOW_CONTINUITY_RTOL,
@@ -259,7 +260,7 @@ def test_resting_chamber_balances_mass_and_energy():
 
 
 def test_substep_convergence():
-    """The pneumatic rig converges in n_sub, and the default n_sub = 10 is accurate to 10 Pa."""
+    """The pneumatic rig converges in n_sub, and its default n_sub is accurate to 10 Pa."""
     model = build_model(PNEUMATIC)
 
     def volts(t):  # spools sweep through the dead band both ways; the cart reaches ~1 m/s
@@ -275,7 +276,7 @@ def test_substep_convergence():
     order = -np.polyfit(np.log(steps), np.log(errs), 1)[0]
     assert np.abs(ref[:, 1]).max() > 0.5
     assert order > SUBSTEP_CONVERGENCE_ORDER_MIN, (errs, order)
-    assert errs[steps.index(10)] < SUBSTEP_ACCURACY_PA, errs
+    assert errs[steps.index(default_n_sub(PNEUMATIC))] < SUBSTEP_ACCURACY_PA, errs
 
 
 @pytest.mark.parametrize(

@@ -78,7 +78,8 @@ def test_sampled_data_equals_zoh_discretisation():
     rng = np.random.default_rng(0)
     forces = rng.normal(0, 0.5, 2001)
     x0 = np.array([0.02, 0.0, -0.01, 0.1])
-    res = simulate(model, Scripted(forces), x0=x0, duration=2.0)
+    # RK4 at 0.1 ms, as ROUNDOFF_RTOL assumes (the rig's default n_sub = 1 errs ~2e-10 here).
+    res = simulate(model, Scripted(forces), x0=x0, duration=2.0, timing=Timing(n_sub=10))
     x = x0.copy()
     expected = [x]
     for k in range(2000):

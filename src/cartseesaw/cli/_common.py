@@ -9,6 +9,7 @@ import sys
 from typing import Any
 
 from ..errors import field_error
+from ..timing import N_SUB_RIGID, N_SUB_STIFF
 
 
 class HelpFormatter(argparse.RawDescriptionHelpFormatter):
@@ -36,12 +37,13 @@ SCENARIO_DEFAULTS: dict[str, Any] = {
     "estimator": "ideal",
     "duration": 10.0,
     "dt": 0.001,
-    "n_sub": 10,
+    "n_sub": 1,
     "delay": 0,
     "seed": 0,
 }
 """What a scenario flag falls back to without a scenario file (``Scenario()``, checked by a
-test), shown in ``--help``; a scenario file's own values come first."""
+test), shown in ``--help``; a scenario file's own values come first. ``n_sub`` is the ``paper``
+rig's; ``--help`` names each rig's."""
 
 
 def _dflt(key: str) -> str:
@@ -166,7 +168,8 @@ def add_scenario_args(
         "--n-sub",
         type=int,
         metavar="N",
-        help=f"RK4 sub-steps per sample, at most 1000 {_dflt('n_sub')}",
+        help="RK4 sub-steps per sample, at most 1000 (default: the scenario's, else the rig's: "
+        f"{N_SUB_RIGID} ideal, {N_SUB_STIFF} pneumatic or with friction)",
     )
     p.add_argument(
         "--delay",
