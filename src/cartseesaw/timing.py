@@ -35,7 +35,10 @@ N_SUB_STIFF = 4
 ``pneumatic`` preset): the convergence rule's value, also the smallest stable one (the LuGre
 bristle rate is capped for n_sub >= 4; docs/pneumatic.md)."""
 N_SUB_UNKNOWN_RIG = 10
-"""``Timing().n_sub`` before :meth:`Timing.for_rig` has seen the rig: converged on both presets."""
+"""``Timing().n_sub`` where no rig resolved it (:meth:`Timing.for_rig`): what ``simulate`` and
+``simulate_batch`` run when called with no timing, the same for both so that their traces stay
+equal; converged on both presets. Scenarios (and so the CLI, experiments, the lab's runs and
+montecarlo) resolve it to the rig's."""
 
 
 def default_n_sub(rig: Any) -> int:

@@ -89,7 +89,7 @@ def simulate(
     SimResult
     """
     model = rig if isinstance(rig, RigModel) else build_model(rig)
-    timing = (timing or Timing()).for_rig(model.rig)
+    timing = timing or Timing()
     reference = reference if reference is not None else SetPoint(0.0)
     disturbance = disturbance or Disturbance()
     if engine not in ENGINES:
