@@ -4,12 +4,16 @@ Run from the repository root:
 
     PYTHONPATH=src python3 benchmarks/bench_pneumatic.py
 
-Prints Markdown (recorded in docs/benchmarks.md, "Pneumatic rig (issue 4)"). Both rigs run in
-the same process, side by side, so only the ratios mean anything across machines.
+Prints Markdown (recorded in docs/benchmarks.md, "Pneumatic rig (issue 4)" and "Pneumatic rig
+speed and n_sub per rig (issue 11)"). Both rigs run in the same process, side by side, so only
+the ratios mean anything across machines. ``--rule`` prints only the n_sub rule's tables
+(sim/substeps.py, docs/pneumatic.md); ``--rollout`` only the compiled single rollout and the
+exact batch of the pneumatic rig at its default n_sub.
 """
 
 from __future__ import annotations
 
+import argparse
 import math
 import time
 
@@ -21,6 +25,14 @@ from cartseesaw.estimators import make_estimator
 from cartseesaw.params import PAPER, PNEUMATIC
 from cartseesaw.sim import Timing, build_model, simulate
 from cartseesaw.sim.model import advance
+from cartseesaw.sim.substeps import (
+    CANDIDATES,
+    REFERENCE_N_SUB,
+    converged_n_sub,
+    error_table,
+    tolerance,
+)
+from cartseesaw.timing import default_n_sub
 from cartseesaw.trajectories import SetPointSequence
 
 GAINS = [6.73, 2.23, -0.38, -0.16]
@@ -91,7 +103,146 @@ def open_loop(model, n_sub, duration):
     return xs
 
 
+def rule_tables() -> None:
+    """The n_sub rule's table for each preset (sim/substeps.py)."""
+    for rig in (PAPER, PNEUMATIC):
+        model = build_model(rig)
+        tol = tolerance(model)
+        rows = error_table(rig, CANDIDATES)
+        print(
+            f"n_sub rule, `{rig.name}` preset: open-loop reference drive 1 s, reference "
+            f"n_sub = {REFERENCE_N_SUB}; tolerance {tol['r']:.3g} m, {tol['theta']:.3g} rad"
+            + (f", {tol['p']:g} Pa" if model.is_pneumatic else "")
+            + f". Rule picks n_sub = {converged_n_sub(rows)} (preset default "
+            f"{default_n_sub(rig)})."
+        )
+        print()
+        print(
+            "| n_sub | max error r [m] | max error θ [rad] | max error p_a, p_b [Pa] | stress "
+            "| within |"
+        )
+        print("|---|---|---|---|---|---|")
+        for row in rows:
+            if not math.isfinite(row["r"]):
+                print(f"| {row['n_sub']} | diverges | diverges | diverges | not run | no |")
+                continue
+            p = f"{row['p']:.3g}" if model.is_pneumatic else "—"
+            stress = (
+                ("finite" if row["stress_finite"] else "diverges") if model.is_pneumatic else "—"
+            )
+            print(
+                f"| {row['n_sub']} | {row['r']:.3g} | {row['theta']:.3g} | {p} | {stress} | "
+                f"{'yes' if row['within'] else 'no'} |"
+            )
+        print()
+
+
+def rollout_rows() -> None:
+    """Compiled single rollout (paper-supervisory, 10 s) and the exact batch, pneumatic rig."""
+    from cartseesaw.controllers import make_controller
+    from cartseesaw.sim.batch import simulate_batch
+
+    rig = PNEUMATIC
+    ctl = make_controller("paper-supervisory", rig)
+    x0 = [0.05, 0, 0, 0]
+    print("| pneumatic rig, paper-supervisory, 10 s, dt = 1 ms | n_sub | wall | × real time |")
+    print("|---|---|---|---|")
+    for n_sub in (default_n_sub(rig), 10):
+        timing = Timing(n_sub=n_sub)
+        simulate(rig, ctl, x0=x0, duration=0.01, timing=timing, engine="compiled")
+        wall = best_of(
+            lambda timing=timing: simulate(
+                rig, ctl, x0=x0, duration=DURATION, timing=timing, engine="compiled"
+            ),
+            5,
+        )
+        print(
+            f"| compiled single rollout | {n_sub} | {wall * 1e3:.1f} ms | {DURATION / wall:.0f} |"
+        )
+    for n_sub in (default_n_sub(rig), 10):
+        timing = Timing(n_sub=n_sub)
+        n = 1000
+        simulate_batch(rig, ctl, x0=x0, duration=0.01, n=2, timing=timing, parallel=True)
+        t0 = time.perf_counter()
+        simulate_batch(rig, ctl, x0=x0, duration=DURATION, n=n, timing=timing, parallel=True)
+        wall = time.perf_counter() - t0
+        samples = n * DURATION / 1e-3
+        print(
+            f'| `simulate_batch(kernel="exact", parallel=True)`, N = {n:,} | {n_sub} | '
+            f"{wall:.2f} s | {samples / wall:.3g} samples/s |"
+        )
+    print()
+
+
+AB_PROBE = """
+import time
+from cartseesaw.controllers import make_controller
+from cartseesaw.params import PNEUMATIC
+from cartseesaw.sim import Timing, simulate
+ctl = make_controller("paper-supervisory", PNEUMATIC)
+out = []
+for n_sub in {n_subs}:
+    t = Timing(n_sub=n_sub)
+    simulate(PNEUMATIC, ctl, x0=[0.05, 0, 0, 0], duration=0.01, timing=t, engine="compiled")
+    best = 1e9
+    for _ in range(5):
+        t0 = time.perf_counter()
+        simulate(PNEUMATIC, ctl, x0=[0.05, 0, 0, 0], duration=10.0, timing=t, engine="compiled")
+        best = min(best, time.perf_counter() - t0)
+    out.append(best)
+print(*out)
+"""
+
+
+def against(base_src: str, rounds: int = 3) -> None:
+    """Compiled single rollout here and in another source tree, alternating in subprocesses."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    n_subs = (1, default_n_sub(PNEUMATIC), 10)
+    here = str(Path(__file__).resolve().parents[1] / "src")
+    best: dict[str, list[float]] = {"before": [math.inf] * 3, "after": [math.inf] * 3}
+    for _ in range(rounds):
+        for label, src in (("before", base_src), ("after", here)):
+            env = {**os.environ, "PYTHONPATH": src}
+            code = AB_PROBE.format(n_subs=n_subs)
+            out = subprocess.run(
+                [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True
+            ).stdout.split()
+            best[label] = [min(a, float(b)) for a, b in zip(best[label], out, strict=True)]
+    print(
+        "| compiled single rollout, pneumatic rig, paper-supervisory, 10 s | before [ms] | "
+        "after [ms] | before / after |"
+    )
+    print("|---|---|---|---|")
+    for i, n_sub in enumerate(n_subs):
+        b, a = best["before"][i], best["after"][i]
+        print(f"| n_sub = {n_sub} | {b * 1e3:.1f} | {a * 1e3:.1f} | {b / a:.2f} |")
+    print()
+
+
 def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument(
+        "--against",
+        metavar="SRC",
+        help="also time the compiled single rollout with the package at SRC (a src/ folder)",
+    )
+    ap.add_argument("--rule", action="store_true", help="only the n_sub rule's tables")
+    ap.add_argument("--rollout", action="store_true", help="only the rollout and batch rows")
+    args = ap.parse_args()
+    if args.against:
+        against(args.against)
+    if args.rule or args.rollout:
+        if args.rollout:
+            rollout_rows()
+        if args.rule:
+            rule_tables()
+        return
+    rollout_rows()
+    rule_tables()
     # Warm up (compile) everything first.
     for rig in (PAPER, PNEUMATIC):
         closed_loop(rig, "ideal", 10)

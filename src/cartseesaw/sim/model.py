@@ -25,8 +25,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
-from numba.np.unsafe.ndarray import to_fixed_tuple
+from numba import njit, types
+from numba.core import cgutils
+from numba.extending import intrinsic
 
 from ..errors import field_error
 from ..friction import (
@@ -86,6 +87,33 @@ I_PA = N_MECH
 temp_b follow)."""
 
 PLANT_KINDS = ("nonlinear", "linear")
+
+
+@intrinsic
+def as_tuple(typingctx, arr, length):
+    """The first ``length`` elements (a compile-time constant) of a 1-d array as a tuple.
+
+    Plain loads, no checks: the caller makes sure the array is that long. (numba's own
+    ``to_fixed_tuple`` costs about 0.8 µs for 80 elements, more than a whole sample's physics.)
+    """
+    if not isinstance(length, types.IntegerLiteral):
+        return None
+    size = length.literal_value
+    tuple_type = types.UniTuple(arr.dtype, size)
+
+    def codegen(context, builder, sig, args):
+        ary = context.make_array(sig.args[0])(context, builder, args[0])
+        items = [
+            builder.load(
+                cgutils.get_item_pointer(
+                    context, builder, sig.args[0], ary, [context.get_constant(types.intp, i)]
+                )
+            )
+            for i in range(size)
+        ]
+        return context.make_tuple(builder, tuple_type, items)
+
+    return tuple_type(arr, length), codegen
 
 
 @njit(cache=True, inline="always")
@@ -230,8 +258,10 @@ def advance_into(x, u, t0, dt, n_sub, pp, pa, dist_times, dist_values, k1, k2, k
     """
     n = x.size
     h = dt / n_sub
-    qp = to_fixed_tuple(pp, N_PLANT_PARAMS)
-    qa = to_fixed_tuple(pa, N_ACTUATOR_PARAMS)
+    if pp.size != N_PLANT_PARAMS or pa.size != N_ACTUATOR_PARAMS:
+        raise ValueError("advance_into: pp and pa must be the vectors of build_model")
+    qp = as_tuple(pp, N_PLANT_PARAMS)
+    qa = as_tuple(pa, N_ACTUATOR_PARAMS)
     u0, u1, u2 = held_inputs(u)
     steady = dist_times.size == 1 and t0 >= dist_times[0]
     tau1, push1 = disturbance_at(t0, dist_times, dist_values)
