@@ -190,12 +190,25 @@ for n_sub in {n_subs}:
         simulate(PNEUMATIC, ctl, x0=[0.05, 0, 0, 0], duration=10.0, timing=t, engine="compiled")
         best = min(best, time.perf_counter() - t0)
     out.append(best)
+if {batch}:
+    from cartseesaw.sim.batch import simulate_batch
+    for n_sub in {n_subs}[1:]:
+        t = Timing(n_sub=n_sub)
+        kw = dict(x0=[0.05, 0, 0, 0], timing=t, parallel=True)
+        simulate_batch(PNEUMATIC, ctl, duration=0.01, n=2, **kw)
+        t0 = time.perf_counter()
+        simulate_batch(PNEUMATIC, ctl, duration=10.0, n={batch}, **kw)
+        out.append(time.perf_counter() - t0)
 print(*out)
 """
 
 
-def against(base_src: str, rounds: int = 3) -> None:
-    """Compiled single rollout here and in another source tree, alternating in subprocesses."""
+def against(base_src: str, rounds: int = 3, batch: int = 0) -> None:
+    """Compiled single rollout here and in another source tree, alternating in subprocesses.
+
+    With ``batch`` > 0, also ``simulate_batch(kernel="exact", parallel=True)`` of that many
+    rollouts (10 s each) at the rig's default n_sub and at 10, in the last round only.
+    """
     import os
     import subprocess
     import sys
@@ -203,14 +216,15 @@ def against(base_src: str, rounds: int = 3) -> None:
 
     n_subs = (1, default_n_sub(PNEUMATIC), 10)
     here = str(Path(__file__).resolve().parents[1] / "src")
-    best: dict[str, list[float]] = {"before": [math.inf] * 3, "after": [math.inf] * 3}
-    for _ in range(rounds):
+    best: dict[str, list[float]] = {"before": [math.inf] * 5, "after": [math.inf] * 5}
+    for i in range(rounds):
         for label, src in (("before", base_src), ("after", here)):
             env = {**os.environ, "PYTHONPATH": src}
-            code = AB_PROBE.format(n_subs=n_subs)
+            code = AB_PROBE.format(n_subs=n_subs, batch=batch if i == rounds - 1 else 0)
             out = subprocess.run(
                 [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True
             ).stdout.split()
+            out += ["inf"] * (5 - len(out))
             best[label] = [min(a, float(b)) for a, b in zip(best[label], out, strict=True)]
     print(
         "| compiled single rollout, pneumatic rig, paper-supervisory, 10 s | before [ms] | "
@@ -221,6 +235,17 @@ def against(base_src: str, rounds: int = 3) -> None:
         b, a = best["before"][i], best["after"][i]
         print(f"| n_sub = {n_sub} | {b * 1e3:.1f} | {a * 1e3:.1f} | {b / a:.2f} |")
     print()
+    if batch:
+        samples = batch * 10.0 / 1e-3
+        print(
+            f'| `simulate_batch(kernel="exact", parallel=True)`, pneumatic, N = {batch:,} × 10 s '
+            "| before [samples/s] | after [samples/s] | after / before |"
+        )
+        print("|---|---|---|---|")
+        for i, n_sub in enumerate(n_subs[1:]):
+            b, a = samples / best["before"][3 + i], samples / best["after"][3 + i]
+            print(f"| n_sub = {n_sub} | {b:.3g} | {a:.3g} | {a / b:.2f} |")
+        print()
 
 
 def main() -> None:
@@ -230,11 +255,14 @@ def main() -> None:
         metavar="SRC",
         help="also time the compiled single rollout with the package at SRC (a src/ folder)",
     )
+    ap.add_argument(
+        "--batch", type=int, default=0, metavar="N", help="with --against: also a batch of N"
+    )
     ap.add_argument("--rule", action="store_true", help="only the n_sub rule's tables")
     ap.add_argument("--rollout", action="store_true", help="only the rollout and batch rows")
     args = ap.parse_args()
     if args.against:
-        against(args.against)
+        against(args.against, batch=args.batch)
     if args.rule or args.rollout:
         if args.rollout:
             rollout_rows()
