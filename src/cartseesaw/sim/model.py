@@ -76,8 +76,6 @@ ACTUATOR = declare(
 )
 """Layout of ``pa``: the actuator kind and force limit [N], whether friction is on and where its
 states start in the full state, then the pneumatic and the friction blocks (zeros when unused)."""
-STEP_FASTMATH = {"contract"}
-"""LLVM fast-math flags of the state-step (see :func:`advance_into`)."""
 N_PLANT_PARAMS = PLANT.size
 N_ACTUATOR_PARAMS = ACTUATOR.size
 ACTUATOR_IDEAL = 0.0
@@ -246,7 +244,7 @@ def derivative(t, x, u, pp, pa, dist_times, dist_values, dx):
     rates_into(x, u0, u1, u2, tau_d, push, pp, pa, dx)
 
 
-@njit(cache=True, fastmath=STEP_FASTMATH)
+@njit(cache=True)
 def advance_into(x, u, t0, dt, n_sub, pp, pa, dist_times, dist_values, k1, k2, k3, k4, xs, y):
     """Advance the rig over [t0, t0 + dt) with the input held, by n_sub RK4 steps, into ``y``.
 
