@@ -165,15 +165,39 @@ def friction_forces(x, pa):
     return f_seal, t_pivot, dz_seal, dz_pivot
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def rates_into(x, u0, u1, u2, tau_d, push, pp, pa, dx):
     """Write dx/dt of the full rig state into ``dx``, the disturbance already evaluated.
 
     ``u0, u1, u2`` are the actuator inputs (the force [N] in ``u0`` for ``ideal``), ``tau_d`` and
+    ``push`` the load torque [N·m] and the cart push [N] at this instant; ``pp`` and ``pa`` the
+    parameter vectors of :func:`build_model`. A function of its own, not inlined into the four
+    stages of :func:`advance_into` (four copies took LLVM a minute to compile); it hands the
+    physics the parameter vectors as tuples, because numba counts a reference (an atomic
+    operation) on every array argument of an inlined call, which costs more than the arithmetic.
+    """
+    if pp.size != N_PLANT_PARAMS or pa.size != N_ACTUATOR_PARAMS:
+        raise ValueError("rates_into: pp and pa must be the parameter vectors of build_model")
+    rates_from(
+        x,
+        u0,
+        u1,
+        u2,
+        tau_d,
+        push,
+        as_tuple(pp, N_PLANT_PARAMS),
+        as_tuple(pa, N_ACTUATOR_PARAMS),
+        dx,
+    )
+
+
+@njit(cache=True, inline="always")
+def rates_from(x, u0, u1, u2, tau_d, push, pp, pa, dx):
+    """Write dx/dt of the full rig state into ``dx``, the disturbance already evaluated.
+
+    ``u0, u1, u2`` are the actuator inputs (the force [N] in ``u0`` for ``ideal``), ``tau_d`` and
     ``push`` the load torque [N·m] and the cart push [N] at this instant. ``pp`` and ``pa`` may
-    be the parameter arrays or the same values as tuples: :func:`advance_into` reads them into
-    tuples once per sample, because numba counts a reference on every array argument of an
-    inlined call (an atomic operation), which on this rig costs more than its arithmetic.
+    be the parameter arrays or the same values as tuples (:func:`rates_into` passes tuples).
     """
     if pa[ACTUATOR.kind] == ACTUATOR_PNEUMATIC:
         force = cylinder_force(x[I_PA], x[I_PA + 1], pa[ACTUATOR.pneumatic + PN_AREA])
@@ -250,16 +274,12 @@ def advance_into(x, u, t0, dt, n_sub, pp, pa, dist_times, dist_values, k1, k2, k
 
     The work arrays ``k1 … k4``, ``xs`` and the result ``y`` have the state's length; ``y`` may be
     ``x`` itself. Nothing is allocated, so the compiled batch engine calls this in its inner loop.
-    The stages are those of :func:`derivative`, in the same order and the same arithmetic; the
-    disturbance is read once per stage time, or once for the whole sample when the schedule
-    has a single row (no disturbance).
+    The stages are those of :func:`derivative` (:func:`rates_into`), in the same order and the
+    same arithmetic; the disturbance is read once per stage time, or once for the whole sample
+    when the schedule has a single row (no disturbance).
     """
     n = x.size
     h = dt / n_sub
-    if pp.size != N_PLANT_PARAMS or pa.size != N_ACTUATOR_PARAMS:
-        raise ValueError("advance_into: pp and pa must be the vectors of build_model")
-    qp = as_tuple(pp, N_PLANT_PARAMS)
-    qa = as_tuple(pa, N_ACTUATOR_PARAMS)
     u0, u1, u2 = held_inputs(u)
     steady = dist_times.size == 1 and t0 >= dist_times[0]
     tau1, push1 = disturbance_at(t0, dist_times, dist_values)
@@ -273,16 +293,16 @@ def advance_into(x, u, t0, dt, n_sub, pp, pa, dist_times, dist_values, k1, k2, k
             tau1, push1 = disturbance_at(t, dist_times, dist_values)
             tau2, push2 = disturbance_at(t + 0.5 * h, dist_times, dist_values)
             tau4, push4 = disturbance_at(t + h, dist_times, dist_values)
-        rates_into(y, u0, u1, u2, tau1, push1, qp, qa, k1)
+        rates_into(y, u0, u1, u2, tau1, push1, pp, pa, k1)
         for i in range(n):
             xs[i] = y[i] + 0.5 * h * k1[i]
-        rates_into(xs, u0, u1, u2, tau2, push2, qp, qa, k2)
+        rates_into(xs, u0, u1, u2, tau2, push2, pp, pa, k2)
         for i in range(n):
             xs[i] = y[i] + 0.5 * h * k2[i]
-        rates_into(xs, u0, u1, u2, tau2, push2, qp, qa, k3)
+        rates_into(xs, u0, u1, u2, tau2, push2, pp, pa, k3)
         for i in range(n):
             xs[i] = y[i] + h * k3[i]
-        rates_into(xs, u0, u1, u2, tau4, push4, qp, qa, k4)
+        rates_into(xs, u0, u1, u2, tau4, push4, pp, pa, k4)
         for i in range(n):
             y[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
