@@ -203,6 +203,46 @@ print(*out)
 """
 
 
+COLD_PROBE = """
+import time, numpy as np
+from cartseesaw.disturbances import Disturbance
+from cartseesaw.params import PNEUMATIC
+from cartseesaw.sim import build_model
+from cartseesaw.sim.model import advance
+m = build_model(PNEUMATIC)
+x = m.initial_state(np.zeros(4))
+times, values = Disturbance().schedule()
+t0 = time.perf_counter()
+advance(x, np.array([5.0, 5.0, 5.0]), 0.0, 1e-3, 4, m.pp, m.pa, times, values)
+print(time.perf_counter() - t0)
+"""
+
+
+def cold_compile(base_src: str) -> None:
+    """First call of the compiled state-step with an empty numba cache, here and at SRC."""
+    import os
+    import subprocess
+    import sys
+    import tempfile
+    from pathlib import Path
+
+    here = str(Path(__file__).resolve().parents[1] / "src")
+    walls = {}
+    for label, src in (("before", base_src), ("after", here)):
+        with tempfile.TemporaryDirectory() as cache:
+            env = {**os.environ, "PYTHONPATH": src, "NUMBA_CACHE_DIR": cache}
+            out = subprocess.run(
+                [sys.executable, "-c", COLD_PROBE], env=env, capture_output=True, text=True,
+                check=True,
+            ).stdout  # fmt: skip
+            walls[label] = float(out.split()[-1])
+    print("| first `advance` call, pneumatic rig, empty numba cache | before [s] | after [s] |")
+    print("|---|---|---|")
+    print(f"| compile of the state-step (`advance`, `advance_into`) | {walls['before']:.1f} | "
+          f"{walls['after']:.1f} |")  # fmt: skip
+    print()
+
+
 def against(base_src: str, rounds: int = 3, batch: int = 0) -> None:
     """Compiled single rollout here and in another source tree, alternating in subprocesses.
 
@@ -253,16 +293,24 @@ def main() -> None:
     ap.add_argument(
         "--against",
         metavar="SRC",
-        help="also time the compiled single rollout with the package at SRC (a src/ folder)",
+        help="time the compiled single rollout here and with the package at SRC (a src/ folder), "
+        "side by side; only that, plus --rule/--rollout if given",
     )
     ap.add_argument(
         "--batch", type=int, default=0, metavar="N", help="with --against: also a batch of N"
+    )
+    ap.add_argument(
+        "--cold", action="store_true", help="with --against: also the state-step's compile time"
     )
     ap.add_argument("--rule", action="store_true", help="only the n_sub rule's tables")
     ap.add_argument("--rollout", action="store_true", help="only the rollout and batch rows")
     args = ap.parse_args()
     if args.against:
         against(args.against, batch=args.batch)
+        if args.cold:
+            cold_compile(args.against)
+        if not (args.rule or args.rollout):
+            return
     if args.rule or args.rollout:
         if args.rollout:
             rollout_rows()
