@@ -12,7 +12,6 @@ from cartseesaw.sim.substeps import converged_n_sub, error_table
 from cartseesaw.timing import N_SUB_RIGID, N_SUB_STIFF, Timing, default_n_sub
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize(("rig", "expected"), [(PAPER, N_SUB_RIGID), (PNEUMATIC, N_SUB_STIFF)])
 def test_the_convergence_rule_picks_the_presets_n_sub(rig, expected):
     # The candidate just below the pick and those above it decide the rule; the rest is the
