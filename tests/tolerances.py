@@ -176,3 +176,25 @@ ENV_REWARD_RTOL = 1e-12
 ENV_FAST_ATOL = 1e-11
 """The envs' ``kernel="fast"`` against ``"exact"`` over 800 random actions [SI observation units]:
 its sin/cos are within 2 ulp of libm and FMA contracts the stages (measured 8e-14)."""
+
+# -- pneumatic state-step speed-up (issue 11) --------------------------------------------------
+STEP_REFERENCE_ATOL = {
+    "r": 1e-9,
+    "r_dot": 1e-8,
+    "theta": 1e-9,
+    "theta_dot": 1e-8,
+    "p_a": 1.0,
+    "p_b": 1.0,
+    "spool_a": 1e-7,
+    "spool_b": 1e-7,
+    "p_reg": 1.0,
+    "temp_a": 1e-6,
+    "temp_b": 1e-6,
+    "z_seal": 1e-9,
+    "z_pivot": 1e-9,
+}
+"""How far [SI] a state may move from the code before the state-step was optimised: reciprocals
+and shared sub-expressions change the last bits of each stage (1e-16 relative), which RK4 and the
+closed loop carry over 1–2 s to far below these (1 nm, 1 nrad, 1 Pa, 1 µK). The spools [1] get
+1e-7: they follow the force adapter, which inverts the valve flows and so carries their last-bit
+changes into its command (measured 3e-9 on the closed loop)."""

@@ -25,7 +25,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.core import cgutils
+from numba.extending import intrinsic
 
 from ..errors import field_error
 from ..friction import (
@@ -74,6 +76,8 @@ ACTUATOR = declare(
 )
 """Layout of ``pa``: the actuator kind and force limit [N], whether friction is on and where its
 states start in the full state, then the pneumatic and the friction blocks (zeros when unused)."""
+N_PLANT_PARAMS = PLANT.size
+N_ACTUATOR_PARAMS = ACTUATOR.size
 ACTUATOR_IDEAL = 0.0
 ACTUATOR_PNEUMATIC = 1.0
 I_PA = N_MECH
@@ -83,10 +87,48 @@ temp_b follow)."""
 PLANT_KINDS = ("nonlinear", "linear")
 
 
+@intrinsic
+def as_tuple(typingctx, arr, length):
+    """The first ``length`` elements (a compile-time constant) of a 1-d array as a tuple.
+
+    Plain loads, no checks: the caller makes sure the array is that long. (numba's own
+    ``to_fixed_tuple`` costs about 0.8 µs for 80 elements, more than a whole sample's physics.)
+    """
+    if not isinstance(length, types.IntegerLiteral):
+        return None
+    size = length.literal_value
+    tuple_type = types.UniTuple(arr.dtype, size)
+
+    def codegen(context, builder, sig, args):
+        ary = context.make_array(sig.args[0])(context, builder, args[0])
+        items = [
+            builder.load(
+                cgutils.get_item_pointer(
+                    context, builder, sig.args[0], ary, [context.get_constant(types.intp, i)]
+                )
+            )
+            for i in range(size)
+        ]
+        return context.make_tuple(builder, tuple_type, items)
+
+    return tuple_type(arr, length), codegen
+
+
+@njit(cache=True, inline="always")
+def schedule_row(t, times):
+    """Row of a piecewise-constant schedule that holds at time ``t`` (−1 before ``times[0]``).
+
+    A schedule of one row (no disturbance: ``times`` is ``[0]``) needs no search.
+    """
+    if times.size == 1:
+        return 0 if t >= times[0] else -1
+    return np.searchsorted(times, t, side="right") - 1
+
+
 @njit(cache=True)
 def piecewise(t, times, values, col):
     """Value of column ``col`` of a piecewise-constant schedule at time ``t``."""
-    i = np.searchsorted(times, t, side="right") - 1
+    i = schedule_row(t, times)
     if i < 0:
         return 0.0
     return values[i, col]
@@ -94,11 +136,14 @@ def piecewise(t, times, values, col):
 
 @njit(cache=True, inline="always")
 def disturbance_at(t, times, values):
-    """(load torque τ_d [N·m], cart push [N]) of a disturbance schedule at ``t``."""
-    return piecewise(t, times, values, 0), piecewise(t, times, values, 1)
+    """(load torque τ_d [N·m], cart push [N]) of a disturbance schedule at ``t`` (one search)."""
+    i = schedule_row(t, times)
+    if i < 0:
+        return 0.0, 0.0
+    return values[i, 0], values[i, 1]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def cart_force(x, u, pa):
     """Actuator force on the cart [N] for state ``x`` and actuator input ``u``.
 
@@ -109,7 +154,7 @@ def cart_force(x, u, pa):
     return u[0]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def friction_forces(x, pa):
     """(seal friction [N], pivot friction torque [N·m], ż_seal, ż_pivot) at state ``x``."""
     if pa[ACTUATOR.friction_on] == 0.0:
@@ -121,15 +166,49 @@ def friction_forces(x, pa):
 
 
 @njit(cache=True)
-def derivative(t, x, u, pp, pa, dist_times, dist_values, dx):
-    """Write dx/dt of the full rig state into ``dx``."""
-    tau_d, push = disturbance_at(t, dist_times, dist_values)
-    force = cart_force(x, u, pa)
+def rates_into(x, u0, u1, u2, tau_d, push, pp, pa, dx):
+    """Write dx/dt of the full rig state into ``dx``, the disturbance already evaluated.
+
+    ``u0, u1, u2`` are the actuator inputs (the force [N] in ``u0`` for ``ideal``), ``tau_d`` and
+    ``push`` the load torque [N·m] and the cart push [N] at this instant; ``pp`` and ``pa`` the
+    parameter vectors of :func:`build_model`. A function of its own, not inlined into the four
+    stages of :func:`advance_into` (four copies took LLVM a minute to compile); it hands the
+    physics the parameter vectors as tuples, because numba counts a reference (an atomic
+    operation) on every array argument of an inlined call, which costs more than the arithmetic.
+    """
+    if pp.size != N_PLANT_PARAMS or pa.size != N_ACTUATOR_PARAMS:
+        raise ValueError("rates_into: pp and pa must be the parameter vectors of build_model")
+    rates_from(
+        x,
+        u0,
+        u1,
+        u2,
+        tau_d,
+        push,
+        as_tuple(pp, N_PLANT_PARAMS),
+        as_tuple(pa, N_ACTUATOR_PARAMS),
+        dx,
+    )
+
+
+@njit(cache=True, inline="always")
+def rates_from(x, u0, u1, u2, tau_d, push, pp, pa, dx):
+    """Write dx/dt of the full rig state into ``dx``, the disturbance already evaluated.
+
+    ``u0, u1, u2`` are the actuator inputs (the force [N] in ``u0`` for ``ideal``), ``tau_d`` and
+    ``push`` the load torque [N·m] and the cart push [N] at this instant. ``pp`` and ``pa`` may
+    be the parameter arrays or the same values as tuples (:func:`rates_into` passes tuples).
+    """
+    if pa[ACTUATOR.kind] == ACTUATOR_PNEUMATIC:
+        force = cylinder_force(x[I_PA], x[I_PA + 1], pa[ACTUATOR.pneumatic + PN_AREA])
+    else:
+        force = u0
     if pa[ACTUATOR.friction_on] != 0.0:
-        f_seal, t_pivot, dz_seal, dz_pivot = friction_forces(x, pa)
+        iz = int(pa[ACTUATOR.friction_index])
+        f_seal, dz_seal = seal_friction(x[1], x[iz], pa, ACTUATOR.friction)
+        t_pivot, dz_pivot = pivot_friction(x[3], x[iz + 1], pa, ACTUATOR.friction)
         force -= f_seal
         tau_d -= t_pivot
-        iz = int(pa[ACTUATOR.friction_index])
         dx[iz] = dz_seal
         dx[iz + 1] = dz_pivot
     if pa[ACTUATOR.kind] == ACTUATOR_PNEUMATIC:
@@ -143,9 +222,9 @@ def derivative(t, x, u, pp, pa, dist_times, dist_values, dx):
             x[I_PA + 4],
             x[I_PA + 5],
             x[I_PA + 6],
-            u[0],
-            u[1],
-            u[2],
+            u0,
+            u1,
+            u2,
             pa,
             ACTUATOR.pneumatic,
         )
@@ -173,29 +252,57 @@ def derivative(t, x, u, pp, pa, dist_times, dist_values, dx):
     dx[3] = theta_ddot
 
 
+@njit(cache=True, inline="always")
+def held_inputs(u):
+    """The actuator input ``u`` as three scalars (zeros past its length)."""
+    u1 = u[1] if u.size > 1 else 0.0
+    u2 = u[2] if u.size > 2 else 0.0
+    return u[0], u1, u2
+
+
+@njit(cache=True)
+def derivative(t, x, u, pp, pa, dist_times, dist_values, dx):
+    """Write dx/dt of the full rig state into ``dx``."""
+    tau_d, push = disturbance_at(t, dist_times, dist_values)
+    u0, u1, u2 = held_inputs(u)
+    rates_into(x, u0, u1, u2, tau_d, push, pp, pa, dx)
+
+
 @njit(cache=True)
 def advance_into(x, u, t0, dt, n_sub, pp, pa, dist_times, dist_values, k1, k2, k3, k4, xs, y):
     """Advance the rig over [t0, t0 + dt) with the input held, by n_sub RK4 steps, into ``y``.
 
     The work arrays ``k1 … k4``, ``xs`` and the result ``y`` have the state's length; ``y`` may be
     ``x`` itself. Nothing is allocated, so the compiled batch engine calls this in its inner loop.
+    The stages are those of :func:`derivative` (:func:`rates_into`), in the same order and the
+    same arithmetic; the disturbance is read once per stage time, or once for the whole sample
+    when the schedule has a single row (no disturbance).
     """
     n = x.size
     h = dt / n_sub
+    u0, u1, u2 = held_inputs(u)
+    steady = dist_times.size == 1 and t0 >= dist_times[0]
+    tau1, push1 = disturbance_at(t0, dist_times, dist_values)
+    tau2, push2 = tau1, push1
+    tau4, push4 = tau1, push1
     for i in range(n):
         y[i] = x[i]
     for s in range(n_sub):
         t = t0 + s * h
-        derivative(t, y, u, pp, pa, dist_times, dist_values, k1)
+        if not steady:
+            tau1, push1 = disturbance_at(t, dist_times, dist_values)
+            tau2, push2 = disturbance_at(t + 0.5 * h, dist_times, dist_values)
+            tau4, push4 = disturbance_at(t + h, dist_times, dist_values)
+        rates_into(y, u0, u1, u2, tau1, push1, pp, pa, k1)
         for i in range(n):
             xs[i] = y[i] + 0.5 * h * k1[i]
-        derivative(t + 0.5 * h, xs, u, pp, pa, dist_times, dist_values, k2)
+        rates_into(xs, u0, u1, u2, tau2, push2, pp, pa, k2)
         for i in range(n):
             xs[i] = y[i] + 0.5 * h * k2[i]
-        derivative(t + 0.5 * h, xs, u, pp, pa, dist_times, dist_values, k3)
+        rates_into(xs, u0, u1, u2, tau2, push2, pp, pa, k3)
         for i in range(n):
             xs[i] = y[i] + h * k3[i]
-        derivative(t + h, xs, u, pp, pa, dist_times, dist_values, k4)
+        rates_into(xs, u0, u1, u2, tau4, push4, pp, pa, k4)
         for i in range(n):
             y[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
