@@ -16,6 +16,7 @@ from cartseesaw.envs import CartSeesawVectorEnv  # noqa: E402
 from cartseesaw.envs.kernel import ACT, N_INPUTS_MAX, WIRE  # noqa: E402
 from cartseesaw.envs.policies import ControllerPolicy, evaluate  # noqa: E402
 from cartseesaw.params import preset  # noqa: E402
+from cartseesaw.timing import Timing  # noqa: E402
 from tests.tolerances import ENV_FAST_ATOL, ENV_SIMULATE_ATOL  # noqa: E402
 
 X0 = [0.08, 0.0, 0.02, 0.0]
@@ -52,7 +53,8 @@ def test_episode_matches_simulate(rig_name, controller, observation, task, kerne
         start, value = env._core.dist_t[0, 1], env._core.dist_v[0, 1, 0]
         disturbance = Disturbance((Pulse(channel="load_torque", start=start, value=value),))
     res = simulate(rig, ctl, x0=X0, reference=SetPoint(0.03), duration=1.5,
-                   disturbance=disturbance, seed=int(info["noise_seed"][0]))  # fmt: skip
+                   disturbance=disturbance, seed=int(info["noise_seed"][0]),
+                   timing=Timing().for_rig(rig))  # the env's n_sub is the rig's  # fmt: skip
     assert res.status == "ok" and xs.shape[0] == res.states.shape[0] == 1501
     atol = ENV_SIMULATE_ATOL if kernel == "exact" else ENV_FAST_ATOL
     assert_allclose(xs[:, :4], res.states[:, :4], rtol=0, atol=atol)

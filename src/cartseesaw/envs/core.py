@@ -151,9 +151,13 @@ class EnvSettings:
     threads: bool | None = None
 
     def timing(self) -> Timing:
-        """The sample grid; ``n_sub`` None takes the engine's default (``Timing().n_sub``)."""
-        n_sub = Timing().n_sub if self.n_sub is None else self.n_sub
-        return Timing(dt=self.dt, n_sub=n_sub, delay_steps=self.delay_steps)
+        """The sample grid; ``n_sub`` None takes the rig's.
+
+        That is :func:`~cartseesaw.timing.default_n_sub`: 1 on the ideal rig, 4 on the
+        pneumatic one (docs/pneumatic.md, "Sub-steps per rig").
+        """
+        timing = Timing(dt=self.dt, n_sub=self.n_sub, delay_steps=self.delay_steps)
+        return timing.for_rig(self.base_rig())
 
     def base_rig(self) -> RigParams:
         """The rig with the overrides applied."""

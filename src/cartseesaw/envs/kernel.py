@@ -29,7 +29,7 @@ from numba import njit, prange
 from ..layout import declare
 from ..plant import SEESAW
 from ..sensors import N_MEAS, N_NOISE, measure
-from ..sim.fast import _acc_lane
+from ..sim.fast import acc_lane
 from ..sim.model import ACTUATOR, ACTUATOR_PNEUMATIC, cart_force, disturbance_at
 from ..sim.rigid import rk4_rigid
 from ..sim.sample import (
@@ -40,6 +40,7 @@ from ..sim.sample import (
     advance_sample_compiled,
     estimate_ideal,
     hold_force,
+    pass_valves,
 )
 
 ENV = declare(
@@ -95,45 +96,6 @@ def _ref_row(ref_t, i, ri, t):
     while ri + 1 < ref_t.shape[1] and ref_t[i, ri + 1] <= t:
         ri += 1
     return ri
-
-
-@njit(cache=True)
-def pass_valves(v_a, v_b, v_reg, pw, act, u):
-    """Valve voltages straight to the rig: the tube delay line and the computation delay.
-
-    The valve action's path, which skips the force adapter: the voltages enter the tube delay
-    line of :func:`~cartseesaw.sim.sample.actuate` (the same ring of ``act``), then, with a
-    computation delay, the input applied is the one computed last sample. The tail of
-    ``actuate``'s pneumatic branch; it has to be its own function here because
-    ``sim/sample.py`` keeps it inline (to be moved there, so both call it).
-    """
-    pend = ACT.pending
-    tube = int(pw[WIRE.tube])
-    if tube:
-        slot = int(act[ACT.slot])
-        row = ACT.line + slot * N_INPUTS_MAX
-        now_a = act[row]
-        now_b = act[row + 1]
-        now_reg = act[row + 2]
-        act[row] = v_a
-        act[row + 1] = v_b
-        act[row + 2] = v_reg
-        act[ACT.slot] = (slot + 1) % tube
-    else:
-        now_a = v_a
-        now_b = v_b
-        now_reg = v_reg
-    if pw[WIRE.delay_steps] != 0.0:
-        u[0] = act[pend]
-        u[1] = act[pend + 1]
-        u[2] = act[pend + 2]
-    else:
-        u[0] = now_a
-        u[1] = now_b
-        u[2] = now_reg
-    act[pend] = now_a
-    act[pend + 1] = now_b
-    act[pend + 2] = now_reg
 
 
 @njit(cache=True, inline="always")
@@ -476,7 +438,7 @@ def _step_lanes(
                          k_stop[ln], c_stop[ln])  # fmt: skip
                     r1, rd1, th1, thd1 = rk4_rigid(
                         r[ln], rd[ln], th[ln], thd[ln], h, f + load[1, ln], load[0, ln],
-                        f + load[3, ln], load[2, ln], f + load[5, ln], load[4, ln], _acc_lane, p,
+                        f + load[3, ln], load[2, ln], f + load[5, ln], load[4, ln], acc_lane, p,
                     )  # fmt: skip
                     live = alive[ln]
                     r[ln] = r1 if live else r[ln]

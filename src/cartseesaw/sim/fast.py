@@ -86,8 +86,11 @@ def fast_sincos(x):
 
 
 @njit(cache=True, inline="always", fastmath={"contract"})
-def _acc_lane(r, rd, th, thd, force, tau_d, p):
-    # plant.accelerations() with fast sin/cos; p = (M, g, J, k, W·l, c, r_max, stops, k_s, c_s).
+def acc_lane(r, rd, th, thd, force, tau_d, p):
+    """:func:`cartseesaw.plant.accelerations` with :func:`fast_sincos`, for a loop over lanes.
+
+    ``p = (M, g, J, k, W·l, c, r_max, stops, k_s, c_s)``, one lane's seesaw parameters.
+    """
     m, g, jj, kk, wl, cp, rmax, stops, k_stop, c_stop = p
     sn, cs = fast_sincos(th)
     f_total = force + end_stop_contact(r, rd, rmax, stops, k_stop, c_stop)
@@ -278,7 +281,7 @@ def batch_fast(code, params, state0, x0, rig, schedule, noise, grid, flags, peri
                          k_stop[ln], c_stop[ln])  # fmt: skip
                     r[ln], rd[ln], th[ln], thd[ln] = rk4_rigid(
                         r[ln], rd[ln], th[ln], thd[ln], h, f + push1, tau1, f + push2, tau2,
-                        f + push4, tau4, _acc_lane, p,
+                        f + push4, tau4, acc_lane, p,
                     )  # fmt: skip
             for ln in range(LANES):
                 if not alive[ln]:

@@ -168,8 +168,6 @@ def actuate(cmd, r_hat, r_dot_hat, x, p_noise, ps, pw, q, act, u, work):
     """
     if pw[WIRE.pneumatic] == 0.0:
         return actuate_ideal(cmd, pw, act, u)
-    delay = pw[WIRE.delay_steps] != 0.0
-    pend = ACT.pending
     limit = pw[WIRE.force_limit]
     u_force = min(max(cmd, -limit), limit)
     use_p = pw[WIRE.use_pressure] != 0.0
@@ -199,9 +197,20 @@ def actuate(cmd, r_hat, r_dot_hat, x, p_noise, ps, pw, q, act, u, work):
     act[ACT.p_b] = work[3]
     act[ACT.spool_a] = work[6]
     act[ACT.spool_b] = work[7]
-    v_a = work[0]
-    v_b = work[1]
-    v_reg = pw[WIRE.v_reg]
+    pass_valves(work[0], work[1], pw[WIRE.v_reg], pw, act, u)
+    return u_force
+
+
+@njit(cache=True, inline="always")
+def pass_valves(v_a, v_b, v_reg, pw, act, u):
+    """Valve and transducer voltages to the rig: the tube delay line, then the computation delay.
+
+    The voltages enter the tube delay line (a ring in ``act``); with a computation delay the
+    input applied, written to ``u``, is the one computed last sample. The tail of
+    :func:`actuate`'s pneumatic branch, and the whole path of the vector env's valve action,
+    which skips the force adapter.
+    """
+    pend = ACT.pending
     tube = int(pw[WIRE.tube])
     if tube:
         slot = int(act[ACT.slot])
@@ -217,7 +226,7 @@ def actuate(cmd, r_hat, r_dot_hat, x, p_noise, ps, pw, q, act, u, work):
         now_a = v_a
         now_b = v_b
         now_reg = v_reg
-    if delay:
+    if pw[WIRE.delay_steps] != 0.0:
         u[0] = act[pend]
         u[1] = act[pend + 1]
         u[2] = act[pend + 2]
@@ -228,7 +237,6 @@ def actuate(cmd, r_hat, r_dot_hat, x, p_noise, ps, pw, q, act, u, work):
     act[pend] = now_a
     act[pend + 1] = now_b
     act[pend + 2] = now_reg
-    return u_force
 
 
 @njit(cache=True, inline="always")
