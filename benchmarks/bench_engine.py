@@ -35,9 +35,10 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
 from cartseesaw.controllers.registry import make_controller  # noqa: E402
-from cartseesaw.params import PAPER  # noqa: E402
+from cartseesaw.params import PAPER, PNEUMATIC  # noqa: E402
 from cartseesaw.plant import CartSeesawPlant  # noqa: E402
 from cartseesaw.sim import Timing, simulate  # noqa: E402
+from cartseesaw.timing import default_n_sub  # noqa: E402
 
 DT = 1e-3
 DURATION = 10.0
@@ -398,8 +399,8 @@ def pneumatic_rows(repeats):
     return rows
 
 
-PNEUMATIC_N_SUB = 10
-"""RK4 sub-steps per sample of the pneumatic rows (the preset's default when measured)."""
+PNEUMATIC_N_SUB = default_n_sub(PNEUMATIC)
+"""RK4 sub-steps per sample of the pneumatic rows: the preset's default (docs/pneumatic.md)."""
 
 
 def main():
@@ -507,7 +508,7 @@ def main():
         add(name, wall, count, None, "no python-control peer", n_sub=PNEUMATIC_N_SUB)
     print("cartseesaw montecarlo, whole process ...", flush=True)
     mc_runs = [("paper rig (defaults)", args.mc_n, [])]
-    if Timing().n_sub != 1:
+    if default_n_sub(PAPER) != 1:
         mc_runs.append(("paper rig, --n-sub 1", args.mc_n, ["--n-sub", "1"]))
     if not args.no_legacy:
         mc_runs.append(("paper rig, --workers 2 --kernel exact (the previous default)", args.mc_n,
