@@ -243,3 +243,19 @@ def test_bad_parameters_name_the_field():
         SensorParams(position_noise_std=math.inf)
     with pytest.raises(ValueError, match="valid names: .*cart_mass"):
         with_overrides(PAPER, {"cart_mas": 1.0})
+
+
+@pytest.mark.parametrize("engine", ["interpreted", "compiled"])
+def test_a_number_as_reference_is_a_set_point(engine):
+    """``reference=0.05`` means SetPoint(0.05): the same trace, bit for bit, on both engines."""
+    ctl = StateFeedback([6.73, 2.23, -0.38, -0.16])
+    kw = dict(duration=0.5, timing=Timing(n_sub=1), engine=engine)
+    by_number = simulate(PAPER, ctl, reference=0.05, **kw)
+    by_object = simulate(PAPER, ctl, reference=SetPoint(0.05), **kw)
+    assert_array_equal(by_number.states, by_object.states)
+    assert by_number.reference[-1, 0] == 0.05
+
+
+def test_a_reference_that_is_not_one_names_the_field():
+    with pytest.raises(ValueError, match=r"reference: got 'x', expected a set point in m"):
+        simulate(PAPER, ZeroForce(), reference="x", duration=0.1)

@@ -41,6 +41,21 @@ ENGINES = ("interpreted", "compiled")
 """The two ways to run :func:`simulate`."""
 
 
+def as_reference(reference: Any) -> Any:
+    """``reference`` as a reference object: a number [m] is a :class:`SetPoint`, None is r* = 0."""
+    if reference is None:
+        return SetPoint(0.0)
+    if isinstance(reference, (int, float, np.number)) and not isinstance(reference, bool):
+        return SetPoint(float(reference))
+    if not callable(getattr(reference, "evaluate", None)):
+        raise field_error(
+            "reference",
+            reference,
+            "a set point in m, SetPoint, SetPointSequence or TransferSequence",
+        )
+    return reference
+
+
 def simulate(
     rig: RigParams | RigModel,
     controller: AbstractController,
@@ -65,8 +80,8 @@ def simulate(
         Any object with the controller contract.
     x0 : array_like, shape (4,)
         Initial mechanical state [r, r_dot, theta, theta_dot] (SI).
-    reference : SetPoint, SetPointSequence or None
-        The reference; None holds r* = 0.
+    reference : SetPoint, SetPointSequence, TransferSequence, float or None
+        The reference; a number r [m] holds r* = r, None holds r* = 0.
     duration : float
         Simulated time [s].
     timing : Timing
@@ -90,7 +105,7 @@ def simulate(
     """
     model = rig if isinstance(rig, RigModel) else build_model(rig)
     timing = timing or Timing()
-    reference = reference if reference is not None else SetPoint(0.0)
+    reference = as_reference(reference)
     disturbance = disturbance or Disturbance()
     if engine not in ENGINES:
         raise field_error("engine", engine, f"one of {', '.join(ENGINES)}")
