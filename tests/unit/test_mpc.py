@@ -156,3 +156,18 @@ def test_design_mpc_prints_the_problem_size_and_solve_times(capsys):
     assert main(["design", "mpc", "--set", "moves=99"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "controller.moves" in err
+
+
+@pytest.mark.slow
+def test_offset_free_under_a_load_torque_on_the_homed_pneumatic_rig():
+    """Issue 16's floor on the realistic rig: examples/pneumatic_load_torque.toml (r* = 60 mm,
+    0.1 N·m from 4 s, the homing's zeros, Kalman filter, 30 s) leaves < 0.1 mm in the true r."""
+    from pathlib import Path
+
+    from cartseesaw.analysis.metrics import compute_metrics
+    from cartseesaw.io.config import load_scenario
+    from cartseesaw.scenario import run_scenario
+
+    path = Path(__file__).parents[2] / "examples" / "pneumatic_load_torque.toml"
+    metrics = compute_metrics(run_scenario(load_scenario(path)))
+    assert abs(metrics["steady_state_error_r"]) < MPC_STEADY_STATE
