@@ -150,7 +150,8 @@ def main() -> None:
         fitted = {n: float(v) for n, v in zip(fit.names, fit.estimate, strict=True)}
         fitted["seal_static_friction"] = float(fit.rig.friction.seal_static_friction)
         val = validate_run(load_run(held), start_rig, {**RECORDING, **fitted})
-    print(f"seed {args.seed}, 3 x {args.duration:g} s at 1 kHz, n_sub {args.n_sub or data[0].scenario.timing.n_sub}")
+    n_sub = args.n_sub or data[0].scenario.timing.n_sub
+    print(f"seed {args.seed}, 3 x {args.duration:g} s at 1 kHz, n_sub {n_sub}")
     print(f"fit: wall {wall:.1f} s, CPU {cpu:.1f} s, {fit.nfev} function evaluations")
     print("| parameter | truth | start | estimate | error [%] | ± std. error [%] |")
     print("|---|---|---|---|---|---|")

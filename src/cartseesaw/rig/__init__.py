@@ -72,4 +72,5 @@ def open_rig(
         raise field_error(
             "--rig-config", None, "a rig TOML file with a [nidaq] table for --backend nidaq"
         )
-    return NidaqRig(config.nidaq)
+    sensors = scenario.rig().sensors  # the zero correction of a homing run or a fitted.toml
+    return NidaqRig(config.nidaq, zeros=(sensors.position_zero, sensors.angle_zero))

@@ -161,6 +161,10 @@ class NidaqRig(AbstractRig):
         The ``[nidaq]`` table of the rig configuration.
     io_factory : callable
         Builds the driver boundary from the config; :class:`NidaqIO` unless testing.
+    zeros : (float, float)
+        The software's zero correction [m, rad] (``position_zero``, ``angle_zero`` from a
+        homing run or a ``fitted.toml``), subtracted from the calibrated readings as
+        :func:`cartseesaw.sensors.measure` does on the simulated rigs. The raw volts are kept.
     """
 
     name = "nidaq"
@@ -168,9 +172,13 @@ class NidaqRig(AbstractRig):
     channels_flicker = True
 
     def __init__(
-        self, config: NidaqConfig, io_factory: Callable[[NidaqConfig], Any] = NidaqIO
+        self,
+        config: NidaqConfig,
+        io_factory: Callable[[NidaqConfig], Any] = NidaqIO,
+        zeros: tuple[float, float] = (0.0, 0.0),
     ) -> None:
         self.config = config
+        self.zeros = (float(zeros[0]), float(zeros[1]))
         self._inputs: list[Channel] = config.inputs
         self._outputs: list[Channel] = config.outputs
         self._valve, self._transducer = self._outputs
@@ -198,13 +206,16 @@ class NidaqRig(AbstractRig):
         self._io.start(list(self._safe_volts))
 
     def read(self) -> Reading:
-        """Read the potentiometers (and the supply pressure) and calibrate them."""
+        """Read the potentiometers (and the supply pressure), calibrate them, apply the zeros."""
         volts = self._io.read()
         if len(volts) != len(self._inputs):
             raise RigError(f"NI-DAQmx returned {len(volts)} inputs, expected {len(self._inputs)}")
         raw = np.array(volts[:2], dtype=float)
         y = np.array(
-            [self._inputs[0].calibration.to_si(raw[0]), self._inputs[1].calibration.to_si(raw[1])]
+            [
+                self._inputs[0].calibration.to_si(raw[0]) - self.zeros[0],
+                self._inputs[1].calibration.to_si(raw[1]) - self.zeros[1],
+            ]
         )
         supply = math.nan
         if self.has_supply_pressure:

@@ -241,3 +241,39 @@ def test_runner_on_a_hardware_paced_nidaq_rig():
     assert io.kicks == 101 and io.writes[0] == [5.5, 6.0]
     assert io.writes[-1] == [5.0, 0.0] and io.closed  # the run ends safe
     np.testing.assert_allclose(outcome.result.states[:, 0], 0.0, atol=1e-15)
+
+
+def test_the_zero_correction_is_subtracted_from_the_calibrated_readings():
+    """A homing run's zeros (position_zero, angle_zero) apply to the real rig as to the simulated
+    ones (sensors.measure); the raw volts stay as read."""
+    zeros = (0.3e-3, math.radians(0.05))
+    holder = {}
+
+    def factory(c):
+        holder["io"] = LoopbackIO(c, volts=(7.5, 6.0))
+        return holder["io"]
+
+    rig = NidaqRig(config(), io_factory=factory, zeros=zeros)
+    reading = rig.read()
+    np.testing.assert_allclose(reading.raw, [7.5, 6.0])
+    np.testing.assert_allclose(
+        reading.y, [0.06 - zeros[0], math.radians(2.0) - zeros[1]], rtol=1e-12
+    )
+
+
+def test_open_rig_passes_the_scenarios_zeros_to_the_nidaq_rig(monkeypatch):
+    from cartseesaw import rig as rig_module
+    from cartseesaw.rig import nidaq
+    from cartseesaw.scenario import Scenario
+
+    seen = {}
+
+    class Spy:
+        def __init__(self, cfg, zeros=(0.0, 0.0)):
+            seen["zeros"] = zeros
+
+    monkeypatch.setattr(nidaq, "NidaqRig", Spy)
+    scenario = Scenario(preset="pneumatic", params={"position_zero": 2e-4, "angle_zero": 1e-3})
+    cfg = type("Config", (), {"nidaq": config()})()
+    rig_module.open_rig("nidaq", scenario, config=cfg)
+    assert seen["zeros"] == (2e-4, 1e-3)
