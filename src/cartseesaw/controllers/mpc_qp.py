@@ -38,7 +38,7 @@ from ..errors import ParameterError, field_error
 SOLVERS = ("daqp", "osqp", "piqp", "proxsuite")
 """QP solvers the controller can call; the first is the default (docs/benchmarks.md)."""
 INSTALL = {
-    "daqp": "pip install 'cartseesaw[mpc]'",
+    "daqp": "pip install daqp (a dependency of cartseesaw: reinstall it)",
     "osqp": "pip install osqp",
     "piqp": "pip install piqp",
     "proxsuite": "pip install proxsuite",
