@@ -32,3 +32,22 @@ def test_ci_runs_the_wheel_smoke_test():
     smoke = (ROOT / ".ci" / "wheel_smoke.sh").read_text()
     for step in ("python3 -m build", "venv", 'cartseesaw" reproduce', "lab --port"):
         assert step in smoke
+
+
+def test_what_reproduce_runs_needs_only_the_base_install():
+    """The README's first command installs no extra: every controller of the experiments that
+    `reproduce` runs (both rigs) must build from the base dependencies. mpc's default QP solver
+    is the one that has to be there (a fresh install once failed on it)."""
+    from cartseesaw.controllers.mpc_qp import SOLVERS
+    from cartseesaw.experiments.pneumatic import PNEUMATIC_ADDED
+
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())
+    base = {
+        re.split(r"[<>=\[ ;]", d, maxsplit=1)[0].lower() for d in project["project"]["dependencies"]
+    }
+    used = {entry.name for entry in PNEUMATIC_ADDED}
+    for path in (ROOT / "src" / "cartseesaw" / "experiments").glob("*.toml"):
+        for c in tomllib.loads(path.read_text()).get("controllers", []):
+            used.add(c if isinstance(c, str) else c["name"])
+    assert "mpc" in used
+    assert SOLVERS[0] in base
