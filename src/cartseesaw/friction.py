@@ -50,8 +50,20 @@ FRICTION = declare(
     "pivot_bristle_stiffness",
     "pivot_bristle_damping",
     "bristle_rate_limit",
+    "seal_inv_stribeck",
+    "seal_inv_stiffness",
+    "pivot_inv_stribeck",
+    "pivot_inv_stiffness",
 )
-"""Layout of the friction block (:func:`friction_vector`); the ``has_*`` slots are 1.0 or 0.0."""
+"""Layout of the friction block (:func:`friction_vector`); the ``has_*`` slots are 1.0 or 0.0,
+the ``inv_*`` slots the reciprocals of the Stribeck velocity and the bristle stiffness, computed
+once per rig so the state-step divides by no parameter (0 where the parameter is 0)."""
+DERIVED = {
+    "seal_inv_stribeck": "seal_stribeck_velocity",
+    "seal_inv_stiffness": "seal_bristle_stiffness",
+    "pivot_inv_stribeck": "pivot_stribeck_velocity",
+    "pivot_inv_stiffness": "pivot_bristle_stiffness",
+}
 N_FRICTION_PARAMS = FRICTION.size
 
 FRICTION_STATE_NAMES = ("z_seal", "z_pivot")
@@ -60,7 +72,28 @@ FRICTION_STATE_NAMES = ("z_seal", "z_pivot")
 
 def friction_vector(params: FrictionParams) -> np.ndarray:
     """Pack :class:`FrictionParams` for the compiled code."""
-    return pack(FRICTION, {name: float(getattr(params, name)) for name in FRICTION.names})
+    values = {name: float(getattr(params, name)) for name in FRICTION.names if name not in DERIVED}
+    for name, of in DERIVED.items():
+        values[name] = 1.0 / values[of] if values[of] != 0.0 else 0.0
+    return pack(FRICTION, values)
+
+
+@njit(cache=True, inline="always")
+def lugre_core(v, z, f_coulomb, f_static, inv_v_stribeck, sigma0, inv_sigma0, sigma1, sigma2, rl):
+    """:func:`lugre` with the reciprocals 1/v_s and 1/σ0 given (``rl`` the rate limit)."""
+    if f_static <= 0.0:
+        return sigma2 * v, 0.0
+    # The sign of z_ss as a product, not a branch.
+    x = v * inv_v_stribeck
+    fade = math.exp(-x * x)
+    g = f_coulomb + (f_static - f_coulomb) * fade
+    rate = sigma0 * abs(v) / g
+    if rate > rl:
+        rate = rl
+    sign = 1.0 if v > 0.0 else (-1.0 if v < 0.0 else 0.0)
+    z_ss = sign * g * inv_sigma0
+    z_dot = rate * (z_ss - z)
+    return sigma0 * z + sigma1 * fade * z_dot + sigma2 * v, z_dot
 
 
 @njit(cache=True, inline="always")
@@ -75,18 +108,10 @@ def lugre(v, z, f_coulomb, f_static, v_stribeck, sigma0, sigma1, sigma2, rate_li
     """
     if f_static <= 0.0:
         return sigma2 * v, 0.0
-    # Divisions by parameters as products with reciprocals, which the integrator computes once
-    # per sample; the sign of z_ss as a product, not a branch.
-    x = v * (1.0 / v_stribeck)
-    fade = math.exp(-x * x)
-    g = f_coulomb + (f_static - f_coulomb) * fade
-    rate = sigma0 * abs(v) / g
-    if rate > rate_limit:
-        rate = rate_limit
-    sign = 1.0 if v > 0.0 else (-1.0 if v < 0.0 else 0.0)
-    z_ss = sign * g * (1.0 / sigma0)
-    z_dot = rate * (z_ss - z)
-    return sigma0 * z + sigma1 * fade * z_dot + sigma2 * v, z_dot
+    return lugre_core(
+        v, z, f_coulomb, f_static, 1.0 / v_stribeck, sigma0, 1.0 / sigma0, sigma1, sigma2,
+        rate_limit,
+    )  # fmt: skip
 
 
 @njit(cache=True, inline="always")
@@ -94,13 +119,14 @@ def seal_friction(v, z, f, o):
     """(F, ż) of the cylinder seal model in block ``f`` at offset ``o`` [N, m/s]."""
     if f[o + FRICTION.has_seal_friction] == 0.0:
         return f[o + FRICTION.seal_viscous_friction] * v, 0.0
-    return lugre(
+    return lugre_core(
         v,
         z,
         f[o + FRICTION.seal_coulomb_friction],
         f[o + FRICTION.seal_static_friction],
-        f[o + FRICTION.seal_stribeck_velocity],
+        f[o + FRICTION.seal_inv_stribeck],
         f[o + FRICTION.seal_bristle_stiffness],
+        f[o + FRICTION.seal_inv_stiffness],
         f[o + FRICTION.seal_bristle_damping],
         f[o + FRICTION.seal_viscous_friction],
         f[o + FRICTION.bristle_rate_limit],
@@ -112,13 +138,14 @@ def pivot_friction(w, z, f, o):
     """(T, ż) of the pivot model in block ``f`` at offset ``o`` [N·m, rad/s]."""
     if f[o + FRICTION.has_pivot_friction] == 0.0:
         return 0.0, 0.0
-    return lugre(
+    return lugre_core(
         w,
         z,
         f[o + FRICTION.pivot_coulomb_friction],
         f[o + FRICTION.pivot_static_friction],
-        f[o + FRICTION.pivot_stribeck_velocity],
+        f[o + FRICTION.pivot_inv_stribeck],
         f[o + FRICTION.pivot_bristle_stiffness],
+        f[o + FRICTION.pivot_inv_stiffness],
         f[o + FRICTION.pivot_bristle_damping],
         0.0,
         f[o + FRICTION.bristle_rate_limit],

@@ -88,7 +88,19 @@ PN_GAMMA = 17
 PN_HEAT = 18
 PN_WALL_AREA0 = 19
 PN_WALL_PER_M = 20
-N_PNEUMATIC_PARAMS = 21
+# Derived slots: constants of the equations computed once per rig (in Python, the same IEEE
+# double the compiled code would compute), so the state-step divides by no parameter.
+PN_SQRT_T_IN = 21
+"""√(T₀/T) of the supply and ambient air, the temperature factor of every inflow."""
+PN_INV_1MB = 22
+"""1 / (1 − b)."""
+PN_LAM_SLOPE = 23
+"""√(1 − s_l²) / (1 − laminar_ratio), s_l = (laminar_ratio − b)/(1 − b): the laminar branch."""
+PN_INV_1MDB = 24
+"""1 / (1 − dead band)."""
+PN_INV_TAU_SPOOL = 25
+PN_INV_TAU_REG = 26
+N_PNEUMATIC_PARAMS = 27
 
 N_PNEUMATIC_STATES = 7
 """States appended after the mechanical ones: p_a, p_b [Pa abs], spool_a, spool_b [1], p_reg [Pa
@@ -127,6 +139,14 @@ def pneumatic_vector(params: PneumaticParams, half_stroke: float) -> np.ndarray:
     tube_wall = math.pi * params.tube_inner_diameter * params.tube_length
     q[PN_WALL_AREA0] = 2.0 * params.piston_area + tube_wall
     q[PN_WALL_PER_M] = math.pi * params.cylinder_bore
+    b = q[PN_B]
+    # the compiled code's own arithmetic, run by Python: the same IEEE doubles
+    q[PN_SQRT_T_IN], q[PN_INV_1MB], q[PN_LAM_SLOPE] = flow_constants.py_func(
+        b, q[PN_LAMINAR], q[PN_TEMPERATURE]
+    )
+    q[PN_INV_1MDB] = 1.0 / (1.0 - q[PN_DEAD_BAND])
+    q[PN_INV_TAU_SPOOL] = 1.0 / q[PN_TAU_SPOOL]
+    q[PN_INV_TAU_REG] = 1.0 / q[PN_TAU_REG]
     return q
 
 
@@ -137,27 +157,41 @@ def delay_samples(params: PneumaticParams, dt: float) -> int:
 
 # -- valve -----------------------------------------------------------------------------------
 @njit(cache=True, inline="always")
+def flow_constants(b, laminar_ratio, temperature):
+    """(√(T₀/T), 1/(1 − b), the laminar slope) of :func:`iso6358_core` for these parameters."""
+    inv_1mb = 1.0 / (1.0 - b)
+    s = (laminar_ratio - b) * inv_1mb
+    return math.sqrt(T0 / temperature), inv_1mb, math.sqrt(1.0 - s * s) / (1.0 - laminar_ratio)
+
+
+@njit(cache=True, inline="always")
+def iso6358_core(p_up, p_down, conductance, b, inv_1mb, laminar_ratio, lam_slope, sqrt_t):
+    """:func:`iso6358_flow` with its constants given (:func:`flow_constants`).
+
+    ``sqrt_t`` is √(T₀/T) of the upstream air; ``inv_1mb`` and ``lam_slope`` depend on the valve
+    only, so the state-step reads them from the parameter vector instead of dividing.
+    """
+    if p_up <= p_down or p_up <= 0.0 or conductance <= 0.0:
+        return 0.0
+    choked = conductance * p_up * RHO0 * sqrt_t
+    ratio = p_down / p_up
+    if ratio <= b:
+        return choked
+    if ratio > laminar_ratio:
+        return choked * lam_slope * (1.0 - ratio)
+    s = (ratio - b) * inv_1mb
+    return choked * math.sqrt(1.0 - s * s)
+
+
+@njit(cache=True, inline="always")
 def iso6358_flow(p_up, p_down, conductance, b, laminar_ratio, temperature):
     """ISO 6358 mass flow [kg/s] from ``p_up`` to ``p_down`` (>= 0; 0 unless p_up > p_down).
 
     Choked below the critical ratio ``b``, subsonic above it, and linear to zero above
     ``laminar_ratio``. ``conductance`` is the sonic conductance C [m³/(s·Pa)] of the path.
     """
-    if p_up <= p_down or p_up <= 0.0 or conductance <= 0.0:
-        return 0.0
-    # Divisions by parameters are written as products with their reciprocals: inlined into the
-    # integrator, the reciprocals (and the laminar branch's constant) are computed once per
-    # sample instead of at every stage.
-    choked = conductance * p_up * RHO0 * math.sqrt(T0 / temperature)
-    ratio = p_down / p_up
-    if ratio <= b:
-        return choked
-    inv_1mb = 1.0 / (1.0 - b)
-    if ratio > laminar_ratio:
-        s = (laminar_ratio - b) * inv_1mb
-        return choked * (math.sqrt(1.0 - s * s) / (1.0 - laminar_ratio)) * (1.0 - ratio)
-    s = (ratio - b) * inv_1mb
-    return choked * math.sqrt(1.0 - s * s)
+    sqrt_t, inv_1mb, lam_slope = flow_constants(b, laminar_ratio, temperature)
+    return iso6358_core(p_up, p_down, conductance, b, inv_1mb, laminar_ratio, lam_slope, sqrt_t)
 
 
 @njit(cache=True, inline="always")
@@ -181,21 +215,56 @@ def spool_command(volts, v_max):
 
 
 @njit(cache=True, inline="always")
-def valve_opening(spool, dead_band):
-    """Effective opening o ∈ [−1, 1] of a spool position, after the dead band."""
+def opening_core(spool, dead_band, inv_1mdb):
+    """:func:`valve_opening` with 1 / (1 − dead band) given."""
     a = abs(spool)
     if a <= dead_band:
         return 0.0
-    o = (a - dead_band) * (1.0 / (1.0 - dead_band))
+    o = (a - dead_band) * inv_1mdb
     if o > 1.0:
         o = 1.0
     return o if spool > 0.0 else -o
 
 
 @njit(cache=True, inline="always")
+def valve_opening(spool, dead_band):
+    """Effective opening o ∈ [−1, 1] of a spool position, after the dead band."""
+    return opening_core(spool, dead_band, 1.0 / (1.0 - dead_band))
+
+
+@njit(cache=True, inline="always")
+def lag_rate(value, target, inv_tau):
+    """d(value)/dt of a first-order lag towards ``target``, 1/τ given."""
+    return (target - value) * inv_tau
+
+
+@njit(cache=True, inline="always")
 def spool_rate(spool, command, tau):
     """ds/dt of the first-order spool lag towards the (saturated) command."""
-    return (command - spool) * (1.0 / tau)
+    return lag_rate(spool, command, 1.0 / tau)
+
+
+@njit(cache=True, inline="always")
+def flows_core(p, p_supply, p_atm, opening, conductance, leak, b, flow_k, sqrt_t_in, sqrt_t_out):
+    """:func:`valve_flows` with its constants given.
+
+    ``flow_k`` is (1/(1 − b), laminar_ratio, laminar slope) of :func:`flow_constants`;
+    ``sqrt_t_in`` and ``sqrt_t_out`` the factors √(T₀/T) of the air flowing in and out.
+    """
+    inv_1mb, lam, lam_slope = flow_k
+    c_sup = conductance * (leak + (opening if opening > 0.0 else 0.0))
+    c_exh = conductance * (leak + (-opening if opening < 0.0 else 0.0))
+    m_in = 0.0
+    m_out = 0.0
+    if p_supply >= p:
+        m_in += iso6358_core(p_supply, p, c_sup, b, inv_1mb, lam, lam_slope, sqrt_t_in)
+    else:
+        m_out += iso6358_core(p, p_supply, c_sup, b, inv_1mb, lam, lam_slope, sqrt_t_out)
+    if p >= p_atm:
+        m_out += iso6358_core(p, p_atm, c_exh, b, inv_1mb, lam, lam_slope, sqrt_t_out)
+    else:
+        m_in += iso6358_core(p_atm, p, c_exh, b, inv_1mb, lam, lam_slope, sqrt_t_in)
+    return m_in, m_out
 
 
 @njit(cache=True, inline="always")
@@ -210,19 +279,11 @@ def valve_flows(
     ``temp_in`` (supply and ambient), air flowing out at ``temp_chamber`` [K]; ISO 6358 takes the
     upstream temperature.
     """
-    c_sup = conductance * (leak + (opening if opening > 0.0 else 0.0))
-    c_exh = conductance * (leak + (-opening if opening < 0.0 else 0.0))
-    m_in = 0.0
-    m_out = 0.0
-    if p_supply >= p:
-        m_in += iso6358_flow(p_supply, p, c_sup, b, laminar_ratio, temp_in)
-    else:
-        m_out += iso6358_flow(p, p_supply, c_sup, b, laminar_ratio, temp_chamber)
-    if p >= p_atm:
-        m_out += iso6358_flow(p, p_atm, c_exh, b, laminar_ratio, temp_chamber)
-    else:
-        m_in += iso6358_flow(p_atm, p, c_exh, b, laminar_ratio, temp_in)
-    return m_in, m_out
+    sqrt_t_in, inv_1mb, lam_slope = flow_constants(b, laminar_ratio, temp_in)
+    return flows_core(
+        p, p_supply, p_atm, opening, conductance, leak, b, (inv_1mb, laminar_ratio, lam_slope),
+        sqrt_t_in, math.sqrt(T0 / temp_chamber),
+    )  # fmt: skip
 
 
 # -- chambers and cylinder -------------------------------------------------------------------
@@ -295,22 +356,34 @@ def regulator_target(volts, gain, p_atm, p_supply):
 
 
 @njit(cache=True, inline="always")
-def pneumatic_rates(r, r_dot, p_a, p_b, s_a, s_b, p_reg, t_a, t_b, v_a, v_b, v_reg, q, o):
-    """Time derivatives of (p_a, p_b, spool_a, spool_b, p_reg, temp_a, temp_b) for ``q`` at ``o``.
+def pneumatic_inputs(v_a, v_b, v_reg, q, o):
+    """(spool command A, spool command B, transducer target [Pa abs]) of the held voltages.
 
-    ``v_a``, ``v_b`` are the valve voltages and ``v_reg`` the transducer voltage (after the tube
-    delay), held over the sample.
+    They depend on the input only, so an integrator computes them once per sample and hands
+    them to every stage of :func:`pneumatic_state_rates`.
     """
+    v_max = q[o + PN_V_MAX]
+    target = regulator_target(v_reg, q[o + PN_REG_GAIN], q[o + PN_P_ATM], q[o + PN_P_SUPPLY])
+    return spool_command(v_a, v_max), spool_command(v_b, v_max), target
+
+
+@njit(cache=True, inline="always")
+def pneumatic_state_rates(
+    r, r_dot, p_a, p_b, s_a, s_b, p_reg, t_a, t_b, cmd_a, cmd_b, target, q, o
+):
+    """:func:`pneumatic_rates` for the inputs of :func:`pneumatic_inputs`."""
     area = q[o + PN_AREA]
     half = q[o + PN_HALF_LENGTH]
     va, vb = chamber_volumes(r, area, q[o + PN_V0A], q[o + PN_V0B], half)
     p_atm = q[o + PN_P_ATM]
     c = q[o + PN_C]
     b = q[o + PN_B]
-    lam = q[o + PN_LAMINAR]
+    flow_k = (q[o + PN_INV_1MB], q[o + PN_LAMINAR], q[o + PN_LAM_SLOPE])
+    sqrt_in = q[o + PN_SQRT_T_IN]
     temp = q[o + PN_TEMPERATURE]
     leak = q[o + PN_LEAK]
     db = q[o + PN_DEAD_BAND]
+    inv_1mdb = q[o + PN_INV_1MDB]
     gas_r = q[o + PN_GAS_R]
     gamma = q[o + PN_GAMMA]
     h = q[o + PN_HEAT]
@@ -321,23 +394,36 @@ def pneumatic_rates(r, r_dot, p_a, p_b, s_a, s_b, p_reg, t_a, t_b, v_a, v_b, v_r
         supply = p_atm
     barrel_a = half + r if half + r > 0.0 else 0.0
     barrel_b = half - r if half - r > 0.0 else 0.0
-    m_in, m_out = valve_flows(
-        p_a, supply, p_atm, valve_opening(s_a, db), c, leak, b, lam, temp, t_a
-    )
+    m_in, m_out = flows_core(
+        p_a, supply, p_atm, opening_core(s_a, db, inv_1mdb), c, leak, b, flow_k, sqrt_in,
+        math.sqrt(T0 / t_a),
+    )  # fmt: skip
     heat = wall_heat_flow(t_a, temp, h, wall0 + per_m * barrel_a)
     dp_a, dt_a = chamber_rates(p_a, t_a, va, area * r_dot, m_in, m_out, temp, heat, gas_r, gamma)
-    m_in, m_out = valve_flows(
-        p_b, supply, p_atm, valve_opening(s_b, db), c, leak, b, lam, temp, t_b
-    )
+    m_in, m_out = flows_core(
+        p_b, supply, p_atm, opening_core(s_b, db, inv_1mdb), c, leak, b, flow_k, sqrt_in,
+        math.sqrt(T0 / t_b),
+    )  # fmt: skip
     heat = wall_heat_flow(t_b, temp, h, wall0 + per_m * barrel_b)
     dp_b, dt_b = chamber_rates(p_b, t_b, vb, -area * r_dot, m_in, m_out, temp, heat, gas_r, gamma)
-    tau_s = q[o + PN_TAU_SPOOL]
-    v_max = q[o + PN_V_MAX]
-    ds_a = spool_rate(s_a, spool_command(v_a, v_max), tau_s)
-    ds_b = spool_rate(s_b, spool_command(v_b, v_max), tau_s)
-    target = regulator_target(v_reg, q[o + PN_REG_GAIN], p_atm, q[o + PN_P_SUPPLY])
-    dp_reg = (target - p_reg) * (1.0 / q[o + PN_TAU_REG])
+    inv_tau_s = q[o + PN_INV_TAU_SPOOL]
+    ds_a = lag_rate(s_a, cmd_a, inv_tau_s)
+    ds_b = lag_rate(s_b, cmd_b, inv_tau_s)
+    dp_reg = lag_rate(p_reg, target, q[o + PN_INV_TAU_REG])
     return dp_a, dp_b, ds_a, ds_b, dp_reg, dt_a, dt_b
+
+
+@njit(cache=True, inline="always")
+def pneumatic_rates(r, r_dot, p_a, p_b, s_a, s_b, p_reg, t_a, t_b, v_a, v_b, v_reg, q, o):
+    """Time derivatives of (p_a, p_b, spool_a, spool_b, p_reg, temp_a, temp_b) for ``q`` at ``o``.
+
+    ``v_a``, ``v_b`` are the valve voltages and ``v_reg`` the transducer voltage (after the tube
+    delay), held over the sample.
+    """
+    cmd_a, cmd_b, target = pneumatic_inputs(v_a, v_b, v_reg, q, o)
+    return pneumatic_state_rates(
+        r, r_dot, p_a, p_b, s_a, s_b, p_reg, t_a, t_b, cmd_a, cmd_b, target, q, o
+    )
 
 
 def balance_pressure(params: PneumaticParams, supply: float) -> float:

@@ -48,7 +48,8 @@ from ..pneumatics import (
     PNEUMATIC_STATE_NAMES,
     balance_pressure,
     cylinder_force,
-    pneumatic_rates,
+    pneumatic_inputs,
+    pneumatic_state_rates,
     pneumatic_vector,
 )
 from ..sensors import sensor_vector
@@ -165,11 +166,24 @@ def friction_forces(x, pa):
     return f_seal, t_pivot, dz_seal, dz_pivot
 
 
+@njit(cache=True, inline="always")
+def stage_inputs(u0, u1, u2, pa):
+    """The actuator inputs as the stages read them, computed once per sample.
+
+    ``ideal``: the force [N] in the first. ``pneumatic``: the voltages become the two spool
+    commands and the transducer's target pressure (:func:`cartseesaw.pneumatics
+    .pneumatic_inputs`), which depend on the held input only.
+    """
+    if pa[ACTUATOR.kind] == ACTUATOR_PNEUMATIC:
+        return pneumatic_inputs(u0, u1, u2, pa, ACTUATOR.pneumatic)
+    return u0, u1, u2
+
+
 @njit(cache=True)
 def rates_into(x, u0, u1, u2, tau_d, push, pp, pa, dx):
     """Write dx/dt of the full rig state into ``dx``, the disturbance already evaluated.
 
-    ``u0, u1, u2`` are the actuator inputs (the force [N] in ``u0`` for ``ideal``), ``tau_d`` and
+    ``u0, u1, u2`` are the actuator inputs of :func:`stage_inputs`, ``tau_d`` and
     ``push`` the load torque [N·m] and the cart push [N] at this instant; ``pp`` and ``pa`` the
     parameter vectors of :func:`build_model`. A function of its own, not inlined into the four
     stages of :func:`advance_into` (four copies took LLVM a minute to compile); it hands the
@@ -195,7 +209,7 @@ def rates_into(x, u0, u1, u2, tau_d, push, pp, pa, dx):
 def rates_from(x, u0, u1, u2, tau_d, push, pp, pa, dx):
     """Write dx/dt of the full rig state into ``dx``, the disturbance already evaluated.
 
-    ``u0, u1, u2`` are the actuator inputs (the force [N] in ``u0`` for ``ideal``), ``tau_d`` and
+    ``u0, u1, u2`` are the actuator inputs of :func:`stage_inputs`, ``tau_d`` and
     ``push`` the load torque [N·m] and the cart push [N] at this instant. ``pp`` and ``pa`` may
     be the parameter arrays or the same values as tuples (:func:`rates_into` passes tuples).
     """
@@ -212,7 +226,7 @@ def rates_from(x, u0, u1, u2, tau_d, push, pp, pa, dx):
         dx[iz] = dz_seal
         dx[iz + 1] = dz_pivot
     if pa[ACTUATOR.kind] == ACTUATOR_PNEUMATIC:
-        dp_a, dp_b, ds_a, ds_b, dp_reg, dt_a, dt_b = pneumatic_rates(
+        dp_a, dp_b, ds_a, ds_b, dp_reg, dt_a, dt_b = pneumatic_state_rates(
             x[0],
             x[1],
             x[I_PA],
@@ -265,6 +279,7 @@ def derivative(t, x, u, pp, pa, dist_times, dist_values, dx):
     """Write dx/dt of the full rig state into ``dx``."""
     tau_d, push = disturbance_at(t, dist_times, dist_values)
     u0, u1, u2 = held_inputs(u)
+    u0, u1, u2 = stage_inputs(u0, u1, u2, pa)
     rates_into(x, u0, u1, u2, tau_d, push, pp, pa, dx)
 
 
@@ -281,6 +296,7 @@ def advance_into(x, u, t0, dt, n_sub, pp, pa, dist_times, dist_values, k1, k2, k
     n = x.size
     h = dt / n_sub
     u0, u1, u2 = held_inputs(u)
+    u0, u1, u2 = stage_inputs(u0, u1, u2, pa)
     steady = dist_times.size == 1 and t0 >= dist_times[0]
     tau1, push1 = disturbance_at(t0, dist_times, dist_values)
     tau2, push2 = tau1, push1
