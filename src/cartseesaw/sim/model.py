@@ -289,10 +289,12 @@ def advance_into(x, u, t0, dt, n_sub, pp, pa, dist_times, dist_values, k1, k2, k
 
     The work arrays ``k1 … k4``, ``xs`` and the result ``y`` have the state's length; ``y`` may be
     ``x`` itself. Nothing is allocated, so the compiled batch engine calls this in its inner loop.
-    The stages are those of :func:`derivative` (:func:`rates_into`), in the same order and the
+    The stages are those of :func:`derivative` (:func:`rates_from`), in the same order and the
     same arithmetic; the disturbance is read once per stage time, or once for the whole sample
     when the schedule has a single row (no disturbance).
     """
+    if pp.size != N_PLANT_PARAMS or pa.size != N_ACTUATOR_PARAMS:
+        raise ValueError("advance_into: pp and pa must be the parameter vectors of build_model")
     n = x.size
     h = dt / n_sub
     u0, u1, u2 = held_inputs(u)
@@ -301,6 +303,8 @@ def advance_into(x, u, t0, dt, n_sub, pp, pa, dist_times, dist_values, k1, k2, k
     tau1, push1 = disturbance_at(t0, dist_times, dist_values)
     tau2, push2 = tau1, push1
     tau4, push4 = tau1, push1
+    ppt = as_tuple(pp, N_PLANT_PARAMS)
+    pat = as_tuple(pa, N_ACTUATOR_PARAMS)
     for i in range(n):
         y[i] = x[i]
     for s in range(n_sub):
@@ -309,16 +313,21 @@ def advance_into(x, u, t0, dt, n_sub, pp, pa, dist_times, dist_values, k1, k2, k
             tau1, push1 = disturbance_at(t, dist_times, dist_values)
             tau2, push2 = disturbance_at(t + 0.5 * h, dist_times, dist_values)
             tau4, push4 = disturbance_at(t + h, dist_times, dist_values)
-        rates_into(y, u0, u1, u2, tau1, push1, pp, pa, k1)
-        for i in range(n):
-            xs[i] = y[i] + 0.5 * h * k1[i]
-        rates_into(xs, u0, u1, u2, tau2, push2, pp, pa, k2)
-        for i in range(n):
-            xs[i] = y[i] + 0.5 * h * k2[i]
-        rates_into(xs, u0, u1, u2, tau2, push2, pp, pa, k3)
-        for i in range(n):
-            xs[i] = y[i] + h * k3[i]
-        rates_into(xs, u0, u1, u2, tau4, push4, pp, pa, k4)
+        for stage in range(4):
+            # One call site of the inlined stage function for the four stages (four copies
+            # took LLVM a minute to compile); the arrays go to it as they are, which costs
+            # less than packing them as tuples at every stage.
+            if stage == 0:
+                src, out, tau, push = y, k1, tau1, push1
+            else:
+                prev = k1 if stage == 1 else (k2 if stage == 2 else k3)
+                c = h if stage == 3 else 0.5 * h
+                for i in range(n):
+                    xs[i] = y[i] + c * prev[i]
+                src = xs
+                out = k2 if stage == 1 else (k3 if stage == 2 else k4)
+                tau, push = (tau4, push4) if stage == 3 else (tau2, push2)
+            rates_from(src, u0, u1, u2, tau, push, ppt, pat, out)
         for i in range(n):
             y[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
