@@ -23,6 +23,12 @@ ideal env's taken in turn (6 each), so both see the same drift of the machine.
     PYTHONPATH=src python3 benchmarks/bench_gym.py            # N = 4096
     PYTHONPATH=src python3 benchmarks/bench_gym.py --n 1024 --seconds 2
     NUMBA_THREADING_LAYER=workqueue PYTHONPATH=src python3 benchmarks/bench_gym.py
+    PYTHONPATH=src python3 benchmarks/bench_gym.py --pneumatic   # the pneumatic rows only
+
+``--pneumatic`` times only ``CartSeesawPneumatic-v0`` (numba's threads and one thread) next to
+CartPole, and the per-sample cost of ``simulate(PNEUMATIC, ...)`` on the compiled engine at the
+same n_sub, so the env's per-step cost can be read against the engine's per-sample cost. Point
+``PYTHONPATH`` at another tree's ``src`` to time that tree with the same script.
 
 On a machine whose cores other jobs share, OpenMP's spinning worker threads (numba's default
 ``omp`` layer) lose much of the parallel gain; ``workqueue`` or ``OMP_WAIT_POLICY=passive`` keep it.
@@ -115,12 +121,55 @@ def kernel_ns_per_env(n: int, seconds: float) -> float:
     return (time.perf_counter() - start) / (steps * n) * 1e9
 
 
+def simulate_us_per_sample(repeats: int = 5) -> float:
+    """Microseconds per sample of ``simulate(PNEUMATIC, ...)``, compiled engine, 10 s, best of 5."""
+    from cartseesaw.controllers import make_controller
+    from cartseesaw.params import PNEUMATIC
+    from cartseesaw.sim import Timing, simulate
+
+    ctl = make_controller("paper-supervisory", PNEUMATIC)
+    timing = Timing().for_rig(PNEUMATIC)
+    kw = dict(x0=[0.05, 0.0, 0.0, 0.0], timing=timing, engine="compiled")
+    simulate(PNEUMATIC, ctl, duration=0.01, **kw)
+    best = float("inf")
+    for _ in range(repeats):
+        start = time.perf_counter()
+        simulate(PNEUMATIC, ctl, duration=10.0, **kw)
+        best = min(best, time.perf_counter() - start)
+    return best / 10_000 * 1e6
+
+
+def pneumatic_rows(n: int, sec: float) -> None:
+    """The pneumatic env (threads, one thread) and simulate()'s per-sample cost, one table."""
+    print(
+        f"N = {n}, {sec:g} s per row, {os.cpu_count()} CPUs, load {os.getloadavg()[0]:.2f} (1 min)"
+    )
+    cartpole = CartPoleVectorEnv(num_envs=n, max_episode_steps=500)
+    base = rate(cartpole, np.ones(n, dtype=np.int64), sec)
+    rows = [("CartPoleVectorEnv (gymnasium, Euler 20 ms)", base)]
+    for label, kw in (("threads (default)", {}), ("one thread", {"threads": False})):
+        env = gym.make_vec("cartseesaw/CartSeesawPneumatic-v0", num_envs=n, duration=1e3,
+                           vectorization_mode="vector_entry_point", **kw)  # fmt: skip
+        rows.append((f"CartSeesawPneumatic-v0, {label}", rate(env, np.zeros((n, 1)), sec)))
+    print(f"{'vector env':60s} {'env-steps/s':>12s} {'us/env-step':>12s}")
+    for name, value in rows:
+        print(f"{name:60s} {value:12.3e} {1e6 / value:12.2f}")
+    per_sample = simulate_us_per_sample()
+    print(f"{'simulate(PNEUMATIC), compiled, 10 s: per sample':60s} {1e6 / per_sample:12.3e} "
+          f"{per_sample:12.2f}")  # fmt: skip
+    print(f"load at the end {os.getloadavg()[0]:.2f} (1 min)")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--n", type=int, default=4096, help="environments per vector env")
     parser.add_argument("--seconds", type=float, default=3.0, help="seconds per measurement")
+    parser.add_argument("--pneumatic", action="store_true", help="only the pneumatic rows")
     args = parser.parse_args()
     n, sec = args.n, args.seconds
+    if args.pneumatic:
+        pneumatic_rows(n, sec)
+        return
     load = os.getloadavg()
     import numba
 
@@ -148,7 +197,7 @@ def main() -> None:
     rows.append(("CartSeesaw-v0 (observation = estimate), n_sub = 1",
                  ours(ideal, n_sub=1, observation="estimate")))  # fmt: skip
     rows.append(
-        ("CartSeesawPneumatic-v0 (1 ms, n_sub = 10, default)",
+        ("CartSeesawPneumatic-v0 (1 ms, the rig's n_sub, default)",
          ours("cartseesaw/CartSeesawPneumatic-v0", duration=1e3))
     )  # fmt: skip
     rows.append(("CartPoleVectorEnv again (the machine's drift)", rate(cartpole, push, sec)))
