@@ -108,3 +108,27 @@ def test_end_stop_on_the_pneumatic_rig_does_not_tunnel():
     )
     assert res.ok
     assert res.states[:, 0].max() < 0.12 + STOP_PENETRATION_MAX
+
+
+def test_friction_vector_reciprocals_give_lugre_doubles():
+    # seal_friction and pivot_friction read 1/v_s and 1/sigma0 from the friction block (computed
+    # once per rig); lugre computes them per call: the same doubles, sliding and in pre-sliding.
+    from cartseesaw.friction import pivot_friction, seal_friction
+    from cartseesaw.params import PNEUMATIC
+    from cartseesaw.sim.model import ACTUATOR
+
+    f = PNEUMATIC.friction
+    pa = build_model(PNEUMATIC).pa
+    o = ACTUATOR.friction
+    for v in np.concatenate([np.linspace(-2.0, 2.0, 801), np.geomspace(1e-7, 0.1, 60), [0.0]]):
+        for z in (-1e-4, 0.0, 3e-5):
+            assert seal_friction(v, z, pa, o) == lugre(
+                v, z, f.seal_coulomb_friction, f.seal_static_friction, f.seal_stribeck_velocity,
+                f.seal_bristle_stiffness, f.seal_bristle_damping, f.seal_viscous_friction,
+                f.bristle_rate_limit,
+            )  # fmt: skip
+            assert pivot_friction(v, z, pa, o) == lugre(
+                v, z, f.pivot_coulomb_friction, f.pivot_static_friction,
+                f.pivot_stribeck_velocity, f.pivot_bristle_stiffness, f.pivot_bristle_damping,
+                0.0, f.bristle_rate_limit,
+            )  # fmt: skip

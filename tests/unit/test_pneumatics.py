@@ -346,3 +346,53 @@ def test_chamber_balances_mass_and_energy_in_through_flow():
             change = stock - stock[0]
             assert np.abs(change).max() > 0.0  # air and energy really flowed
             assert_allclose(change, delivered, atol=MASS_BALANCE_RTOL * np.abs(change).max())
+
+
+OTHER_VALVE = with_overrides(
+    PNEUMATIC,
+    {"valve_critical_ratio": 0.45, "valve_laminar_ratio": 0.99, "air_temperature": 310.0,
+     "valve_dead_band": 0.15, "valve_time_constant": 0.007, "regulator_time_constant": 0.03},
+)  # fmt: skip
+
+
+@pytest.mark.parametrize("rig", [PNEUMATIC, OTHER_VALVE], ids=["preset", "other valve"])
+def test_state_step_reads_constants_that_give_the_public_functions_doubles(rig):
+    # The state-step reads 1/(1-b), the laminar slope, sqrt(T0/T), 1/(1-d), 1/tau from derived
+    # slots of pa (computed once per rig); the public functions compute them per call. Both must
+    # give the same doubles, over both flow directions, both branches and the laminar end.
+    from cartseesaw.pneumatics import (
+        PN_INV_1MB,
+        PN_INV_1MDB,
+        PN_INV_TAU_REG,
+        PN_INV_TAU_SPOOL,
+        PN_LAM_SLOPE,
+        PN_SQRT_T_IN,
+        T0,
+        flows_core,
+        opening_core,
+        spool_rate,
+        valve_flows,
+    )
+
+    pn = rig.pneumatic
+    q = build_model(rig).pa[ACTUATOR.pneumatic :]
+    assert q[PN_INV_TAU_SPOOL] == 1.0 / pn.valve_time_constant
+    assert q[PN_INV_TAU_REG] == 1.0 / pn.regulator_time_constant
+    flow_k = (q[PN_INV_1MB], pn.valve_laminar_ratio, q[PN_LAM_SLOPE])
+    p_sup, p_atm = pn.supply_pressure_abs, pn.atmospheric_pressure
+    ratios = np.concatenate([np.linspace(0.05, 1.0, 400), 1.0 - np.geomspace(1e-6, 2e-2, 50)])
+    for p in np.concatenate([p_sup * ratios, p_atm / ratios, [p_sup, p_atm]]):
+        for opening in (-1.0, -0.3, 0.0, 0.2, 1.0):
+            for t_chamber in (250.0, pn.air_temperature, 340.0):
+                valve = (p, p_sup, p_atm, opening, pn.valve_sonic_conductance, pn.valve_leakage,
+                         pn.valve_critical_ratio)  # fmt: skip
+                want = valve_flows(*valve, pn.valve_laminar_ratio, pn.air_temperature, t_chamber)
+                got = flows_core(*valve, flow_k, q[PN_SQRT_T_IN], math.sqrt(T0 / t_chamber))
+                assert got == want, (p, opening, t_chamber)
+    for spool in np.linspace(-1.2, 1.2, 241):
+        assert opening_core(spool, pn.valve_dead_band, q[PN_INV_1MDB]) == valve_opening(
+            spool, pn.valve_dead_band
+        )
+        assert spool_rate(spool, 0.3, pn.valve_time_constant) == (0.3 - spool) * (
+            1.0 / pn.valve_time_constant
+        )
