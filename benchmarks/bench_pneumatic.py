@@ -8,7 +8,8 @@ Prints Markdown (recorded in docs/benchmarks.md, "Pneumatic rig (issue 4)" and "
 speed and n_sub per rig (issue 11)"). Both rigs run in the same process, side by side, so only
 the ratios mean anything across machines. ``--rule`` prints only the n_sub rule's tables
 (sim/substeps.py, docs/pneumatic.md); ``--rollout`` only the compiled single rollout and the
-exact batch of the pneumatic rig at its default n_sub.
+exact batch of the pneumatic rig at its default n_sub; ``--lanes`` only the state-step over
+lanes (``sim/fast_pneumatic.advance_lanes``) against ``advance_into``, per lane-sample.
 """
 
 from __future__ import annotations
@@ -174,6 +175,62 @@ def rollout_rows() -> None:
     print()
 
 
+def lane_rows(lanes: int = 64, samples: int = 200) -> None:
+    """advance_lanes against advance_into: the same rig, states and inputs, per lane-sample."""
+    from numba import njit
+
+    from cartseesaw.sim.fast_pneumatic import N_STATES, advance_lanes
+    from cartseesaw.sim.model import advance_into, stage_inputs
+
+    @njit
+    def scalar(x0, volts, pp, pa, times, values, n):
+        nx, m = x0.shape
+        x = np.empty(nx)
+        work = np.empty((5, nx))
+        k1, k2, k3, k4, xs = work[0], work[1], work[2], work[3], work[4]
+        u = np.empty(3)
+        for ln in range(m):
+            for j in range(nx):
+                x[j] = x0[j, ln]
+            for j in range(3):
+                u[j] = volts[j, ln]
+            for k in range(n):
+                advance_into(x, u, k * 1e-3, 1e-3, 4, pp, pa, times, values, k1, k2, k3, k4, xs, x)
+        return x
+
+    @njit
+    def lane(x0, w, pp, pa, times, values, work, n):
+        x = x0.copy()
+        for k in range(n):
+            advance_lanes(x, w, k * 1e-3, 1e-3, 4, pp, pa, times, values, False, work)
+        return x
+
+    model = build_model(PNEUMATIC)
+    times, values = Disturbance().schedule()
+    rng = np.random.default_rng(0)
+    x0 = np.stack([model.initial_state(np.array([rng.uniform(-0.1, 0.1), 0, 0, 0]))
+                   for _ in range(lanes)], axis=1)  # fmt: skip
+    volts = np.stack([rng.uniform(4, 6, lanes), rng.uniform(4, 6, lanes), np.full(lanes, 5.0)])
+    w = np.stack([stage_inputs(*volts[:, ln], model.pa) for ln in range(lanes)], axis=1)
+    work = np.empty((5, N_STATES, lanes))
+    args_s = (x0, volts, model.pp, model.pa, times, values)
+    args_l = (x0, w, model.pp, model.pa, times, values, work)
+    scalar(*args_s, 2)
+    lane(*args_l, 2)
+    t_s = t_l = math.inf
+    for _ in range(REPEATS):  # in turn, so both see the same drift of the machine
+        t_s = min(t_s, best_of(lambda: scalar(*args_s, samples), 1))
+        t_l = min(t_l, best_of(lambda: lane(*args_l, samples), 1))
+    per = lanes * samples
+    print(
+        f"| pneumatic state-step, n_sub = 4, {lanes} rollouts of one rig | µs per rollout-sample |"
+    )
+    print("|---|---|")
+    print(f"| `advance_into`, one rollout after another | {t_s / per * 1e6:.2f} |")
+    print(f"| `advance_lanes`, {lanes} lanes | {t_l / per * 1e6:.2f} ({t_s / t_l:.2f}×) |")
+    print()
+
+
 AB_PROBE = """
 import time
 from cartseesaw.controllers import make_controller
@@ -304,7 +361,11 @@ def main() -> None:
     )
     ap.add_argument("--rule", action="store_true", help="only the n_sub rule's tables")
     ap.add_argument("--rollout", action="store_true", help="only the rollout and batch rows")
+    ap.add_argument("--lanes", action="store_true", help="only the state-step over lanes")
     args = ap.parse_args()
+    if args.lanes:
+        lane_rows()
+        return
     if args.against:
         against(args.against, batch=args.batch)
         if args.cold:

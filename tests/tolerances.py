@@ -198,3 +198,11 @@ and shared sub-expressions change the last bits of each stage (1e-16 relative), 
 closed loop carry over 1–2 s to far below these (1 nm, 1 nrad, 1 Pa, 1 µK). The spools [1] get
 1e-7: they follow the force adapter, which inverts the valve flows and so carries their last-bit
 changes into its command (measured 3e-9 on the closed loop)."""
+LANE_STEP_RTOL = 1e-10
+"""How far each state of :func:`cartseesaw.sim.fast_pneumatic.advance_lanes` may be from
+``advance_into``'s, relative to that state's largest magnitude over the lanes, after 0.3 s of open
+loop: the lanes differ only by ``exp_poly`` and ``fast_sincos`` (within 2 ulp of libm) and FMA
+contraction; measured 4e-13 at most (the stiff bristle), so 1e-10 keeps a 250× margin."""
+EXP_POLY_ULP = 1.0
+"""Largest error of :func:`cartseesaw.friction.exp_poly` against ``math.exp`` in ulp of the
+result on [EXP_MIN, 709] (measured 1.0: Cody-Waite reduction plus a degree-13 polynomial)."""

@@ -29,7 +29,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.extending import intrinsic
 
 from .layout import declare, pack
 from .params import FrictionParams
@@ -79,13 +80,71 @@ def friction_vector(params: FrictionParams) -> np.ndarray:
 
 
 @njit(cache=True, inline="always")
-def lugre_core(v, z, f_coulomb, f_static, inv_v_stribeck, sigma0, inv_sigma0, sigma1, sigma2, rl):
-    """:func:`lugre` with the reciprocals 1/v_s and 1/σ0 given (``rl`` the rate limit)."""
+def libm_exp(a):
+    """``math.exp`` as a function value: the exponential the scalar state-step hands LuGre."""
+    return math.exp(a)
+
+
+# exp by Cody-Waite reduction, a = n ln2 + r with |r| <= ln2/2, and the Taylor polynomial of
+# degree 13 (truncation below 1e-17 relative), for loops over lanes: no libm call, so they
+# vectorise. (In scalar code glibc's exp is faster.)
+_INV_LN2 = 1.4426950408889634
+_LN2_HI = 6.93147180369123816490e-01  # fdlibm's split of ln 2: n * _LN2_HI is exact
+_LN2_LO = 1.90821492927058770002e-10
+_ROUND = 6755399441055744.0  # 1.5 * 2**52: (x + _ROUND) - _ROUND rounds x to an integer
+_E2, _E3, _E4, _E5, _E6, _E7, _E8, _E9, _E10, _E11, _E12, _E13 = (
+    1.0 / math.factorial(k) for k in range(2, 14)
+)
+EXP_MIN = -708.0
+"""Below this argument :func:`exp_poly` returns 0 (libm: a subnormal under 3.3e-308)."""
+
+
+@intrinsic
+def _pow2(typingctx, n):
+    """2**n for an integer-valued double n in [-1022, 1023], from its exponent bits."""
+    if not isinstance(n, types.Float):
+        return None
+
+    def codegen(context, builder, sig, args):
+        i64 = context.get_value_type(types.int64)
+        k = builder.fptosi(args[0], i64)
+        bits = builder.shl(builder.add(k, i64(1023)), i64(52))
+        return builder.bitcast(bits, context.get_value_type(types.float64))
+
+    return types.float64(types.float64), codegen
+
+
+@njit(cache=True, inline="always")
+def exp_poly(a):
+    """e**a without libm, within 1 ulp of ``math.exp`` for a in [EXP_MIN, 709]; 0 below.
+
+    NaN gives NaN. For loops over lanes (LuGre's exp(−(v/v_s)²) in a lane kernel).
+    """
+    n = (a * _INV_LN2 + _ROUND) - _ROUND
+    r = (a - n * _LN2_HI) - n * _LN2_LO
+    r2 = r * r
+    r4 = r2 * r2
+    q0 = (_E2 + r * _E3) + r2 * (_E4 + r * _E5)
+    q1 = (_E6 + r * _E7) + r2 * (_E8 + r * _E9)
+    q2 = (_E10 + r * _E11) + r2 * (_E12 + r * _E13)
+    poly = 1.0 + r + r2 * (q0 + r4 * (q1 + r4 * q2))
+    e = poly * _pow2(n if abs(n) <= 1023.0 else 0.0)
+    return 0.0 if a < EXP_MIN else e
+
+
+@njit(cache=True, inline="always")
+def lugre_core(
+    v, z, f_coulomb, f_static, inv_v_stribeck, sigma0, inv_sigma0, sigma1, sigma2, rl, expf
+):
+    """:func:`lugre` with the reciprocals 1/v_s and 1/σ0 given (``rl`` the rate limit).
+
+    ``expf`` is the exponential: :func:`libm_exp`, or :func:`exp_poly` in a loop over lanes.
+    """
     if f_static <= 0.0:
         return sigma2 * v, 0.0
     # The sign of z_ss as a product, not a branch.
     x = v * inv_v_stribeck
-    fade = math.exp(-x * x)
+    fade = expf(-x * x)
     g = f_coulomb + (f_static - f_coulomb) * fade
     rate = sigma0 * abs(v) / g
     if rate > rl:
@@ -110,12 +169,12 @@ def lugre(v, z, f_coulomb, f_static, v_stribeck, sigma0, sigma1, sigma2, rate_li
         return sigma2 * v, 0.0
     return lugre_core(
         v, z, f_coulomb, f_static, 1.0 / v_stribeck, sigma0, 1.0 / sigma0, sigma1, sigma2,
-        rate_limit,
+        rate_limit, libm_exp,
     )  # fmt: skip
 
 
 @njit(cache=True, inline="always")
-def seal_friction(v, z, f, o):
+def seal_friction(v, z, f, o, expf=libm_exp):
     """(F, ż) of the cylinder seal model in block ``f`` at offset ``o`` [N, m/s]."""
     if f[o + FRICTION.has_seal_friction] == 0.0:
         return f[o + FRICTION.seal_viscous_friction] * v, 0.0
@@ -130,11 +189,12 @@ def seal_friction(v, z, f, o):
         f[o + FRICTION.seal_bristle_damping],
         f[o + FRICTION.seal_viscous_friction],
         f[o + FRICTION.bristle_rate_limit],
+        expf,
     )
 
 
 @njit(cache=True, inline="always")
-def pivot_friction(w, z, f, o):
+def pivot_friction(w, z, f, o, expf=libm_exp):
     """(T, ż) of the pivot model in block ``f`` at offset ``o`` [N·m, rad/s]."""
     if f[o + FRICTION.has_pivot_friction] == 0.0:
         return 0.0, 0.0
@@ -149,4 +209,5 @@ def pivot_friction(w, z, f, o):
         f[o + FRICTION.pivot_bristle_damping],
         0.0,
         f[o + FRICTION.bristle_rate_limit],
+        expf,
     )

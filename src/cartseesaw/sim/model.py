@@ -34,6 +34,7 @@ from ..friction import (
     FRICTION_STATE_NAMES,
     N_FRICTION_PARAMS,
     friction_vector,
+    libm_exp,
     pivot_friction,
     seal_friction,
 )
@@ -206,6 +207,39 @@ def rates_into(x, u0, u1, u2, tau_d, push, pp, pa, dx):
 
 
 @njit(cache=True, inline="always")
+def actuator_rates(x, iz, u0, u1, u2, pa, expf, pneumatic, friction):
+    """The actuator's and the friction's part of dx/dt at state ``x``.
+
+    Returns (force on the cart [N] after seal friction, pivot friction torque [N·m], ż_seal,
+    ż_pivot, the 7 pneumatic rates as a tuple): zeros for what the rig lacks. ``pneumatic`` and
+    ``friction`` say what it has (:func:`rates_from` passes the tests of ``pa``; a lane kernel
+    for one kind of rig passes constants, which LLVM folds: a runtime test around these parts
+    stops the loop over lanes vectorising). ``iz`` is where the friction states start,
+    ``u0, u1, u2`` the inputs of :func:`stage_inputs`, ``expf`` LuGre's exponential
+    (:func:`cartseesaw.friction.libm_exp`, or :func:`cartseesaw.friction.exp_poly` over lanes).
+    ``x`` and ``pa`` may be arrays or tuples.
+    """
+    if pneumatic:
+        force = cylinder_force(x[I_PA], x[I_PA + 1], pa[ACTUATOR.pneumatic + PN_AREA])
+    else:
+        force = u0
+    t_pivot = 0.0
+    dz_seal = 0.0
+    dz_pivot = 0.0
+    if friction:
+        f_seal, dz_seal = seal_friction(x[1], x[iz], pa, ACTUATOR.friction, expf)
+        t_pivot, dz_pivot = pivot_friction(x[3], x[iz + 1], pa, ACTUATOR.friction, expf)
+        force -= f_seal
+    rates = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    if pneumatic:
+        rates = pneumatic_state_rates(
+            x[0], x[1], x[I_PA], x[I_PA + 1], x[I_PA + 2], x[I_PA + 3], x[I_PA + 4],
+            x[I_PA + 5], x[I_PA + 6], u0, u1, u2, pa, ACTUATOR.pneumatic,
+        )  # fmt: skip
+    return force, t_pivot, dz_seal, dz_pivot, rates
+
+
+@njit(cache=True, inline="always")
 def rates_from(x, u0, u1, u2, tau_d, push, pp, pa, dx):
     """Write dx/dt of the full rig state into ``dx``, the disturbance already evaluated.
 
@@ -213,42 +247,19 @@ def rates_from(x, u0, u1, u2, tau_d, push, pp, pa, dx):
     ``push`` the load torque [N·m] and the cart push [N] at this instant. ``pp`` and ``pa`` may
     be the parameter arrays or the same values as tuples (:func:`rates_into` passes tuples).
     """
-    if pa[ACTUATOR.kind] == ACTUATOR_PNEUMATIC:
-        force = cylinder_force(x[I_PA], x[I_PA + 1], pa[ACTUATOR.pneumatic + PN_AREA])
-    else:
-        force = u0
-    if pa[ACTUATOR.friction_on] != 0.0:
-        iz = int(pa[ACTUATOR.friction_index])
-        f_seal, dz_seal = seal_friction(x[1], x[iz], pa, ACTUATOR.friction)
-        t_pivot, dz_pivot = pivot_friction(x[3], x[iz + 1], pa, ACTUATOR.friction)
-        force -= f_seal
+    pneumatic = pa[ACTUATOR.kind] == ACTUATOR_PNEUMATIC
+    friction = pa[ACTUATOR.friction_on] != 0.0
+    iz = int(pa[ACTUATOR.friction_index]) if friction else 0
+    force, t_pivot, dz_seal, dz_pivot, rates = actuator_rates(
+        x, iz, u0, u1, u2, pa, libm_exp, pneumatic, friction
+    )
+    if friction:
         tau_d -= t_pivot
         dx[iz] = dz_seal
         dx[iz + 1] = dz_pivot
-    if pa[ACTUATOR.kind] == ACTUATOR_PNEUMATIC:
-        dp_a, dp_b, ds_a, ds_b, dp_reg, dt_a, dt_b = pneumatic_state_rates(
-            x[0],
-            x[1],
-            x[I_PA],
-            x[I_PA + 1],
-            x[I_PA + 2],
-            x[I_PA + 3],
-            x[I_PA + 4],
-            x[I_PA + 5],
-            x[I_PA + 6],
-            u0,
-            u1,
-            u2,
-            pa,
-            ACTUATOR.pneumatic,
-        )
-        dx[I_PA] = dp_a
-        dx[I_PA + 1] = dp_b
-        dx[I_PA + 2] = ds_a
-        dx[I_PA + 3] = ds_b
-        dx[I_PA + 4] = dp_reg
-        dx[I_PA + 5] = dt_a
-        dx[I_PA + 6] = dt_b
+    if pneumatic:
+        for k in range(N_PNEUMATIC_STATES):
+            dx[I_PA + k] = rates[k]
     if pp[PLANT.linear] != 0.0:
         for i in range(N_MECH):
             acc = (
