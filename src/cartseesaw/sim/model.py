@@ -34,6 +34,7 @@ from ..friction import (
     FRICTION_STATE_NAMES,
     N_FRICTION_PARAMS,
     friction_vector,
+    libm_exp,
     pivot_friction,
     seal_friction,
 )
@@ -48,7 +49,8 @@ from ..pneumatics import (
     PNEUMATIC_STATE_NAMES,
     balance_pressure,
     cylinder_force,
-    pneumatic_rates,
+    pneumatic_inputs,
+    pneumatic_state_rates,
     pneumatic_vector,
 )
 from ..sensors import sensor_vector
@@ -165,16 +167,29 @@ def friction_forces(x, pa):
     return f_seal, t_pivot, dz_seal, dz_pivot
 
 
+@njit(cache=True, inline="always")
+def stage_inputs(u0, u1, u2, pa):
+    """The actuator inputs as the stages read them, computed once per sample.
+
+    ``ideal``: the force [N] in the first. ``pneumatic``: the voltages become the two spool
+    commands and the transducer's target pressure (:func:`cartseesaw.pneumatics
+    .pneumatic_inputs`), which depend on the held input only.
+    """
+    if pa[ACTUATOR.kind] == ACTUATOR_PNEUMATIC:
+        return pneumatic_inputs(u0, u1, u2, pa, ACTUATOR.pneumatic)
+    return u0, u1, u2
+
+
 @njit(cache=True)
 def rates_into(x, u0, u1, u2, tau_d, push, pp, pa, dx):
     """Write dx/dt of the full rig state into ``dx``, the disturbance already evaluated.
 
-    ``u0, u1, u2`` are the actuator inputs (the force [N] in ``u0`` for ``ideal``), ``tau_d`` and
+    ``u0, u1, u2`` are the actuator inputs of :func:`stage_inputs`, ``tau_d`` and
     ``push`` the load torque [N·m] and the cart push [N] at this instant; ``pp`` and ``pa`` the
-    parameter vectors of :func:`build_model`. A function of its own, not inlined into the four
-    stages of :func:`advance_into` (four copies took LLVM a minute to compile); it hands the
-    physics the parameter vectors as tuples, because numba counts a reference (an atomic
-    operation) on every array argument of an inlined call, which costs more than the arithmetic.
+    parameter vectors of :func:`build_model`. :func:`derivative` calls it; it hands the physics
+    the parameter vectors as tuples, because numba counts a reference (an atomic operation) on
+    every array argument of an inlined call. (:func:`advance_into` inlines :func:`rates_from`
+    once for its four stages and packs the tuples once per sample instead.)
     """
     if pp.size != N_PLANT_PARAMS or pa.size != N_ACTUATOR_PARAMS:
         raise ValueError("rates_into: pp and pa must be the parameter vectors of build_model")
@@ -192,49 +207,59 @@ def rates_into(x, u0, u1, u2, tau_d, push, pp, pa, dx):
 
 
 @njit(cache=True, inline="always")
-def rates_from(x, u0, u1, u2, tau_d, push, pp, pa, dx):
-    """Write dx/dt of the full rig state into ``dx``, the disturbance already evaluated.
+def actuator_rates(x, iz, u0, u1, u2, pa, expf, pneumatic, friction):
+    """The actuator's and the friction's part of dx/dt at state ``x``.
 
-    ``u0, u1, u2`` are the actuator inputs (the force [N] in ``u0`` for ``ideal``), ``tau_d`` and
-    ``push`` the load torque [N·m] and the cart push [N] at this instant. ``pp`` and ``pa`` may
-    be the parameter arrays or the same values as tuples (:func:`rates_into` passes tuples).
+    Returns (force on the cart [N] after seal friction, pivot friction torque [N·m], ż_seal,
+    ż_pivot, the 7 pneumatic rates as a tuple): zeros for what the rig lacks. ``pneumatic`` and
+    ``friction`` say what it has (:func:`rates_from` passes the tests of ``pa``; a lane kernel
+    for one kind of rig passes constants, which LLVM folds: a runtime test around these parts
+    stops the loop over lanes vectorising). ``iz`` is where the friction states start,
+    ``u0, u1, u2`` the inputs of :func:`stage_inputs`, ``expf`` LuGre's exponential
+    (:func:`cartseesaw.friction.libm_exp`, or :func:`cartseesaw.friction.exp_poly` over lanes).
+    ``x`` and ``pa`` may be arrays or tuples.
     """
-    if pa[ACTUATOR.kind] == ACTUATOR_PNEUMATIC:
+    if pneumatic:
         force = cylinder_force(x[I_PA], x[I_PA + 1], pa[ACTUATOR.pneumatic + PN_AREA])
     else:
         force = u0
-    if pa[ACTUATOR.friction_on] != 0.0:
-        iz = int(pa[ACTUATOR.friction_index])
-        f_seal, dz_seal = seal_friction(x[1], x[iz], pa, ACTUATOR.friction)
-        t_pivot, dz_pivot = pivot_friction(x[3], x[iz + 1], pa, ACTUATOR.friction)
+    t_pivot = 0.0
+    dz_seal = 0.0
+    dz_pivot = 0.0
+    if friction:
+        f_seal, dz_seal = seal_friction(x[1], x[iz], pa, ACTUATOR.friction, expf)
+        t_pivot, dz_pivot = pivot_friction(x[3], x[iz + 1], pa, ACTUATOR.friction, expf)
         force -= f_seal
+    rates = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    if pneumatic:
+        rates = pneumatic_state_rates(
+            x[0], x[1], x[I_PA], x[I_PA + 1], x[I_PA + 2], x[I_PA + 3], x[I_PA + 4],
+            x[I_PA + 5], x[I_PA + 6], u0, u1, u2, pa, ACTUATOR.pneumatic,
+        )  # fmt: skip
+    return force, t_pivot, dz_seal, dz_pivot, rates
+
+
+@njit(cache=True, inline="always")
+def rates_from(x, u0, u1, u2, tau_d, push, pp, pa, dx):
+    """Write dx/dt of the full rig state into ``dx``, the disturbance already evaluated.
+
+    ``u0, u1, u2`` are the actuator inputs of :func:`stage_inputs`, ``tau_d`` and
+    ``push`` the load torque [N·m] and the cart push [N] at this instant. ``pp`` and ``pa`` may
+    be the parameter arrays or the same values as tuples (:func:`rates_into` passes tuples).
+    """
+    pneumatic = pa[ACTUATOR.kind] == ACTUATOR_PNEUMATIC
+    friction = pa[ACTUATOR.friction_on] != 0.0
+    iz = int(pa[ACTUATOR.friction_index]) if friction else 0
+    force, t_pivot, dz_seal, dz_pivot, rates = actuator_rates(
+        x, iz, u0, u1, u2, pa, libm_exp, pneumatic, friction
+    )
+    if friction:
         tau_d -= t_pivot
         dx[iz] = dz_seal
         dx[iz + 1] = dz_pivot
-    if pa[ACTUATOR.kind] == ACTUATOR_PNEUMATIC:
-        dp_a, dp_b, ds_a, ds_b, dp_reg, dt_a, dt_b = pneumatic_rates(
-            x[0],
-            x[1],
-            x[I_PA],
-            x[I_PA + 1],
-            x[I_PA + 2],
-            x[I_PA + 3],
-            x[I_PA + 4],
-            x[I_PA + 5],
-            x[I_PA + 6],
-            u0,
-            u1,
-            u2,
-            pa,
-            ACTUATOR.pneumatic,
-        )
-        dx[I_PA] = dp_a
-        dx[I_PA + 1] = dp_b
-        dx[I_PA + 2] = ds_a
-        dx[I_PA + 3] = ds_b
-        dx[I_PA + 4] = dp_reg
-        dx[I_PA + 5] = dt_a
-        dx[I_PA + 6] = dt_b
+    if pneumatic:
+        for k in range(N_PNEUMATIC_STATES):
+            dx[I_PA + k] = rates[k]
     if pp[PLANT.linear] != 0.0:
         for i in range(N_MECH):
             acc = (
@@ -265,6 +290,7 @@ def derivative(t, x, u, pp, pa, dist_times, dist_values, dx):
     """Write dx/dt of the full rig state into ``dx``."""
     tau_d, push = disturbance_at(t, dist_times, dist_values)
     u0, u1, u2 = held_inputs(u)
+    u0, u1, u2 = stage_inputs(u0, u1, u2, pa)
     rates_into(x, u0, u1, u2, tau_d, push, pp, pa, dx)
 
 
@@ -274,17 +300,22 @@ def advance_into(x, u, t0, dt, n_sub, pp, pa, dist_times, dist_values, k1, k2, k
 
     The work arrays ``k1 … k4``, ``xs`` and the result ``y`` have the state's length; ``y`` may be
     ``x`` itself. Nothing is allocated, so the compiled batch engine calls this in its inner loop.
-    The stages are those of :func:`derivative` (:func:`rates_into`), in the same order and the
+    The stages are those of :func:`derivative` (:func:`rates_from`), in the same order and the
     same arithmetic; the disturbance is read once per stage time, or once for the whole sample
     when the schedule has a single row (no disturbance).
     """
+    if pp.size != N_PLANT_PARAMS or pa.size != N_ACTUATOR_PARAMS:
+        raise ValueError("advance_into: pp and pa must be the parameter vectors of build_model")
     n = x.size
     h = dt / n_sub
     u0, u1, u2 = held_inputs(u)
+    u0, u1, u2 = stage_inputs(u0, u1, u2, pa)
     steady = dist_times.size == 1 and t0 >= dist_times[0]
     tau1, push1 = disturbance_at(t0, dist_times, dist_values)
     tau2, push2 = tau1, push1
     tau4, push4 = tau1, push1
+    ppt = as_tuple(pp, N_PLANT_PARAMS)
+    pat = as_tuple(pa, N_ACTUATOR_PARAMS)
     for i in range(n):
         y[i] = x[i]
     for s in range(n_sub):
@@ -293,16 +324,22 @@ def advance_into(x, u, t0, dt, n_sub, pp, pa, dist_times, dist_values, k1, k2, k
             tau1, push1 = disturbance_at(t, dist_times, dist_values)
             tau2, push2 = disturbance_at(t + 0.5 * h, dist_times, dist_values)
             tau4, push4 = disturbance_at(t + h, dist_times, dist_values)
-        rates_into(y, u0, u1, u2, tau1, push1, pp, pa, k1)
-        for i in range(n):
-            xs[i] = y[i] + 0.5 * h * k1[i]
-        rates_into(xs, u0, u1, u2, tau2, push2, pp, pa, k2)
-        for i in range(n):
-            xs[i] = y[i] + 0.5 * h * k2[i]
-        rates_into(xs, u0, u1, u2, tau2, push2, pp, pa, k3)
-        for i in range(n):
-            xs[i] = y[i] + h * k3[i]
-        rates_into(xs, u0, u1, u2, tau4, push4, pp, pa, k4)
+        for stage in range(4):
+            # One call site of the inlined stage function for the four stages (four copies
+            # took LLVM a minute to compile), with the parameter vectors as tuples packed once
+            # per sample (packing them at every stage, as rates_into does, cost ~60 ns of a
+            # ~190 ns evaluation).
+            if stage == 0:
+                src, out, tau, push = y, k1, tau1, push1
+            else:
+                prev = k1 if stage == 1 else (k2 if stage == 2 else k3)
+                c = h if stage == 3 else 0.5 * h
+                for i in range(n):
+                    xs[i] = y[i] + c * prev[i]
+                src = xs
+                out = k2 if stage == 1 else (k3 if stage == 2 else k4)
+                tau, push = (tau4, push4) if stage == 3 else (tau2, push2)
+            rates_from(src, u0, u1, u2, tau, push, ppt, pat, out)
         for i in range(n):
             y[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
