@@ -17,9 +17,17 @@ from numba import njit, prange
 
 from ..controllers.kernels import controller_logs, controller_step
 from ..plant import SEESAW
-from ..sensors import N_MEAS, N_NOISE, measure
+from ..sensors import N_MEAS, N_NOISE, N_SENSOR_PARAMS, measure
 from ..timing import MAX_ABS_ANGLE
-from .model import ACTUATOR, advance_into, cart_force, friction_forces
+from .model import (
+    ACTUATOR,
+    N_ACTUATOR_PARAMS,
+    N_PLANT_PARAMS,
+    advance_into,
+    as_tuple,
+    cart_force,
+    friction_forces,
+)
 from .rigid import advance_rigid
 from .sample import (
     ACT,
@@ -74,38 +82,63 @@ def rollout(
     every, trace
         Keep rows 0, every, 2·every, … in ``trace`` (columns of ``sample.trace_offsets``).
     """
+    ref_times, ref_rows, _, _ = schedule
+    dt, _, n = grid
+    n_log, _ = logs
+    nx = x0.size
+    acc = np.zeros((2, ACC.size))
+    start_accumulators(acc, ref_times, ref_rows, n, dt, period)
+    buffers = (
+        x0.copy(),
+        state0.copy(),
+        np.empty((5, nx)),  # the RK4 stages and the stage state of advance_into
+        np.zeros(N_MEAS),
+        np.zeros(N_NOISE),
+        np.zeros(2),
+        np.zeros(4),
+        np.zeros(max(n_log, 1)),
+        np.zeros(3 if rig[3][WIRE.pneumatic] != 0.0 else 1),
+        np.zeros(8),
+        initial_actuation(rig[3]),
+        acc,
+        ref_rows[0].copy(),
+    )
+    _samples(code, params, rig, schedule, noise, p_noise, grid, logs, every, trace, buffers, out)
+
+
+@njit(cache=True, _nrt=False)
+def _samples(code, params, rig, schedule, noise, p_noise, grid, logs, every, trace, buffers, out):
+    """The sample loop of :func:`rollout`, on the arrays it allocated (``buffers``).
+
+    Compiled without numba's reference counting: every array here is owned by the caller and
+    outlives the call, and nothing here allocates. With it, the arrays handed to the inlined
+    sample functions cost an atomic increment and decrement each per sample, about a third of
+    the loop's time on the ideal rig.
+    """
     pp, pa, ps, pw = rig
     ref_times, ref_rows, dist_times, dist_values = schedule
     dt, n_sub, n = grid
     n_log, mode_col = logs
-    nx = x0.size
-    x = x0.copy()
-    state = state0.copy()
-    k1 = np.empty(nx)
-    k2 = np.empty(nx)
-    k3 = np.empty(nx)
-    k4 = np.empty(nx)
-    xs = np.empty(nx)
-    y = np.zeros(N_MEAS)
-    noise_row = np.zeros(N_NOISE)
-    p_noise_row = np.zeros(2)
-    x_hat = np.zeros(4)
-    log_row = np.zeros(max(n_log, 1))
+    x, state, stages, y, noise_row, p_noise_row, x_hat, log_row, u, work, act, acc, ref = buffers
+    k1 = stages[0]
+    k2 = stages[1]
+    k3 = stages[2]
+    k4 = stages[3]
+    xs = stages[4]
+    nx = x.size
+    # Constant vectors as tuples of scalars: loaded once, not per sample.
+    pp_t = as_tuple(pp, N_PLANT_PARAMS)
+    pa_t = as_tuple(pa, N_ACTUATOR_PARAMS)
+    ps_t = as_tuple(ps, N_SENSOR_PARAMS)
     pneumatic = pw[WIRE.pneumatic] != 0.0
     limit = pw[WIRE.force_limit]
     delay = pw[WIRE.delay_steps] != 0.0
     rigid = rigid_ideal(x, pp, pa)
     has_dist = has_disturbance(dist_times, dist_values)
-    u = np.zeros(3 if pneumatic else 1)
-    work = np.zeros(8)
-    act = initial_actuation(pw)
     q = pw[WIRE.adapter :]
     use_noise = noise.shape[0] > 1
     use_p = p_noise.shape[0] > 1
     friction_on = pa[ACTUATOR.friction_on] != 0.0
-    acc = np.zeros((2, ACC.size))
-    start_accumulators(acc, ref_times, ref_rows, n, dt, period)
-    ref = ref_rows[0].copy()
     ri = 0
     n_ref = ref_times.size
     status = STATUS_OK
@@ -133,7 +166,7 @@ def rollout(
         if use_p:
             p_noise_row[0] = p_noise[k, 0]
             p_noise_row[1] = p_noise[k, 1]
-        measure(x, noise_row, ps, y, t)
+        measure(x, noise_row, ps_t, y, t)
         estimate_ideal(y, x, x_hat)
         cmd = controller_step(
             code, params, state, 0, x_hat[0], x_hat[1], x_hat[2], x_hat[3], ref, t
@@ -146,7 +179,7 @@ def rollout(
             actuate(cmd, x_hat[0], x_hat[1], x, p_noise_row, ps, pw, q, act, u, work)
         else:  # actuate()'s ideal branch; inlining all of actuate here costs ~30 % (refcounts)
             u[0], act[ACT.pending] = hold_force(cmd, limit, delay, act[ACT.pending])
-        force = cart_force(x, u, pa)
+        force = cart_force(x, u, pa_t)
         if n_log:
             controller_logs(code, params, state, 0, log_row)
         observe(acc, 0, k, x[0], ref[0], dt)
@@ -173,7 +206,7 @@ def rollout(
         if k == n:
             break
         if rigid:  # advance_sample()'s choice, made once for the whole rollout
-            advance_rigid(x, force, t, dt, n_sub, pp, dist_times, dist_values, has_dist)
+            advance_rigid(x, force, t, dt, n_sub, pp_t, dist_times, dist_values, has_dist)
         else:
             advance_into(x, u, t, dt, n_sub, pp, pa, dist_times, dist_values, k1, k2, k3, k4, xs, x)
         finite = True
