@@ -213,6 +213,7 @@ def _samples(code, params, rig, schedule, noise, p_noise, grid, logs, every, tra
         for j in range(nx):
             if not math.isfinite(x[j]):
                 finite = False
+                break  # a scalar loop: a vector load of the x just stored stalls the store
         if not finite:
             status = STATUS_DIVERGED
             t_stop = t + dt

@@ -40,6 +40,25 @@ from .trace import new_trace, result_from_trace, run_info
 ENGINES = ("interpreted", "compiled")
 """The two ways to run :func:`simulate`."""
 
+_MODELS: dict[int, tuple[RigParams, RigModel]] = {}
+_MODELS_KEPT = 8
+
+
+def _model_of(rig: RigParams) -> RigModel:
+    """``build_model(rig)``, kept for the few rigs simulated last (a repeated run skips ~0.1 ms).
+
+    Keyed by identity: a :class:`RigParams` is frozen all the way down, so the same object
+    always composes the same model; the entry holds the rig, so its id is not reused.
+    """
+    hit = _MODELS.get(id(rig))
+    if hit is not None and hit[0] is rig:
+        return hit[1]
+    model = build_model(rig)
+    if len(_MODELS) >= _MODELS_KEPT:
+        _MODELS.clear()
+    _MODELS[id(rig)] = (rig, model)
+    return model
+
 
 def simulate(
     rig: RigParams | RigModel,
@@ -88,7 +107,7 @@ def simulate(
     -------
     SimResult
     """
-    model = rig if isinstance(rig, RigModel) else build_model(rig)
+    model = rig if isinstance(rig, RigModel) else _model_of(rig)
     timing = timing or Timing()
     reference = reference if reference is not None else SetPoint(0.0)
     disturbance = disturbance or Disturbance()
