@@ -10,6 +10,7 @@ samples / s), the ratio to the python-control recipe and the error against a tig
 reference (max |r - r_ref| over the run).
 
 Run:  PYTHONPATH=src python3 benchmarks/bench_engine.py [--quick] [--batch-n 100000]
+      [--only single,fast] (row groups: peers, single, exact, fast, pneumatic, montecarlo)
 
 Peers are optional (``pip install 'cartseesaw[bench]'``: control, mujoco); a missing one is
 reported as such. Gymnasium's CartPoleVectorEnv is a yardstick for RL users, a different plant.
@@ -399,6 +400,8 @@ def pneumatic_rows(repeats):
     return rows
 
 
+SECTIONS = ("peers", "single", "exact", "fast", "pneumatic", "montecarlo")
+"""Row groups of the table (``--only``)."""
 PNEUMATIC_N_SUB = default_n_sub(PNEUMATIC)
 """RK4 sub-steps per sample of the pneumatic rows: the preset's default (docs/pneumatic.md)."""
 
@@ -417,7 +420,15 @@ def main():
     )
     ap.add_argument("--controller", default="state-feedback")
     ap.add_argument("--json", metavar="FILE")
+    ap.add_argument(
+        "--only",
+        metavar="ROWS",
+        help=f"comma-separated subset of {','.join(SECTIONS)} (python-control always runs)",
+    )
     args = ap.parse_args()
+    only = set(args.only.split(",")) if args.only else set(SECTIONS)
+    if only - set(SECTIONS):
+        ap.error(f"--only: unknown {','.join(sorted(only - set(SECTIONS)))}")
     repeats = 1 if args.quick else 3
     batch_n = args.batch_n
     settings = {"gains": GAINS.tolist()} if args.controller == "state-feedback" else {}
@@ -452,6 +463,62 @@ def main():
             n_sub="1 (its RK4 step)")  # fmt: skip
     except ImportError:
         rows.append({"approach": "python-control", "note": "not installed"})
+    peers(only, repeats, plant, rows, add)
+
+    print("cartseesaw ...", flush=True)
+    if "single" in only:
+        single_rows(ctl, timing, repeats, add)
+    exact_n = args.exact_n
+    cold = warm = cold_fast = fast = None
+    with tempfile.TemporaryDirectory() as cache:
+        if "exact" in only:
+            cold = batch_subprocess(2, 0.01, args.controller, settings, cache, "exact")
+            warm = batch_subprocess(exact_n, DURATION, args.controller, settings, cache, "exact")
+        if "fast" in only:
+            cold_fast = batch_subprocess(2, 0.01, args.controller, settings, cache, "fast")
+            fast = batch_subprocess(batch_n, DURATION, args.controller, settings, cache, "fast")
+    # iae_r of the tight reference, by the streaming metrics' rule (samples 0..n-1 times dt)
+    iae_ref = float(np.sum(np.abs(ref[:-1, 0])) * DT)
+    batch_row = fast_row = None
+    for label, w, count in (("kernel='exact'", warm, exact_n), ("kernel='fast'", fast, batch_n)):
+        if w is None:
+            continue
+        add(f"cartseesaw simulate_batch({label}), N = {count:,} (prange, {os.cpu_count()} cores)",
+            w["wall"], count, None,
+            f"peak RSS {w['maxrss_mb']:.0f} MB; |iae_r - reference| = "
+            f"{abs(w['iae_r'] - iae_ref):.1e} m s")  # fmt: skip
+        if w is warm:
+            batch_row = rows[-1]
+        else:
+            fast_row = rows[-1]
+    if "pneumatic" in only:
+        print("pneumatic rig ...", flush=True)
+        for name, wall, count in pneumatic_rows(repeats):
+            add(name, wall, count, None, "no python-control peer", n_sub=PNEUMATIC_N_SUB)
+    mc_runs = []
+    if "montecarlo" in only:
+        print("cartseesaw montecarlo, whole process ...", flush=True)
+        mc_runs.append(("paper rig (defaults)", args.mc_n, []))
+        if default_n_sub(PAPER) != 1:
+            mc_runs.append(("paper rig, --n-sub 1", args.mc_n, ["--n-sub", "1"]))
+        if not args.no_legacy:
+            mc_runs.append(("paper rig, --workers 2 --kernel exact (the previous default)",
+                            args.mc_n, ["--workers", "2", "--kernel", "exact"]))  # fmt: skip
+        mc_runs.append(("--rig pneumatic", args.mc_pneumatic_n, ["--rig", "pneumatic"]))
+    mc_info = []
+    for label, n, extra in mc_runs:
+        b = montecarlo_subprocess(["--n", str(n), *extra])
+        mc_info.append(b)
+        add(f"cartseesaw montecarlo --n {n:,} {label}, whole process ({b['executor']}, "
+            f"{b['kernel']} kernel)", b["process_s"], n, None,
+            "breakdown [s]: " + breakdown(b), n_sub=", ".join(map(str, b["n_sub"])))  # fmt: skip
+    report(args, rows, mc_runs, mc_info, (batch_row, fast_row), (cold, warm, cold_fast, fast))
+
+
+def peers(only, repeats, plant, rows, add):
+    """The rows of the other simulators (python-control runs in main, always)."""
+    if "peers" not in only:
+        return
     wall, xs = best_of(lambda: run_solve_ivp(plant), 1)
     add("scipy solve_ivp ZOH loop (RK45, rtol 1e-8)", wall, 1, xs, n_sub="adaptive")
     try:
@@ -476,7 +543,9 @@ def main():
         }
     )
 
-    print("cartseesaw ...", flush=True)
+
+def single_rows(ctl, timing, repeats, add):
+    """The single-rollout rows: the interpreted and the compiled engine."""
     simulate(PAPER, ctl, x0=X0, duration=0.01, timing=timing)  # compile or load its kernels
     wall, res = best_of(lambda: simulate(PAPER, ctl, x0=X0, duration=DURATION, timing=timing),
                         repeats)  # fmt: skip
@@ -484,48 +553,21 @@ def main():
     simulate(PAPER, ctl, x0=X0, duration=0.01, timing=timing, engine="compiled")
     wall, res = best_of(
         lambda: simulate(PAPER, ctl, x0=X0, duration=DURATION, timing=timing, engine="compiled"),
-        max(repeats, 5),
+        max(repeats, 5) * 4,  # ~1.5 ms a run: the best of 20 sees past the load
     )
     add("cartseesaw simulate(engine='compiled'), one rollout", wall, 1, res.states)
 
-    # iae_r of the tight reference, by the streaming metrics' rule (samples 0..n-1 times dt)
-    iae_ref = float(np.sum(np.abs(ref[:-1, 0])) * DT)
-    exact_n = args.exact_n
-    with tempfile.TemporaryDirectory() as cache:
-        cold = batch_subprocess(2, 0.01, args.controller, settings, cache, "exact")
-        warm = batch_subprocess(exact_n, DURATION, args.controller, settings, cache, "exact")
-        cold_fast = batch_subprocess(2, 0.01, args.controller, settings, cache, "fast")
-        fast = batch_subprocess(batch_n, DURATION, args.controller, settings, cache, "fast")
-    for label, w, count in (("kernel='exact'", warm, exact_n), ("kernel='fast'", fast, batch_n)):
-        add(f"cartseesaw simulate_batch({label}), N = {count:,} (prange, {os.cpu_count()} cores)",
-            w["wall"], count, None,
-            f"peak RSS {w['maxrss_mb']:.0f} MB; |iae_r - reference| = "
-            f"{abs(w['iae_r'] - iae_ref):.1e} m s")  # fmt: skip
-    batch_row = rows[-2]
-    fast_row = rows[-1]
-    print("pneumatic rig ...", flush=True)
-    for name, wall, count in pneumatic_rows(repeats):
-        add(name, wall, count, None, "no python-control peer", n_sub=PNEUMATIC_N_SUB)
-    print("cartseesaw montecarlo, whole process ...", flush=True)
-    mc_runs = [("paper rig (defaults)", args.mc_n, [])]
-    if default_n_sub(PAPER) != 1:
-        mc_runs.append(("paper rig, --n-sub 1", args.mc_n, ["--n-sub", "1"]))
-    if not args.no_legacy:
-        mc_runs.append(("paper rig, --workers 2 --kernel exact (the previous default)", args.mc_n,
-                        ["--workers", "2", "--kernel", "exact"]))  # fmt: skip
-    mc_runs.append(("--rig pneumatic", args.mc_pneumatic_n, ["--rig", "pneumatic"]))
-    mc_info = []
-    for label, n, extra in mc_runs:
-        b = montecarlo_subprocess(["--n", str(n), *extra])
-        mc_info.append(b)
-        add(f"cartseesaw montecarlo --n {n:,} {label}, whole process ({b['executor']}, "
-            f"{b['kernel']} kernel)", b["process_s"], n, None,
-            "breakdown [s]: " + breakdown(b), n_sub=", ".join(map(str, b["n_sub"])))  # fmt: skip
+
+def report(args, rows, mc_runs, mc_info, batch_rows, runs):
+    """Print the table and the summary lines (and write --json)."""
+    batch_row, fast_row = batch_rows
+    cold, warm, cold_fast, fast = runs
+    batch_n, exact_n = args.batch_n, args.exact_n
     base = next((r["wall_s"] for r in rows if r["approach"].startswith("python-control")), None)
     flops = flops_per_second()
     limit = flops / FLOP_PER_STATE_STEP
-    batch_rate = batch_row["state_steps_per_s"]
-    single = next(r for r in rows if "engine='compiled'" in r["approach"])
+    batch_rate = batch_row["state_steps_per_s"] if batch_row else math.nan
+    single = next((r for r in rows if "engine='compiled'" in r["approach"]), None)
     load = os.getloadavg()
     lines = [
         f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
@@ -550,33 +592,41 @@ def main():
         "",
         "The ratio compares throughput (state-steps/s, one state-step = one 1 ms sample of one "
         "rollout, whatever n_sub is) with the python-control recipe's.",
-        f"- compiled single rollout vs python-control: {base / single['wall_s']:,.0f}x "
-        "(floor >= 2,000x)"
-        if base
-        else "",
-        f"- exact batch: {batch_rate:.3g} state-steps/s of wall time; "
-        f"{exact_n * N_STEPS / warm['cpu']:.3g} state-steps per CPU-second; peak RSS "
-        f"{warm['maxrss_mb']:.0f} MB",
-        f"- fast batch, N = {batch_n:,}: {fast_row['state_steps_per_s']:.3g} state-steps/s of "
-        f"wall time (floor >= 8e7), {batch_n * N_STEPS / fast['cpu']:.3g} per CPU-second "
-        f"({2 * batch_n * N_STEPS / fast['cpu']:.3g}/s on 2 free cores), "
-        f"{fast_row['state_steps_per_s'] / batch_rate:.2f}x the exact kernel; peak RSS "
-        f"{fast['maxrss_mb']:.0f} MB; compile {cold_fast['first_call']:.2f} s, cached start "
-        f"{fast['first_call']:.3f} s",
-        f"- first call with an empty numba cache: {cold['first_call']:.2f} s (compile); "
-        f"cached start in a new process: {warm['first_call']:.3f} s for the first call after "
-        f"{warm['import']:.2f} s of imports",
     ]
+    if base and single:
+        lines.append(
+            f"- compiled single rollout vs python-control: {base / single['wall_s']:,.0f}x "
+            f"({single['wall_s'] * 1e3:.3g} ms; floor >= 2,000x)"
+        )
+    if warm:
+        lines += [
+            f"- exact batch: {batch_rate:.3g} state-steps/s of wall time; "
+            f"{exact_n * N_STEPS / warm['cpu']:.3g} state-steps per CPU-second; peak RSS "
+            f"{warm['maxrss_mb']:.0f} MB",
+            f"- first call with an empty numba cache: {cold['first_call']:.2f} s (compile); "
+            f"cached start in a new process: {warm['first_call']:.3f} s for the first call "
+            f"after {warm['import']:.2f} s of imports",
+        ]
+    if fast:
+        lines.append(
+            f"- fast batch, N = {batch_n:,}: {fast_row['state_steps_per_s']:.3g} state-steps/s "
+            f"of wall time (floor >= 8e7), {batch_n * N_STEPS / fast['cpu']:.3g} per "
+            f"CPU-second ({2 * batch_n * N_STEPS / fast['cpu']:.3g}/s on 2 free cores), "
+            f"{fast_row['state_steps_per_s'] / batch_rate:.2f}x the exact kernel; peak RSS "
+            f"{fast['maxrss_mb']:.0f} MB; compile {cold_fast['first_call']:.2f} s, cached "
+            f"start {fast['first_call']:.3f} s"
+        )
     for (label, n, _), b in zip(mc_runs, mc_info, strict=True):
         lines.append(
             f"- montecarlo --n {n:,} {label}: {n * N_STEPS / b['process_s']:.3g} samples/s "
             f"over the whole process ({b['process_s']:.1f} s)"
         )
+    fast_rate = fast_row["state_steps_per_s"] if fast_row else math.nan
     lines.append(
         f"- arithmetic limit: {flops:.3g} flop/s measured (BLAS dgemm, all cores) / "
         f"{FLOP_PER_STATE_STEP} flop per state-step = {limit:.3g} state-steps/s; the exact batch "
         f"runs at {batch_rate / limit * 100:.1f} % of it, the fast one at "
-        f"{fast_row['state_steps_per_s'] / limit * 100:.1f} %"
+        f"{fast_rate / limit * 100:.1f} %"
     )
     text = "\n".join(lines)
     print()
