@@ -51,7 +51,15 @@ def controller_cases():
 
 
 CASES = controller_cases()
-TRACE_FIELDS = ("states", "force", "force_cmd", "measurements", "estimates", "reference")
+TRACE_FIELDS = (
+    "states",
+    "force",
+    "force_cmd",
+    "measurements",
+    "estimates",
+    "reference",
+    "disturbance",
+)
 
 
 def assert_same_run(a, b):
@@ -110,6 +118,20 @@ def test_compiled_equals_interpreted_delay_disturbance_sequence_limit(name):
     )
     a, b = both(rig, CASES[name], **kw)
     assert_same_run(a, b)
+
+
+def test_the_model_kept_for_a_rig_follows_the_rig():
+    # simulate() keeps the composed model of the last rigs: another rig must not reuse it.
+    from cartseesaw.sim import sampled_data
+
+    ctl = make_controller("state-feedback", PAPER)
+    kw = dict(x0=X0, duration=0.2, engine="compiled")
+    limit = 0.05  # [N], well under the ~0.5 N the controller asks for at r = 0.08 m
+    free = simulate(PAPER, ctl, **kw)
+    capped = simulate(with_overrides(PAPER, {"force_limit": limit}), ctl, **kw)
+    assert np.max(np.abs(capped.force)) <= limit < np.max(np.abs(free.force))
+    assert_same_run(simulate(PAPER, ctl, **kw), free)
+    assert sampled_data._model_of(PAPER) is sampled_data._model_of(PAPER)
 
 
 def test_linear_plant_takes_the_generic_path_and_agrees():
