@@ -91,6 +91,48 @@ def mode_period(p: SeesawParams) -> float:
     return 2 * math.pi / math.sqrt(-lam2)
 
 
+# fdlibm's Cody-Waite split of pi/2 and its __kernel_sin / __kernel_cos minimax polynomials
+# (error < 1 ulp on [-pi/4, pi/4]).
+_TWO_OVER_PI = 6.36619772367581382433e-01
+_PIO2_1 = 1.57079632673412561417e00
+_PIO2_2 = 6.07710050630396597660e-11
+_PIO2_2T = 2.02226624879595063154e-21
+_S1 = -1.66666666666666324348e-01
+_S2 = 8.33333333332248946124e-03
+_S3 = -1.98412698298579493134e-04
+_S4 = 2.75573137070700676789e-06
+_S5 = -2.50507602534068634195e-08
+_S6 = 1.58969099521155010221e-10
+_C1 = 4.16666666666666019037e-02
+_C2 = -1.38888888888741095749e-03
+_C3 = 2.48015872894767294178e-05
+_C4 = -2.75573143513906633035e-07
+_C5 = 2.08757232129817482790e-09
+_C6 = -1.13596475577881948265e-11
+
+
+@njit(cache=True, inline="always")
+def fast_sincos(x):
+    """(sin x, cos x) without libm calls: inlined, and a loop over lanes vectorises.
+
+    Range reduction by a three-part pi/2 (exact for |x| < 1e5 to well below an ulp), then the
+    fdlibm polynomials and a branch-free quadrant select: within 2 ulp of libm for the angles a
+    seesaw can reach (|x| < 2). NaN in, NaN out.
+    """
+    n = np.floor(x * _TWO_OVER_PI + 0.5)
+    y = ((x - n * _PIO2_1) - n * _PIO2_2) - n * _PIO2_2T
+    z = y * y
+    s = y + y * z * (_S1 + z * (_S2 + z * (_S3 + z * (_S4 + z * (_S5 + z * _S6)))))
+    hz = 0.5 * z
+    w = 1.0 - hz
+    poly = _C1 + z * (_C2 + z * (_C3 + z * (_C4 + z * (_C5 + z * _C6))))
+    c = w + (((1.0 - w) - hz) + z * z * poly)
+    q = n - 4.0 * np.floor(0.25 * n)
+    sn = s if q == 0.0 else (c if q == 1.0 else (-s if q == 2.0 else -c))
+    cs = c if q == 0.0 else (-s if q == 1.0 else (-c if q == 2.0 else s))
+    return sn, cs
+
+
 @njit(cache=True, inline="always")
 def end_stop_contact(r, r_dot, half_stroke, on, stiffness, damping):
     """Contact force of the end stops on the cart [N] (zero inside the stroke, or when off).
@@ -126,7 +168,7 @@ def eq3_accelerations(
 
     The one place the equations of motion are written. ``wl`` is W·l [N·m]; the other arguments
     are the fields of the module docstring. Taking sinθ and cosθ as arguments lets the lane-batched
-    kernel supply its own vectorisable sin/cos; :func:`accelerations` passes libm's.
+    kernel supply them with FMA contraction; :func:`accelerations` passes :func:`fast_sincos`.
     """
     r_ddot = f_total / m - g * sin_theta + r * theta_dot * theta_dot
     inertia = m * r * r + jj
@@ -150,13 +192,14 @@ def accelerations(r, r_dot, theta, theta_dot, force, tau_d, p):
     torque on the seesaw [N·m].
     """
     f_total = force + end_stop_force(r, r_dot, p)
+    sin_theta, cos_theta = fast_sincos(theta)
     return eq3_accelerations(
         r,
         r_dot,
         theta,
         theta_dot,
-        math.sin(theta),
-        math.cos(theta),
+        sin_theta,
+        cos_theta,
         f_total,
         tau_d,
         p[SEESAW.cart_mass],

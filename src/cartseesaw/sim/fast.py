@@ -1,4 +1,4 @@
-"""The fast batch kernel: lanes of rollouts in structure-of-arrays with a polynomial sin/cos.
+"""The fast batch kernel: lanes of rollouts in structure-of-arrays, FMA contraction on.
 
 Each ``prange`` task advances :data:`LANES` rollouts together; the inner loops run over lanes,
 so LLVM vectorises the plant and the integrator. It runs the same controller kernels
@@ -7,11 +7,11 @@ so LLVM vectorises the plant and the integrator. It runs the same controller ker
 (:func:`cartseesaw.sim.rigid.rk4_rigid`) around the same Eq. (3)
 (:func:`cartseesaw.plant.eq3_accelerations`) and the same streaming metrics as the exact
 kernel, and the same measurement (:func:`cartseesaw.sensors.measure` on the same pre-drawn noise
-tables, then :func:`cartseesaw.sim.sample.estimate_ideal`); only sin/cos differ
-(:func:`fast_sincos`, within 2 ulp of libm) and FMA contraction, so its metrics agree with the
-exact kernel's to round-off. It covers the ideal rigid rig (no friction, the nonlinear plant) with
-any sensors, set points and set-point sequences, disturbances, a computation delay, and no
-traces; :func:`cartseesaw.sim.batch.simulate_batch` falls back to the exact kernel otherwise.
+tables, then :func:`cartseesaw.sim.sample.estimate_ideal`) and the same polynomial sin/cos
+(:func:`cartseesaw.plant.fast_sincos`); only FMA contraction differs, so its metrics agree with
+the exact kernel's to round-off. It covers the ideal rigid rig (no friction, the nonlinear
+plant) with any sensors, set points and set-point sequences, disturbances, a computation delay,
+and no traces; :func:`cartseesaw.sim.batch.simulate_batch` falls back to the exact kernel otherwise.
 """
 
 from __future__ import annotations
@@ -23,6 +23,7 @@ from numba import njit, prange
 
 from ..controllers.kernels import controller_logs, controller_step
 from ..plant import SEESAW, end_stop_contact, eq3_accelerations
+from ..plant import fast_sincos as fast_sincos
 from ..sensors import N_MEAS, N_NOISE, measure
 from ..timing import MAX_ABS_ANGLE
 from .model import ACTUATOR, disturbance_at
@@ -42,47 +43,6 @@ from .streaming import (
 
 LANES = 32
 """Rollouts advanced together by one prange task of the fast kernel."""
-
-# fdlibm's Cody-Waite split of pi/2 and its __kernel_sin / __kernel_cos minimax polynomials
-# (error < 1 ulp on [-pi/4, pi/4]).
-_TWO_OVER_PI = 6.36619772367581382433e-01
-_PIO2_1 = 1.57079632673412561417e00
-_PIO2_2 = 6.07710050630396597660e-11
-_PIO2_2T = 2.02226624879595063154e-21
-_S1 = -1.66666666666666324348e-01
-_S2 = 8.33333333332248946124e-03
-_S3 = -1.98412698298579493134e-04
-_S4 = 2.75573137070700676789e-06
-_S5 = -2.50507602534068634195e-08
-_S6 = 1.58969099521155010221e-10
-_C1 = 4.16666666666666019037e-02
-_C2 = -1.38888888888741095749e-03
-_C3 = 2.48015872894767294178e-05
-_C4 = -2.75573143513906633035e-07
-_C5 = 2.08757232129817482790e-09
-_C6 = -1.13596475577881948265e-11
-
-
-@njit(cache=True, inline="always", fastmath={"contract"})
-def fast_sincos(x):
-    """(sin x, cos x) without libm calls, so a loop over lanes vectorises.
-
-    Range reduction by a three-part pi/2 (exact for |x| < 1e5 to well below an ulp), then the
-    fdlibm polynomials and a branch-free quadrant select: within 2 ulp of libm for the angles a
-    seesaw can reach (|x| < 2). NaN in, NaN out.
-    """
-    n = np.floor(x * _TWO_OVER_PI + 0.5)
-    y = ((x - n * _PIO2_1) - n * _PIO2_2) - n * _PIO2_2T
-    z = y * y
-    s = y + y * z * (_S1 + z * (_S2 + z * (_S3 + z * (_S4 + z * (_S5 + z * _S6)))))
-    hz = 0.5 * z
-    w = 1.0 - hz
-    poly = _C1 + z * (_C2 + z * (_C3 + z * (_C4 + z * (_C5 + z * _C6))))
-    c = w + (((1.0 - w) - hz) + z * z * poly)
-    q = n - 4.0 * np.floor(0.25 * n)
-    sn = s if q == 0.0 else (c if q == 1.0 else (-s if q == 2.0 else -c))
-    cs = c if q == 0.0 else (-s if q == 1.0 else (-c if q == 2.0 else s))
-    return sn, cs
 
 
 @njit(cache=True, inline="always", fastmath={"contract"})

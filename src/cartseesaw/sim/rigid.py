@@ -27,7 +27,7 @@ def rk4_rigid(r, rd, th, thd, h, f1, tau1, f2, tau2, f4, tau4, acc, p):
     """One RK4 step of length ``h`` [s] of the rigid plant: the new (r, ṙ, θ, θ̇).
 
     ``acc(r, ṙ, θ, θ̇, force, τ_d, p)`` gives (r̈, θ̈) (:func:`cartseesaw.plant.accelerations`
-    or the lane-batched kernel's vectorisable twin of it, which differ only in sin/cos);
+    or the lane-batched kernel's vectorisable twin of it, which differ only in FMA contraction);
     ``f1, tau1`` are the force on the cart [N] and the load torque [N·m] at the step's start,
     ``f2, tau2`` at its middle and ``f4, tau4`` at its end.
     """
