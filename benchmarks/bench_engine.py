@@ -507,6 +507,9 @@ def main():
         mc_runs.append(("--rig pneumatic", args.mc_pneumatic_n, ["--rig", "pneumatic"]))
     mc_info = []
     for label, n, extra in mc_runs:
+        # The rows are a user's warm-cache run: one small study first compiles what the command
+        # needs into the package's cache (after an edit or an upgrade the cache is empty).
+        montecarlo_subprocess(["--n", "64", "--duration", "0.1", *extra])
         b = montecarlo_subprocess(["--n", str(n), *extra])
         mc_info.append(b)
         add(f"cartseesaw montecarlo --n {n:,} {label}, whole process ({b['executor']}, "
