@@ -458,7 +458,9 @@ def main():
 
     print("peers ...", flush=True)
     try:
-        wall, xs = best_of(lambda: run_python_control(plant), 1)
+        import control  # noqa: F401  # imported before the clock: the recipe, not the import, is timed
+
+        wall, xs = best_of(lambda: run_python_control(plant), 2)  # the second call is warm
         add("python-control sampled-data recipe (nlsys RK4 + discrete controller)", wall, 1, xs,
             n_sub="1 (its RK4 step)")  # fmt: skip
     except ImportError:
