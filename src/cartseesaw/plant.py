@@ -212,6 +212,18 @@ def accelerations(r, r_dot, theta, theta_dot, force, tau_d, p):
 
 
 @njit(cache=True)
+def accelerations_called(r, r_dot, theta, theta_dot, force, tau_d, p):
+    """:func:`accelerations` as a called function, the same doubles.
+
+    numba inlines ``accelerations`` here once; a caller that takes this one (the interpreted
+    engine's rigid sample) does not inline Eq. (3) into each of its four RK4 stages, which cost
+    ~6 s of a first run's compile. The compiled rollout inlines :func:`accelerations` (0.4 ms
+    faster per 10 s rollout).
+    """
+    return accelerations(r, r_dot, theta, theta_dot, force, tau_d, p)
+
+
+@njit(cache=True)
 def mechanical_energy(r, r_dot, theta, theta_dot, p):
     """Total mechanical energy [J]: kinetic + gravity + springs + pendulum (+ end-stop spring)."""
     m = p[SEESAW.cart_mass]

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 from numba import njit
 
-from ..plant import accelerations
 from .model import disturbance_at
 
 
@@ -55,8 +54,13 @@ def rk4_rigid(r, rd, th, thd, h, f1, tau1, f2, tau2, f4, tau4, acc, p):
 
 
 @njit(cache=True, inline="always")
-def advance_rigid(x, force, t0, dt, n_sub, pp, dist_times, dist_values, has_dist):
-    """Advance ``x`` (4,) in place over [t0, t0 + dt) with the actuator force held [N]."""
+def advance_rigid(x, force, t0, dt, n_sub, pp, dist_times, dist_values, has_dist, acc):
+    """Advance ``x`` (4,) in place over [t0, t0 + dt) with the actuator force held [N].
+
+    ``acc`` is :func:`cartseesaw.plant.accelerations` (inlined: the compiled rollout) or
+    :func:`cartseesaw.plant.accelerations_called` (called: the interpreted sample, which then
+    compiles in a fraction of the time); the two give the same doubles.
+    """
     h = dt / n_sub
     r, rd, th, thd = x[0], x[1], x[2], x[3]
     for s in range(n_sub):
@@ -66,7 +70,7 @@ def advance_rigid(x, force, t0, dt, n_sub, pp, dist_times, dist_values, has_dist
         tau4, push4 = _load(t + h, dist_times, dist_values, has_dist)
         r, rd, th, thd = rk4_rigid(
             r, rd, th, thd, h, force + push1, tau1, force + push2, tau2, force + push4, tau4,
-            accelerations, pp,
+            acc, pp,
         )  # fmt: skip
     x[0] = r
     x[1] = rd

@@ -16,7 +16,7 @@ import numpy as np
 from numba import njit, prange
 
 from ..controllers.kernels import controller_logs, controller_step
-from ..plant import SEESAW
+from ..plant import SEESAW, accelerations
 from ..sensors import N_MEAS, N_NOISE, N_SENSOR_PARAMS, measure
 from ..timing import MAX_ABS_ANGLE
 from .model import (
@@ -206,7 +206,9 @@ def _samples(code, params, rig, schedule, noise, p_noise, grid, logs, every, tra
         if k == n:
             break
         if rigid:  # advance_sample()'s choice, made once for the whole rollout
-            advance_rigid(x, force, t, dt, n_sub, pp_t, dist_times, dist_values, has_dist)
+            advance_rigid(
+                x, force, t, dt, n_sub, pp_t, dist_times, dist_values, has_dist, accelerations
+            )
         else:
             advance_into(x, u, t, dt, n_sub, pp, pa, dist_times, dist_values, k1, k2, k3, k4, xs, x)
         finite = True

@@ -25,6 +25,7 @@ from numba import njit
 
 from ..controllers.force_adapter import ADAPTER, N_ADAPTER_PARAMS, ForceAdapter, adapter_step
 from ..layout import declare
+from ..plant import accelerations_called
 from ..pneumatics import delay_samples
 from ..sensors import N_MEAS, N_NOISE, SENSORS, measure_pressures
 from ..timing import Timing
@@ -255,7 +256,7 @@ def rigid_ideal(x, pp, pa):
 def _advance_rigid_sample(x, force, t, dt, n_sub, pp, dist_times, dist_values):
     advance_rigid(
         x, force, t, dt, n_sub, pp, dist_times, dist_values,
-        has_disturbance(dist_times, dist_values),
+        has_disturbance(dist_times, dist_values), accelerations_called,
     )  # fmt: skip
 
 
