@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -40,6 +41,20 @@ class Pulse:
             raise field_error("disturbance.duration", d, "a duration > 0 [s] (inf for a step)")
 
 
+def held_rows(times: np.ndarray, rows: np.ndarray, time: Any) -> np.ndarray:
+    """A piecewise-constant schedule on ``time``: ``rows[i]`` holds from ``times[i]`` on.
+
+    Row 0 also stands before ``times[0]``. One breakpoint is repeated without a search. The one
+    lookup of :meth:`Disturbance.at`, ``SetPointSequence.evaluate`` and the compiled engine's
+    result.
+    """
+    time = np.asarray(time, dtype=float)
+    if times.size == 1:
+        return np.repeat(rows, time.size, axis=0)
+    idx = np.searchsorted(times, time, side="right") - 1
+    return rows[np.clip(idx, 0, None)]
+
+
 @dataclass(frozen=True, slots=True)
 class Disturbance:
     """A set of :class:`Pulse` events; overlapping events add up."""
@@ -67,6 +82,4 @@ class Disturbance:
 
     def at(self, time: np.ndarray) -> np.ndarray:
         """Values (n, 2) at the given times."""
-        times, values = self.schedule()
-        idx = np.searchsorted(times, np.asarray(time, dtype=float), side="right") - 1
-        return values[np.clip(idx, 0, None)]
+        return held_rows(*self.schedule(), time)

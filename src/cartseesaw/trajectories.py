@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from .disturbances import held_rows
 from .errors import field_error
 from .plant import CartSeesawPlant, accelerations
 
@@ -91,8 +92,7 @@ class SetPointSequence:
         for i, (_, r) in enumerate(self.points):
             eq = plant.equilibrium(_check_position(f"reference.sequence[{i}].r", r, half))
             rows[i, [0, 2, 4]] = eq.r, eq.theta, eq.tau
-        idx = np.clip(np.searchsorted(times, np.asarray(time), side="right") - 1, 0, None)
-        return rows[idx]
+        return held_rows(times, rows, time)
 
     def describe(self) -> dict[str, object]:
         """The reference as scenario data."""

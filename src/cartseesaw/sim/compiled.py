@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from ..controllers.base import AbstractController, AbstractKernelController
-from ..disturbances import Disturbance
+from ..disturbances import Disturbance, held_rows
 from ..errors import ParameterError, field_error
 from ..params import RigParams
 from ..plant import mode_period
@@ -37,7 +37,7 @@ from .streaming import METRIC_NAMES as METRIC_NAMES
 from .streaming import N_METRICS, STATUS_NONFINITE
 from .streaming import STATUS_OK as STATUS_OK
 from .streaming import STATUS_TEXT as STATUS_TEXT
-from .trace import new_trace, result_from_trace, rows_at, run_info, status_text
+from .trace import new_trace, result_from_trace, run_info, status_text
 
 
 def kernel_of(controller: AbstractController) -> AbstractKernelController:
@@ -130,8 +130,8 @@ def simulate_compiled(
         model=model,
         log_names=log_names,
         time=time,
-        reference=ref_rows if ref_times is time else rows_at(ref_times, ref_rows, time),
-        disturbance=rows_at(dist_times, dist_values, time),
+        reference=ref_rows if ref_times is time else held_rows(ref_times, ref_rows, time),
+        disturbance=held_rows(dist_times, dist_values, time),
         status=status_text(code, out[1]),
         info={
             **run_info(model, controller, None, timing, seed),

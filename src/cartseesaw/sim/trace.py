@@ -21,20 +21,6 @@ def new_trace(model: RigModel, log_names: tuple[str, ...], rows: int) -> np.ndar
     return np.full((rows, trace_width(model, log_names)), np.nan)
 
 
-def rows_at(times: np.ndarray, rows: np.ndarray, time: np.ndarray) -> np.ndarray:
-    """A piecewise-constant schedule (breakpoints ``times``, ``rows`` held from each) on ``time``.
-
-    The rows ``SetPointSequence.evaluate`` and ``Disturbance.at`` give on the sample grid (row 0
-    before the first breakpoint), from the schedule a rollout already stepped through; one row
-    is repeated without a search.
-    """
-    if times.size == 1:
-        return np.repeat(rows, time.size, axis=0)
-    idx = np.searchsorted(times, time, side="right") - 1
-    np.maximum(idx, 0, out=idx)
-    return rows[idx]
-
-
 def status_text(code: int, t_stop: float) -> str:
     """The status of a run in words (``ok``, or why and when it stopped)."""
     if code == STATUS_OK:
