@@ -106,7 +106,7 @@ def rollout(
     _samples(code, params, rig, schedule, noise, p_noise, grid, logs, every, trace, buffers, out)
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False)  # type: ignore[call-overload]  # a private njit option, not in the stubs
 def _samples(code, params, rig, schedule, noise, p_noise, grid, logs, every, trace, buffers, out):
     """The sample loop of :func:`rollout`, on the arrays it allocated (``buffers``).
 
