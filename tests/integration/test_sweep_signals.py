@@ -59,7 +59,9 @@ def start(tmp_path):
         )
 
 
-def wait_for_workers(proc, count, timeout=120.0):
+def wait_for_workers(proc, count, timeout=300.0):
+    # The second worker starts after the warm-up compile, which on an empty numba cache and a busy
+    # 2-core machine has taken over 120 s.
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         assert proc.poll() is None, f"montecarlo ended early: {proc.returncode}"

@@ -53,6 +53,8 @@ SCHEDULER_TIMEOUT_S = 5.0
 _SCHEDULER_RE = re.compile(r"^(tcp|tls|inproc|ws|wss)://[^\s:/]+:\d{1,5}$")
 PARENT_POLL_S = 0.25
 """How often a local worker's watcher thread checks that its driver is alive."""
+ABORT_JOIN_S = 1.0
+"""How long an aborted process pool waits for its manager thread to notice the dead workers."""
 _PR_SET_PDEATHSIG = 1  # linux/prctl.h
 _META = ("_chunk_index", "_plan_hash", "_checksum")
 """Integrity entries of a chunk file, next to its columns."""
@@ -149,6 +151,8 @@ class Pool:
     def abort(self) -> None:
         """Stop now (after Ctrl-C or an error): terminate local workers, drop queued chunks."""
         procs = list(self._processes()) if self._processes else []
+        # A process pool's manager thread; shutdown(wait=False) forgets it.
+        manager = getattr(self.executor, "_executor_manager_thread", None)
         for proc in procs:
             with contextlib.suppress(Exception):
                 proc.terminate()
@@ -159,6 +163,11 @@ class Pool:
                 proc.join(timeout=1.0)
                 if proc.is_alive():
                     proc.kill()
+        if isinstance(manager, threading.Thread):
+            # With its workers gone it finds the pool broken and closes its wake-up pipe. Left
+            # running, that can race the interpreter's exit hook, which writes to the same pipe
+            # ("Exception ignored ... OSError: Bad file descriptor" after a Ctrl-C).
+            manager.join(timeout=ABORT_JOIN_S)
         self._close_extra()
 
 
