@@ -13,11 +13,16 @@ from gymnasium.vector import AutoresetMode  # noqa: E402
 from cartseesaw import SetPoint, make_controller, simulate, with_overrides  # noqa: E402
 from cartseesaw.disturbances import Disturbance, Pulse  # noqa: E402
 from cartseesaw.envs import CartSeesawVectorEnv  # noqa: E402
-from cartseesaw.envs.kernel import ACT, N_INPUTS_MAX, WIRE  # noqa: E402
+from cartseesaw.envs.kernel import ACT, ENV, N_INPUTS_MAX, WIRE  # noqa: E402
+from cartseesaw.envs.kernel_pneumatic import LANES_PNEUMATIC  # noqa: E402
 from cartseesaw.envs.policies import ControllerPolicy, evaluate  # noqa: E402
 from cartseesaw.params import preset  # noqa: E402
 from cartseesaw.timing import Timing  # noqa: E402
-from tests.tolerances import ENV_FAST_ATOL, ENV_SIMULATE_ATOL  # noqa: E402
+from tests.tolerances import (  # noqa: E402
+    ENV_FAST_ATOL,
+    ENV_PNEUMATIC_FAST_ATOL,
+    ENV_SIMULATE_ATOL,
+)
 
 X0 = [0.08, 0.0, 0.02, 0.0]
 
@@ -120,14 +125,61 @@ def test_fast_kernel_agrees_with_exact_to_round_off(kw):
     assert ended > 0  # some episodes terminated early
 
 
-def test_threads_give_the_serial_result_bit_for_bit():
-    kw = {"duration": 0.5, "task": "track", "action_repeat": 2}
-    serial = CartSeesawVectorEnv(600, threads=False, **kw)
-    threaded = CartSeesawVectorEnv(600, threads=True, **kw)
+@pytest.mark.parametrize(
+    "kw",
+    [
+        {"force_limit": 60.0},
+        {"task": "track", "action_repeat": 3, "observation": "sensors", "previous_action": True,
+         "force_limit": 60.0},
+        {"action": "valves", "observation": "estimate", "delay_steps": 1},
+    ],
+)  # fmt: skip
+def test_pneumatic_lane_path_agrees_with_exact_to_round_off(kw):
+    # 70 envs: two full blocks of PNEUMATIC_LANES and a partial one; 0.4 s episodes end by the
+    # time limit inside an action repeat of 3, and actions up to ±60 N make some fall over, so
+    # resets and lanes that end before their block are covered. (At the rig's n_sub: at fewer
+    # sub-steps the stiff bristles and end stops make RK4 unstable, and the two paths diverge.)
+    exact = CartSeesawVectorEnv(70, rig="pneumatic", duration=0.4, kernel="exact", **kw)
+    fast = CartSeesawVectorEnv(70, rig="pneumatic", duration=0.4, **kw)
+    assert fast._core.kernel == "fast" and fast._core.cfg[ENV.lanes] == LANES_PNEUMATIC
+    assert_allclose(fast.reset(seed=3)[0], exact.reset(seed=3)[0], rtol=0, atol=0)
+    size = fast._core.action_size
+    actions = np.random.default_rng(0).uniform(-1.0, 1.0, (1100, 70, size))
+    ended = truncated = 0
+    for a in actions:
+        got, want = fast.step(a), exact.step(a)
+        assert_allclose(got[0], want[0], rtol=0, atol=ENV_PNEUMATIC_FAST_ATOL)
+        assert_allclose(got[1], want[1], rtol=0, atol=ENV_PNEUMATIC_FAST_ATOL)
+        assert np.array_equal(got[2], want[2]) and np.array_equal(got[3], want[3])
+        ended += int(got[2].sum())
+        truncated += int(got[3].sum())
+    assert truncated > 0
+    if kw.get("force_limit"):
+        assert ended > 0  # some episodes terminated early
+
+
+def test_pneumatic_lane_path_covers_one_rig_without_load_schedules():
+    from cartseesaw.errors import ParameterError
+
+    no_friction = {f"{part}_{kind}_friction": 0.0 for part in ("seal", "pivot")
+                   for kind in ("coulomb", "static")} | {"seal_viscous_friction": 0.0}  # fmt: skip
+    for kw in ({"task": "load"}, {"randomize": ["cart_mass=10%"]}, {"overrides": no_friction}):
+        assert CartSeesawVectorEnv(2, rig="pneumatic", **kw)._core.kernel == "exact"
+        with pytest.raises(ParameterError, match="kernel"):
+            CartSeesawVectorEnv(2, rig="pneumatic", kernel="fast", **kw)
+
+
+@pytest.mark.parametrize("rig", ["paper", "pneumatic"])
+def test_threads_give_the_serial_result_bit_for_bit(rig):
+    n, steps = (600, 300) if rig == "paper" else (600, 60)
+    kw = {"rig": rig, "duration": 0.5 if rig == "paper" else 0.04, "task": "track",
+          "action_repeat": 2}  # fmt: skip
+    serial = CartSeesawVectorEnv(n, threads=False, **kw)
+    threaded = CartSeesawVectorEnv(n, threads=True, **kw)
     assert threaded._core.parallel and not serial._core.parallel
     serial.reset(seed=1)
     threaded.reset(seed=1)
-    for a in np.random.default_rng(1).uniform(-1.0, 1.0, (300, 600, 1)):
+    for a in np.random.default_rng(1).uniform(-1.0, 1.0, (steps, n, 1)):
         got, want = threaded.step(a), serial.step(a)
         for g, w in zip(got[:4], want[:4], strict=True):
             assert np.array_equal(g, w)
@@ -137,8 +189,9 @@ def test_fast_kernel_refuses_what_it_does_not_run_and_auto_falls_back():
     from cartseesaw.errors import ParameterError
 
     with pytest.raises(ParameterError, match="kernel"):
-        CartSeesawVectorEnv(2, rig="pneumatic", kernel="fast")
-    assert CartSeesawVectorEnv(2, rig="pneumatic")._core.kernel == "exact"
+        friction = {"seal_static_friction": 0.2, "seal_coulomb_friction": 0.1}
+        CartSeesawVectorEnv(2, overrides=friction, kernel="fast")
+    assert CartSeesawVectorEnv(2, rig="pneumatic")._core.kernel == "fast"
     assert CartSeesawVectorEnv(2)._core.kernel == "fast"
     assert CartSeesawVectorEnv(2, kernel="exact")._core.kernel == "exact"
 

@@ -23,20 +23,22 @@ from ..disturbances import Disturbance, Pulse
 from ..errors import field_error
 from ..params import RigParams, preset, with_overrides
 from ..sensors import N_MEAS, N_NOISE
-from ..sim.model import PLANT, RigModel, build_model
+from ..sim.model import ACTUATOR, PLANT, RigModel, build_model
 from ..sim.sample import actuation_vector, initial_actuation, reference_schedule, uses_noise
 from ..timing import MAX_ABS_ANGLE, Timing, check_initial_state
 from ..trajectories import SetPoint, SetPointSequence
 from ..units import DEG
 from ..variation import draw_values, parse_variation
-from .kernel import ENV, NOISE_PAGE, OBS_MODES, REF_COLS, reset_obs, step_all
+from .kernel import ENV, NOISE_PAGE, OBS_MODES, REF_COLS, reset_obs
+from .kernel_pneumatic import LANES_PNEUMATIC, step_all
 
 TASKS = ("stabilise", "track", "load")
 """Tasks: hold a set point, track a random set-point sequence, reject a load-torque step."""
 KERNELS = ("auto", "exact", "fast")
 """``exact``: the engine's sample, equal to ``simulate``; ``fast``: the same sample across lanes of
-environments (SIMD) with the fast batch kernel's sin/cos, on the ideal rigid rig; ``auto``:
-``fast`` where it runs, else ``exact``."""
+environments, on the ideal rigid rig (SIMD, the fast batch kernel's sin/cos) and on the pneumatic
+rig (the state-step of :func:`~cartseesaw.sim.fast_pneumatic.advance_lanes`); ``auto``: ``fast``
+where it runs, else ``exact``."""
 ACTIONS = ("force", "valves")
 """Action kinds: the force command, or (pneumatic rig) the two valve voltages."""
 DEFAULT_FORCE_LIMIT = 10.0
@@ -51,8 +53,27 @@ LANE_CHUNK = 8
 """Lane blocks (of :data:`~cartseesaw.envs.kernel.LANES` envs) one parallel task steps."""
 
 
-def lanes_unsupported(models: Sequence[RigModel]) -> str:
-    """Why the lane kernel cannot run these rigs ('' when it can)."""
+def lanes_unsupported(models: Sequence[RigModel], task: str = "stabilise") -> str:
+    """Why the lane kernel cannot run these rigs and this task ('' when it can).
+
+    The ideal rig's (:func:`cartseesaw.envs.kernel._step_lanes`): the ideal actuator on the
+    nonlinear rigid plant without friction, any task and pool. The pneumatic rig's
+    (:mod:`cartseesaw.envs.kernel_pneumatic`): the pneumatic actuator with friction on the
+    nonlinear plant, one rig (no domain randomisation) and no load schedule.
+    """
+    m = models[0]
+    if m.is_pneumatic:
+        rigs_ok = all(
+            x.is_pneumatic and x.pa[ACTUATOR.friction_on] != 0.0 and x.pp[PLANT.linear] == 0.0
+            for x in models
+        )
+        if not rigs_ok:
+            return "on the pneumatic rig it runs the actuator with friction on the nonlinear plant"
+        if len(models) > 1:
+            return "on the pneumatic rig it runs one rig for all envs (no randomize)"
+        if task == "load":
+            return "on the pneumatic rig it runs no load schedule (task 'load')"
+        return ""
     for m in models:
         if m.nx != 4 or m.is_pneumatic or m.pp[PLANT.linear] != 0.0:
             return "it runs the ideal actuator on the nonlinear rigid plant without friction"
@@ -111,11 +132,18 @@ class EnvSettings:
         (the ideal rig: rigid, no friction; every task, observation and noise setting) runs
         the same sample for lanes of environments at once, each stage a SIMD loop over the
         lanes, with the fast batch kernel's polynomial sin/cos and FMA, as
-        ``simulate_batch(kernel="fast")`` does: it agrees with ``exact`` to round-off.
-        ``auto`` (default): ``fast`` where it runs, ``exact`` elsewhere (the pneumatic rig).
+        ``simulate_batch(kernel="fast")`` does: it agrees with ``exact`` to round-off. On the
+        pneumatic rig (with friction, one rig, the ``stabilise`` and ``track`` tasks) ``fast``
+        advances blocks of environments through
+        :func:`~cartseesaw.sim.fast_pneumatic.advance_lanes` (polynomial exp and sin/cos, FMA),
+        every other part of the sample per env as ``exact`` runs it: it agrees with ``exact``
+        to round-off carried by the closed loop (tests/tolerances.py, ``ENV_PNEUMATIC_FAST``).
+        ``auto`` (default): ``fast`` where it runs, ``exact`` elsewhere (domain randomisation
+        or the load task on the pneumatic rig, a rig with friction and the ideal actuator).
     threads : bool or None
         Step a vector env in numba's threads (True) or in one (False). None (default): the
-        exact kernel from :data:`PARALLEL_FROM` environments on, the lane kernel in one thread
+        exact kernel and the pneumatic rig from :data:`PARALLEL_FROM` environments on, the
+        ideal rig's lane kernel in one thread
         (its step costs ~30 ns per env, so a thread launch pays only on idle cores; on a
         shared machine OpenMP's spinning workers made it several times slower, docs/gym.md).
     """
@@ -322,13 +350,14 @@ class EnvCore:
         cfg[ENV.use_p_noise] = 1.0 if self.use_p_noise else 0.0
         cfg[ENV.bound : ENV.bound + 4] = (r_bound, rd_bound, th_bound, thd_bound)
         kernel = _choice("kernel", spec.kernel, KERNELS)
-        why = lanes_unsupported(pool.models) if kernel != "exact" else ""
+        why = lanes_unsupported(pool.models, spec.task) if kernel != "exact" else ""
         if kernel == "fast" and why:
             raise field_error(
                 "kernel", "fast", "'exact' or 'auto' here", hint=f"the fast kernel: {why}"
             )
         self.kernel = "exact" if kernel == "exact" or why else "fast"
-        cfg[ENV.lanes] = 1.0 if self.kernel == "fast" else 0.0
+        lanes = LANES_PNEUMATIC if self.pneumatic else 1.0
+        cfg[ENV.lanes] = lanes if self.kernel == "fast" else 0.0
         cfg[ENV.measured] = 1.0 if spec.observation != "state" else 0.0
         cfg[ENV.delayed] = 1.0 if timing.delay_steps else 0.0
         cfg[ENV.fixed_ref] = 1.0 if spec.task != "track" else 0.0
@@ -396,8 +425,8 @@ class EnvCore:
         self.truncated = np.zeros(n, dtype=np.bool_)
         if spec.threads is not None and not isinstance(spec.threads, bool):
             raise field_error("threads", spec.threads, "true, false or None (the kernel's default)")
-        if spec.threads is None:  # the lane kernel's step is too cheap to pay for a launch
-            self.parallel = self.kernel == "exact" and n >= PARALLEL_FROM
+        if spec.threads is None:  # the ideal lane kernel's step is too cheap to pay for a launch
+            self.parallel = (self.kernel == "exact" or self.pneumatic) and n >= PARALLEL_FROM
         else:
             self.parallel = spec.threads and n > 1
         self._tables = (self.pp, self.pa, self.ps, self.pw)

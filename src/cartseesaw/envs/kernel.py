@@ -71,12 +71,13 @@ samples per episode, the fall-over angle [rad], valve action (1.0) or force acti
 voltage range [V], the observation mode (:data:`OBS_MODES`), previous action observed (1.0), the
 reward weights Q (4) and R, the termination penalty, noise on (1.0) for the sensors and for the
 pressure sensors, the observation box half-widths of r [m], ṙ [m/s], θ [rad], θ̇ [rad/s], then
-whether the lane kernel (:func:`_step_lanes`) runs, whether it measures (1.0: the observation
-reads the measurement or the estimate; otherwise it leaves ``y`` and ``x_hat`` as they were, as
-nothing in the ideal rig's step reads them), whether the force is held one sample (a computation
-delay: otherwise the lane kernel neither reads nor writes ``act``), whether every env's reference
-is its rig's (1.0: the set point of each pool row, not drawn per episode), and the lane blocks
-one parallel task of it steps."""
+which lane kernel runs (1.0: :func:`_step_lanes`; 2.0: the pneumatic rig's lane path,
+:mod:`cartseesaw.envs.kernel_pneumatic`; 0.0: none, :func:`_step_block`), whether
+:func:`_step_lanes` measures (1.0: the observation reads the measurement or the estimate;
+otherwise it leaves ``y`` and ``x_hat`` as they were, as nothing in the ideal rig's step reads
+them), whether the force is held one sample (a computation delay: otherwise the lane kernel
+neither reads nor writes ``act``), whether every env's reference is its rig's (1.0: the set
+point of each pool row, not drawn per episode), and the lane blocks one parallel task steps."""
 
 OBS_MODES = ("state", "estimate", "sensors")
 """Observation modes: the true state, the ideal estimator's estimate, the two sensor readings."""
@@ -160,6 +161,83 @@ def reset_obs(i, x, act0, act, x_hat, y, prev, k, ri, ps, noise, ref_t, ref_rows
     _observe(i, xi, xh, yi, ref_rows[i, 0], prev, prev.shape[1], cfg, obs)
 
 
+@njit(cache=True, inline="always")
+def command(a, i, valves, v_max, force_limit):
+    """(valve voltage A, B [V], force command [N]) of env ``i``'s action, clipped to ±1."""
+    if valves:
+        v_a = 0.5 * v_max * (1.0 + min(max(a[i, 0], -1.0), 1.0))
+        v_b = 0.5 * v_max * (1.0 + min(max(a[i, 1], -1.0), 1.0))
+        return v_a, v_b, 0.0
+    return 0.0, 0.0, min(max(a[i, 0], -1.0), 1.0) * force_limit
+
+
+@njit(cache=True, inline="always")
+def drive(i, kk, rr, cmd3, xi, xh, acti, u, work, prow, p_noise, psi, pai, pwi, q, ref_rows, cfg):
+    """The first half of env ``i``'s sample ``kk``: the actuator input into ``u``.
+
+    ``cmd3`` is :func:`command`'s triple. The valve action passes the delay line, the force
+    action :func:`~cartseesaw.sim.sample.actuate`. Returns (force on the cart [N], the sample's
+    reward term dt·(eᵀQe + R(F − τ*)²), ``e`` the state's error to reference row ``rr``).
+    """
+    v_a, v_b, cmd = cmd3
+    if cfg[ENV.use_p_noise] != 0.0:
+        ring = p_noise.shape[1]
+        prow[0] = p_noise[i, kk % ring, 0]
+        prow[1] = p_noise[i, kk % ring, 1]
+    if cfg[ENV.valves] != 0.0:
+        pass_valves(v_a, v_b, pwi[WIRE.v_reg], pwi, acti, u)
+    else:
+        actuate(cmd, xh[0], xh[1], xi, prow, psi, pwi, q, acti, u, work)
+    force = cart_force(xi, u, pai)
+    e = 0.0
+    for j in range(4):
+        d = xi[j] - ref_rows[i, rr, j]
+        e += cfg[ENV.q + j] * d * d
+    df = force - ref_rows[i, rr, 4]
+    return force, cfg[ENV.dt] * (e + cfg[ENV.r_weight] * df * df)
+
+
+@njit(cache=True, inline="always")
+def sense(i, kk, xi, nrow, noise, psi, yi, xh, half, cfg):
+    """The second half of env ``i``'s sample, after the advance, at sample ``kk``.
+
+    Its measurement and estimate into ``yi`` and ``xh``; returns (terminated: not finite,
+    fallen over or at the end stop; truncated: the time limit).
+    """
+    if cfg[ENV.use_noise] != 0.0:
+        ring = noise.shape[1]
+        nrow[0] = noise[i, kk % ring, 0]
+        nrow[1] = noise[i, kk % ring, 1]
+    measure(xi, nrow, psi, yi, kk * cfg[ENV.dt])
+    estimate_ideal(yi, xi, xh)
+    finite = True
+    for j in range(xi.size):
+        if not math.isfinite(xi[j]):
+            finite = False
+    if not finite or abs(xi[2]) >= cfg[ENV.angle_limit] or abs(xi[0]) >= half:
+        return True, False
+    return False, kk >= int(cfg[ENV.n_samples])
+
+
+@njit(cache=True, inline="always")
+def finish(i, a, kk, rr, cost, terminated, truncated, xi, xh, yi, prev, ref_t, ref_rows, cfg, out):
+    """Env ``i``'s step results: its observation, reward and episode ends; whether it ended."""
+    obs, reward, term, trunc = out
+    rr = _ref_row(ref_t, i, rr, kk * cfg[ENV.dt])
+    na = a.shape[1]
+    for j in range(na):
+        prev[i, j] = min(max(a[i, j], -1.0), 1.0)
+    inside = _observe(i, xi, xh, yi, ref_rows[i, rr], prev, na, cfg, obs)
+    if not inside:
+        terminated = True
+    if terminated:
+        truncated = False
+    reward[i] = -cost - (cfg[ENV.penalty] if terminated else 0.0)
+    term[i] = terminated
+    trunc[i] = truncated
+    return rr, terminated or truncated
+
+
 @njit(cache=True)
 def _step_block(
     lo, hi, a, x, act, x_hat, y, prev, k, ri, rows, tables, noise, p_noise, sched, cfg, out
@@ -169,9 +247,7 @@ def _step_block(
     # contend for. ``rows[i]`` names the rig of env i, so equal rigs are copied once.
     pp, pa, ps, pw = tables
     ref_t, ref_rows, dist_t, dist_v = sched
-    obs, reward, term, trunc = out
     nx = x.shape[1]
-    na = a.shape[1]
     xi = np.empty(nx)
     k1 = np.empty(nx)
     k2 = np.empty(nx)
@@ -197,13 +273,7 @@ def _step_block(
     dt = cfg[ENV.dt]
     n_sub = int(cfg[ENV.n_sub])
     repeat = int(cfg[ENV.repeat])
-    n_samples = int(cfg[ENV.n_samples])
-    limit_angle = cfg[ENV.angle_limit]
     valves = cfg[ENV.valves] != 0.0
-    v_max = cfg[ENV.v_max]
-    use_noise = cfg[ENV.use_noise] != 0.0
-    use_p = cfg[ENV.use_p_noise] != 0.0
-    ring = noise.shape[1]
     for i in range(lo, hi):
         for j in range(nx):
             xi[j] = x[i, j]
@@ -228,66 +298,26 @@ def _step_block(
         half = ppi[SEESAW.half_stroke]
         kk = k[i]
         rr = ri[i]
-        if valves:
-            v_a = 0.5 * v_max * (1.0 + min(max(a[i, 0], -1.0), 1.0))
-            v_b = 0.5 * v_max * (1.0 + min(max(a[i, 1], -1.0), 1.0))
-            cmd = 0.0
-        else:
-            v_a = 0.0
-            v_b = 0.0
-            cmd = min(max(a[i, 0], -1.0), 1.0) * pwi[WIRE.force_limit]
+        cmd3 = command(a, i, valves, cfg[ENV.v_max], pwi[WIRE.force_limit])
         cost = 0.0
         terminated = False
         truncated = False
         for _ in range(repeat):
             t = kk * dt
             rr = _ref_row(ref_t, i, rr, t)
-            if use_p:
-                prow[0] = p_noise[i, kk % ring, 0]
-                prow[1] = p_noise[i, kk % ring, 1]
-            if valves:
-                pass_valves(v_a, v_b, pwi[WIRE.v_reg], pwi, acti, u)
-            else:
-                actuate(cmd, xh[0], xh[1], xi, prow, psi, pwi, q, acti, u, work)
-            force = cart_force(xi, u, pai)
-            e = 0.0
-            for j in range(4):
-                d = xi[j] - ref_rows[i, rr, j]
-                e += cfg[ENV.q + j] * d * d
-            df = force - ref_rows[i, rr, 4]
-            cost += dt * (e + cfg[ENV.r_weight] * df * df)
+            force, c = drive(i, kk, rr, cmd3, xi, xh, acti, u, work, prow, p_noise, psi, pai,
+                             pwi, q, ref_rows, cfg)  # fmt: skip
+            cost += c
             advance_sample_compiled(
                 xi, u, force, t, dt, n_sub, ppi, pai, dti, dvi, k1, k2, k3, k4, xs
             )  # fmt: skip
             kk += 1
-            t = kk * dt
-            if use_noise:
-                nrow[0] = noise[i, kk % ring, 0]
-                nrow[1] = noise[i, kk % ring, 1]
-            measure(xi, nrow, psi, yi, t)
-            estimate_ideal(yi, xi, xh)
-            finite = True
-            for j in range(nx):
-                if not math.isfinite(xi[j]):
-                    finite = False
-            if not finite or abs(xi[2]) >= limit_angle or abs(xi[0]) >= half:
-                terminated = True
+            terminated, truncated = sense(i, kk, xi, nrow, noise, psi, yi, xh, half, cfg)
+            if terminated or truncated:
                 break
-            if kk >= n_samples:
-                truncated = True
-                break
-        rr = _ref_row(ref_t, i, rr, kk * dt)
-        for j in range(na):
-            prev[i, j] = min(max(a[i, j], -1.0), 1.0)
-        inside = _observe(i, xi, xh, yi, ref_rows[i, rr], prev, na, cfg, obs)
-        if not inside:
-            terminated = True
-        if terminated:
-            truncated = False
-        reward[i] = -cost - (cfg[ENV.penalty] if terminated else 0.0)
-        term[i] = terminated
-        trunc[i] = truncated
-        n_done += 1 if terminated or truncated else 0
+        rr, done = finish(i, a, kk, rr, cost, terminated, truncated, xi, xh, yi, prev, ref_t,
+                          ref_rows, cfg, out)  # fmt: skip
+        n_done += 1 if done else 0
         k[i] = kk
         ri[i] = rr
         for j in range(nx):
@@ -585,7 +615,7 @@ def _step_parallel(a, x, act, x_hat, y, prev, k, ri, rows, tables, noise, p_nois
     ref_t, ref_rows, dist_t, dist_v = sched
     obs, reward, term, trunc = out
     n = x.shape[0]
-    lanes = cfg[ENV.lanes] != 0.0
+    lanes = cfg[ENV.lanes] == 1.0
     size = LANES * max(1, int(cfg[ENV.chunk])) if lanes else BLOCK
     chunks = -(-n // size)
     n_done = 0
@@ -612,6 +642,6 @@ def step_all(parallel, *args):
     """
     if parallel:
         return _step_parallel(*args)
-    if args[-2][ENV.lanes] != 0.0:
+    if args[-2][ENV.lanes] == 1.0:
         return _step_lanes(0, args[1].shape[0], *args)
     return _step_block(0, args[1].shape[0], *args)
