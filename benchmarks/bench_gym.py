@@ -10,7 +10,8 @@ Side by side, at the same N and with the same step loop (a constant action, auto
   threads (on a loaded machine the parallel loop can lose to one thread); then
   ``kernel="exact"`` (the engine's sample, equal to ``simulate``), and the ``estimate``
   observation (the lane kernel measures per environment);
-- ``cartseesaw/CartSeesawPneumatic-v0`` at its defaults (13 states, valves, adapter, noise);
+- ``cartseesaw/CartSeesawPneumatic-v0`` at its defaults (13 states, valves, adapter, noise; the
+  lane path of ``envs/kernel_pneumatic.py``);
 - one step of the single env (``CartSeesawEnv.step``, unwrapped and as ``gymnasium.make`` wraps
   it); its Python overhead is that time minus the compiled work of one env-step, measured as the
   same (default) kernel's time per env in one thread over N envs (the lanes vectorise there, so
@@ -25,10 +26,11 @@ ideal env's taken in turn (6 each), so both see the same drift of the machine.
     NUMBA_THREADING_LAYER=workqueue PYTHONPATH=src python3 benchmarks/bench_gym.py
     PYTHONPATH=src python3 benchmarks/bench_gym.py --pneumatic   # the pneumatic rows only
 
-``--pneumatic`` times only ``CartSeesawPneumatic-v0`` (numba's threads and one thread) next to
-CartPole, and the per-sample cost of ``simulate(PNEUMATIC, ...)`` on the compiled engine at the
-same n_sub, so the env's per-step cost can be read against the engine's per-sample cost. Point
-``PYTHONPATH`` at another tree's ``src`` to time that tree with the same script.
+``--pneumatic`` times only ``CartSeesawPneumatic-v0`` (numba's threads and one thread; its default
+lane path, then ``kernel="exact"``, the per-env path) next to CartPole, and the per-sample cost
+of ``simulate(PNEUMATIC, ...)`` on the compiled engine at the same n_sub, so the env's per-step
+cost can be read against the engine's per-sample cost. Point ``PYTHONPATH`` at another tree's
+``src`` to time that tree with the same script.
 
 On a machine whose cores other jobs share, OpenMP's spinning worker threads (numba's default
 ``omp`` layer) lose much of the parallel gain; ``workqueue`` or ``OMP_WAIT_POLICY=passive`` keep it.
@@ -147,7 +149,13 @@ def pneumatic_rows(n: int, sec: float) -> None:
     cartpole = CartPoleVectorEnv(num_envs=n, max_episode_steps=500)
     base = rate(cartpole, np.ones(n, dtype=np.int64), sec)
     rows = [("CartPoleVectorEnv (gymnasium, Euler 20 ms)", base)]
-    for label, kw in (("threads (default)", {}), ("one thread", {"threads": False})):
+    variants = (
+        ("threads (default)", {}),
+        ("one thread", {"threads": False}),
+        ("kernel = exact, threads", {"kernel": "exact"}),
+        ("kernel = exact, one thread", {"kernel": "exact", "threads": False}),
+    )
+    for label, kw in variants:
         env = gym.make_vec("cartseesaw/CartSeesawPneumatic-v0", num_envs=n, duration=1e3,
                            vectorization_mode="vector_entry_point", **kw)  # fmt: skip
         rows.append((f"CartSeesawPneumatic-v0, {label}", rate(env, np.zeros((n, 1)), sec)))
