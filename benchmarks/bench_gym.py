@@ -165,6 +165,14 @@ def pneumatic_rows(n: int, sec: float) -> None:
     per_sample = simulate_us_per_sample()
     print(f"{'simulate(PNEUMATIC), compiled, 10 s: per sample':60s} {1e6 / per_sample:12.3e} "
           f"{per_sample:12.2f}")  # fmt: skip
+    # the lane path against the per-env path, one thread and threads, windows in turn
+    envs = [gym.make_vec("cartseesaw/CartSeesawPneumatic-v0", num_envs=n, duration=1e3,
+                         vectorization_mode="vector_entry_point", **kw)
+            for _, kw in variants]  # fmt: skip
+    got = interleaved([(env, np.zeros((n, 1))) for env in envs], 2 * sec)
+    print("windows in turn, lane path / exact: "
+          f"threads {got[0]:.3e} / {got[2]:.3e} = {got[0] / got[2]:.2f}, "
+          f"one thread {got[1]:.3e} / {got[3]:.3e} = {got[1] / got[3]:.2f}")  # fmt: skip
     print(f"load at the end {os.getloadavg()[0]:.2f} (1 min)")
 
 
