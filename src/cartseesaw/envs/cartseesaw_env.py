@@ -1,7 +1,8 @@
 """The Gymnasium environments: :class:`CartSeesawEnv` and :class:`CartSeesawVectorEnv`.
 
 Both are thin shells around :class:`~cartseesaw.envs.core.EnvCore`, whose step is one compiled
-call for all environments (:mod:`cartseesaw.envs.kernel`). docs/gym.md has a worked example.
+call for all environments (:mod:`cartseesaw.envs.kernel`, and on the pneumatic rig
+:mod:`cartseesaw.envs.kernel_pneumatic`). docs/gym.md has a worked example.
 """
 
 from __future__ import annotations
@@ -84,8 +85,8 @@ class CartSeesawEnv(gym.Env[np.ndarray, np.ndarray]):
     ``"pneumatic"``), ``overrides``, ``randomize`` (``montecarlo --vary`` syntax),
     ``task`` (``"stabilise"``, ``"track"``, ``"load"``), ``duration``, ``dt``, ``n_sub``,
     ``action_repeat``, ``observation``, ``previous_action``, ``action``, ``force_limit``, the
-    reward weights and the limits, ``kernel`` (``"auto"``: the lane kernel on the ideal rig) and
-    ``threads``; plus ``render_mode`` (``"rgb_array"``, ``"human"``).
+    reward weights and the limits, ``kernel`` (``"auto"``: the lane kernel on the ideal rig, the
+    lane path on the pneumatic rig where it runs) and ``threads``; plus ``render_mode`` (``"rgb_array"``, ``"human"``).
 
     ## Version History
     * v0: initial release.

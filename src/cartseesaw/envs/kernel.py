@@ -11,6 +11,10 @@ So an episode driven by a controller equals ``simulate`` with that controller. O
 rig, :func:`_step_lanes` (``kernel="fast"``, the default there) runs the same sample for
 :data:`LANES` environments at once, each stage a
 loop over them that LLVM vectorises, in the style of :func:`cartseesaw.sim.fast.batch_fast`.
+The per-env sample is four functions, :func:`command`, :func:`drive` (the command path and the
+reward term), the state-step, :func:`sense` (measurement, estimate, episode ends) and
+:func:`finish` (observation and results), which the pneumatic rig's lane path
+(:mod:`cartseesaw.envs.kernel_pneumatic`) calls around its own state-step.
 
 Row ``i`` of every table belongs to environment ``i``: its rig (the ``pp, pa, ps, pw`` vectors
 of :mod:`cartseesaw.sim.model` and :mod:`cartseesaw.sim.sample`), its full state, actuation
