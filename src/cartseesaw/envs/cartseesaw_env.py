@@ -86,7 +86,8 @@ class CartSeesawEnv(gym.Env[np.ndarray, np.ndarray]):
     ``task`` (``"stabilise"``, ``"track"``, ``"load"``), ``duration``, ``dt``, ``n_sub``,
     ``action_repeat``, ``observation``, ``previous_action``, ``action``, ``force_limit``, the
     reward weights and the limits, ``kernel`` (``"auto"``: the lane kernel on the ideal rig, the
-    lane path on the pneumatic rig where it runs) and ``threads``; plus ``render_mode`` (``"rgb_array"``, ``"human"``).
+    lane path on the pneumatic rig where it runs) and ``threads``; plus ``render_mode``
+    (``"rgb_array"``, ``"human"``).
 
     ## Version History
     * v0: initial release.
