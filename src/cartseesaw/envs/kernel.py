@@ -112,8 +112,12 @@ def _bounded(v, bound):
 
 
 @njit(cache=True, inline="always")
-def _observe(i, x, x_hat, y, ref, prev, na, cfg, obs):
-    """Write environment ``i``'s observation; whether it was inside the box (before clipping)."""
+def _observe(i, x, x_hat, y, ref_rows, rr, prev, na, cfg, obs):
+    """Write environment ``i``'s observation; whether it was inside the box (before clipping).
+
+    The set point is row ``rr`` of ``ref_rows[i]``, read in place (a view of the row would count
+    a reference on the shared table, an atomic operation the threads contend for).
+    """
     mode = int(cfg[ENV.obs_mode])
     c = 0
     inside = True
@@ -127,8 +131,8 @@ def _observe(i, x, x_hat, y, ref, prev, na, cfg, obs):
             obs[i, c], ok = _bounded(x[j] if mode == 0 else x_hat[j], cfg[ENV.bound + j])
             inside = inside and ok
             c += 1
-    obs[i, c] = ref[0]
-    obs[i, c + 1] = ref[2]
+    obs[i, c] = ref_rows[i, rr, 0]
+    obs[i, c + 1] = ref_rows[i, rr, 2]
     c += 2
     if cfg[ENV.prev_action] != 0.0:
         for j in range(na):
@@ -162,7 +166,7 @@ def reset_obs(i, x, act0, act, x_hat, y, prev, k, ri, ps, noise, ref_t, ref_rows
         y[i, j] = yi[j]
     for j in range(4):
         x_hat[i, j] = xh[j]
-    _observe(i, xi, xh, yi, ref_rows[i, 0], prev, prev.shape[1], cfg, obs)
+    _observe(i, xi, xh, yi, ref_rows, 0, prev, prev.shape[1], cfg, obs)
 
 
 @njit(cache=True, inline="always")
@@ -231,7 +235,7 @@ def finish(i, a, kk, rr, cost, terminated, truncated, xi, xh, yi, prev, ref_t, r
     na = a.shape[1]
     for j in range(na):
         prev[i, j] = min(max(a[i, j], -1.0), 1.0)
-    inside = _observe(i, xi, xh, yi, ref_rows[i, rr], prev, na, cfg, obs)
+    inside = _observe(i, xi, xh, yi, ref_rows, rr, prev, na, cfg, obs)
     if not inside:
         terminated = True
     if terminated:
