@@ -175,7 +175,9 @@ ENV_REWARD_RTOL = 1e-12
 """The kernel's reward against the quadratic cost summed in NumPy from the same samples."""
 ENV_FAST_ATOL = 1e-11
 """The envs' ``kernel="fast"`` against ``"exact"`` over 800 random actions [SI observation units]:
-its sin/cos are within 2 ulp of libm and FMA contracts the stages (measured 8e-14)."""
+its sin/cos are within 2 ulp of libm and FMA contracts the stages (measured 8e-14). Also an
+episode of either lane kernel against ``simulate``: the ideal rig's, and the pneumatic rig's
+(``advance_lanes``: ``exp_poly`` too), measured 3e-14 with the improved supervisory controller."""
 ENV_PNEUMATIC_FAST_ATOL = 1e-10
 """The pneumatic envs' lane path (``kernel="fast"``) against ``"exact"`` over 1100 random
 actions [SI observation and reward units]: its state-step ``advance_lanes`` differs from

@@ -43,6 +43,7 @@ def _episode(env, policy, x0):
         ("paper", "lqr", "state", "stabilise", "exact"),
         ("paper", "supervisory-smooth", "state", "load", "exact"),
         ("pneumatic", "supervisory-smooth", "estimate", "stabilise", "exact"),
+        ("pneumatic", "supervisory-smooth", "estimate", "stabilise", "fast"),
         ("paper", "lqr", "estimate", "stabilise", "fast"),
         ("paper", "supervisory-smooth", "state", "load", "fast"),
     ],
