@@ -36,13 +36,18 @@ from .streaming import (
     STATUS_NONFINITE,
     STATUS_OK,
     finish,
-    observe_at,
+    lane_table,
+    lane_to_rows,
+    observe_lane,
     ref_index,
+    rows_to_lane,
     start_accumulators,
 )
 
 LANES = 32
 """Rollouts advanced together by one prange task of the fast kernel."""
+_TABLE = 2 * ACC.size * LANES
+"""Offset of the second lane table of the metrics (:func:`cartseesaw.sim.streaming.lane_table`)."""
 
 
 @njit(cache=True, inline="always", fastmath={"contract"})
@@ -55,6 +60,14 @@ def acc_lane(r, rd, th, thd, force, tau_d, p):
     sn, cs = fast_sincos(th)
     f_total = force + end_stop_contact(r, rd, rmax, stops, k_stop, c_stop)
     return eq3_accelerations(r, rd, th, thd, sn, cs, f_total, tau_d, m, g, jj, kk, wl, cp)
+
+
+@njit(cache=True, inline="always")
+def _observe_lanes(acc, src, dst, k, r, th, r_ref, th_ref):
+    # the streaming metrics of sample k for every lane: one vector loop
+    for ln in range(LANES):
+        observe_lane(acc, LANES, src, dst, 0, ln, k, r[ln], r_ref[ln])
+        observe_lane(acc, LANES, src, dst, 1, ln, k, th[ln], th_ref[ln])
 
 
 @njit(cache=True, inline="always")
@@ -108,6 +121,8 @@ def batch_fast(code, params, state0, x0, rig, schedule, noise, grid, flags, peri
         force = np.empty(LANES)
         pending = np.zeros(LANES)
         refs = np.empty((LANES, 5))
+        r_ref = np.empty(LANES)  # refs[:, 0] and refs[:, 2], contiguous for the lane loops
+        th_ref = np.empty(LANES)
         ref = np.empty(5)
         xl = np.zeros(4)
         y = np.zeros(N_MEAS)
@@ -124,7 +139,7 @@ def batch_fast(code, params, state0, x0, rig, schedule, noise, grid, flags, peri
         switches = np.zeros(LANES)
         active_count = np.zeros(LANES)
         prev_active = np.zeros(LANES, dtype=np.bool_)
-        acc = np.zeros((2 * LANES, ACC.size))
+        acc = lane_table(LANES)  # lane-minor: the metrics loop vectorises
         tmp = np.zeros((2, ACC.size))
         for ln in range(LANES):
             i = a0 + ln
@@ -146,9 +161,9 @@ def batch_fast(code, params, state0, x0, rig, schedule, noise, grid, flags, peri
             for j in range(5):
                 refs[ln, j] = ref_rows[ref_idx[i], 0, j]
             start_accumulators(tmp, ref_times, ref_rows[ref_idx[i]], n, dt, period[i])
-            for s in range(2):
-                for j in range(ACC.size):
-                    acc[2 * ln + s, j] = tmp[s, j]
+            r_ref[ln] = refs[ln, 0]
+            th_ref[ln] = refs[ln, 2]
+            rows_to_lane(tmp, acc, LANES, 0, ln)
         n_alive = LANES
         ri = 0
         same_ref = True  # every lane reads one reference table: one row for all
@@ -167,65 +182,81 @@ def batch_fast(code, params, state0, x0, rig, schedule, noise, grid, flags, peri
                 for ln in range(LANES):
                     for j in range(5):
                         refs[ln, j] = ref_rows[ref_idx[a0 + ln], ri, j]
+                    r_ref[ln] = refs[ln, 0]
+                    th_ref[ln] = refs[ln, 2]
                 for j in range(5):
                     ref[j] = refs[0, j]
             # measure, estimate and the controller kernel, per lane
-            for ln in range(LANES):
-                if not alive[ln]:
-                    continue
-                i = a0 + ln
-                if not same_ref:
-                    for j in range(5):
-                        ref[j] = refs[ln, j]
-                if sensed:
-                    xl[0] = r[ln]
-                    xl[1] = rd[ln]
-                    xl[2] = th[ln]
-                    xl[3] = thd[ln]
-                    if use_noise:
-                        noise_row[0] = noise[i, k, 0]
-                        noise_row[1] = noise[i, k, 1]
-                    measure(xl, noise_row, ps[i], y, t)
-                    estimate_ideal(y, xl, x_hat)
-                    cmd[ln] = controller_step(
-                        code, prm, state, ln, x_hat[0], x_hat[1], x_hat[2], x_hat[3], ref, t
-                    )
-                else:  # ideal sensors: the estimate is the state
+            if sensed or not same_ref:
+                for ln in range(LANES):
+                    if not alive[ln]:
+                        continue
+                    i = a0 + ln
+                    if not same_ref:
+                        for j in range(5):
+                            ref[j] = refs[ln, j]
+                    if sensed:
+                        xl[0] = r[ln]
+                        xl[1] = rd[ln]
+                        xl[2] = th[ln]
+                        xl[3] = thd[ln]
+                        if use_noise:
+                            noise_row[0] = noise[i, k, 0]
+                            noise_row[1] = noise[i, k, 1]
+                        measure(xl, noise_row, ps[i], y, t)
+                        estimate_ideal(y, xl, x_hat)
+                        cmd[ln] = controller_step(
+                            code, prm, state, ln, x_hat[0], x_hat[1], x_hat[2], x_hat[3], ref, t
+                        )
+                    else:  # ideal sensors: the estimate is the state
+                        cmd[ln] = controller_step(
+                            code, prm, state, ln, r[ln], rd[ln], th[ln], thd[ln], ref, t
+                        )
+            else:  # ideal sensors, one reference: every lane, the dead ones too (unread)
+                for ln in range(LANES):
                     cmd[ln] = controller_step(
                         code, prm, state, ln, r[ln], rd[ln], th[ln], thd[ln], ref, t
                     )
-                if mode_col >= 0:
+            if mode_col >= 0:
+                for ln in range(LANES):
                     controller_logs(code, prm, state, ln, log_row)
                     mode[ln] = log_row[mode_col]
-            # held force, metrics of sample k (scalar, per lane)
+            # a non-finite command stops its lane (rare: found by a vector test first)
+            bad = False
             for ln in range(LANES):
-                if not alive[ln]:
-                    continue
-                if not math.isfinite(cmd[ln]):
-                    alive[ln] = False
-                    n_alive -= 1
-                    status[ln] = STATUS_NONFINITE
-                    t_stop[ln] = t
-                    force[ln] = 0.0
-                    continue
-                f, pending[ln] = hold_force(cmd[ln], lim[ln], delay, pending[ln])
-                force[ln] = f
-                r_ref, th_ref = (ref[0], ref[2]) if same_ref else (refs[ln, 0], refs[ln, 2])
-                observe_at(acc, 2 * ln, 0, k, r[ln], r_ref, dt)
-                observe_at(acc, 2 * ln + 1, 1, k, th[ln], th_ref, dt)
-                if abs(f) > peak[ln]:
-                    peak[ln] = abs(f)
+                bad |= alive[ln] & (not math.isfinite(cmd[ln]))
+            if bad:
+                for ln in range(LANES):
+                    if alive[ln] and not math.isfinite(cmd[ln]):
+                        alive[ln] = False
+                        n_alive -= 1
+                        status[ln] = STATUS_NONFINITE
+                        t_stop[ln] = t
+                        force[ln] = 0.0
+                        stopped = (status[ln], t_stop[ln], switches[ln], prev_active[ln])
+                        before = 0 if k % 2 == 0 else _TABLE  # the table sample k reads
+                        _finish_lane(acc, before, ln, tmp, dt, n, stopped, peak[ln], effort[ln],
+                                     max_r[ln], max_th[ln], active_count[ln], mode_col,
+                                     out[a0 + ln], pp[a0 + ln, SEESAW.half_stroke])  # fmt: skip
+            # held force and metrics of sample k: vector loops over lanes, no lane masked (a
+            # lane that stopped wrote its metrics then; what it folds on is never read)
+            for ln in range(LANES):
+                force[ln], pending[ln] = hold_force(cmd[ln], lim[ln], delay, pending[ln])
+            if k % 2 == 0:  # sample k reads one table and writes the other: no lane masked
+                _observe_lanes(acc, 0, _TABLE, k, r, th, r_ref, th_ref)
+            else:
+                _observe_lanes(acc, _TABLE, 0, k, r, th, r_ref, th_ref)
+            for ln in range(LANES):
+                f = force[ln]
+                peak[ln] = max(peak[ln], abs(f))
                 effort[ln] += f * f
-                if abs(r[ln]) > max_r[ln]:
-                    max_r[ln] = abs(r[ln])
-                if abs(th[ln]) > max_th[ln]:
-                    max_th[ln] = abs(th[ln])
-                if mode_col >= 0:
+                max_r[ln] = max(max_r[ln], abs(r[ln]))
+                max_th[ln] = max(max_th[ln], abs(th[ln]))
+            if mode_col >= 0:
+                for ln in range(LANES):
                     active = mode[ln] > 0.5
-                    if k > 0 and active != prev_active[ln]:
-                        switches[ln] += 1.0
-                    if active and k < n:
-                        active_count[ln] += 1.0
+                    switches[ln] += 1.0 if (k > 0) & (active != prev_active[ln]) else 0.0
+                    active_count[ln] += 1.0 if active & (k < n) else 0.0
                     prev_active[ln] = active
             if k == n or n_alive == 0:
                 break
@@ -243,7 +274,12 @@ def batch_fast(code, params, state0, x0, rig, schedule, noise, grid, flags, peri
                         r[ln], rd[ln], th[ln], thd[ln], h, f + push1, tau1, f + push2, tau2,
                         f + push4, tau4, acc_lane, p,
                     )  # fmt: skip
+            bad = False
             for ln in range(LANES):
+                fin = (math.isfinite(r[ln]) & math.isfinite(rd[ln]) & math.isfinite(th[ln])
+                       & math.isfinite(thd[ln]))  # fmt: skip
+                bad |= alive[ln] & ((not fin) | (abs(th[ln]) >= MAX_ABS_ANGLE))
+            for ln in range(LANES if bad else 0):  # rare: a lane stopped
                 if not alive[ln]:
                     continue
                 if not (math.isfinite(r[ln]) and math.isfinite(rd[ln]) and math.isfinite(th[ln])
@@ -252,29 +288,46 @@ def batch_fast(code, params, state0, x0, rig, schedule, noise, grid, flags, peri
                     n_alive -= 1
                     status[ln] = STATUS_DIVERGED
                     t_stop[ln] = t + dt
+                    latest = _TABLE if k % 2 == 0 else 0  # the table sample k wrote
+                    stopped = (status[ln], t_stop[ln], switches[ln], prev_active[ln])
+                    _finish_lane(acc, latest, ln, tmp, dt, n, stopped, peak[ln], effort[ln],
+                                 max_r[ln], max_th[ln], active_count[ln], mode_col, out[a0 + ln],
+                                 pp[a0 + ln, SEESAW.half_stroke])  # fmt: skip
                 elif abs(th[ln]) >= MAX_ABS_ANGLE:
                     alive[ln] = False
                     n_alive -= 1
                     status[ln] = STATUS_FELL
                     t_stop[ln] = t + dt
                     row = ref_rows[ref_idx[a0 + ln], ref_index(ref_times, (k + 1) * dt)]
-                    observe_at(acc, 2 * ln, 0, k + 1, r[ln], row[0], dt)
-                    observe_at(acc, 2 * ln + 1, 1, k + 1, th[ln], row[2], dt)
+                    latest = _TABLE if k % 2 == 0 else 0  # the table sample k wrote
+                    observe_lane(acc, LANES, latest, latest, 0, ln, k + 1, r[ln], row[0])
+                    observe_lane(acc, LANES, latest, latest, 1, ln, k + 1, th[ln], row[2])
                     if abs(r[ln]) > max_r[ln]:
                         max_r[ln] = abs(r[ln])
                     if abs(th[ln]) > max_th[ln]:
                         max_th[ln] = abs(th[ln])
+                    stopped = (status[ln], t_stop[ln], switches[ln], prev_active[ln])
+                    _finish_lane(acc, latest, ln, tmp, dt, n, stopped, peak[ln], effort[ln],
+                                 max_r[ln], max_th[ln], active_count[ln], mode_col, out[a0 + ln],
+                                 pp[a0 + ln, SEESAW.half_stroke])  # fmt: skip
             if n_alive == 0:
                 break
+        last = _TABLE if k % 2 == 0 else 0  # the table the last sample wrote
         for ln in range(LANES):
-            i = a0 + ln
-            if status[ln] != STATUS_OK and mode_col >= 0 and prev_active[ln]:
-                switches[ln] += 1.0
-            for s in range(2):
-                for j in range(ACC.size):
-                    tmp[s, j] = acc[2 * ln + s, j]
-            finish(
-                tmp, dt, n, int(status[ln]), t_stop[ln], peak[ln], effort[ln], max_r[ln],
-                max_th[ln], pp[i, SEESAW.half_stroke], switches[ln], active_count[ln] * dt,
-                out[i],
-            )  # fmt: skip
+            if status[ln] == STATUS_OK:  # a lane that stopped wrote its row then
+                done = (status[ln], t_stop[ln], switches[ln], prev_active[ln])
+                _finish_lane(acc, last, ln, tmp, dt, n, done, peak[ln], effort[ln], max_r[ln],
+                             max_th[ln], active_count[ln], mode_col, out[a0 + ln],
+                             pp[a0 + ln, SEESAW.half_stroke])  # fmt: skip
+
+
+@njit(cache=True, inline="always")
+def _finish_lane(acc, src, ln, rows, dt, n, stop, peak, effort, max_r, max_th, active_count,
+                 mode_col, out, half):  # fmt: skip
+    """The metrics row of lane ``ln`` (its lane of the table at ``src``, then :func:`finish`)."""
+    status, t_stop, switches, prev_active = stop
+    if status != STATUS_OK and mode_col >= 0 and prev_active:
+        switches += 1.0  # the rows after a stop read as inactive, as in compute_metrics
+    lane_to_rows(acc, LANES, src, ln, rows)
+    finish(rows, dt, n, int(status), t_stop, peak, effort, max_r, max_th, half, switches,
+           active_count * dt, out)  # fmt: skip

@@ -91,6 +91,8 @@ ACC = declare(
     "ref_prev",
 )
 """Layout of one signal's row of accumulators (IAE, ISE, step, settling and steady window)."""
+if ACC.size != 17 or (ACC.last_out, ACC.tail, ACC.ref_prev) != (9, 11, 16):
+    raise ImportError("ACC: fold, load_acc and store_acc spell out this order")
 
 
 @njit(cache=True, inline="always")
@@ -134,40 +136,118 @@ def _tail_starts(ref_times, ref_rows, n, dt, period, acc):
 
 
 @njit(cache=True, inline="always")
+def fold(k, y, ref_value, min_band, a):
+    """The rule of every metric's accumulators: fold sample k (value y, reference ref_value).
+
+    ``a`` holds the accumulators of one signal in the order of :data:`ACC` (a tuple); returns
+    the new ones (a tuple in the same order). ``min_band`` is the signal's smallest settling band.
+    It neither loads nor stores, so a loop over lanes that calls it vectorises
+    (:func:`observe_lane`); :func:`observe_at` folds one row of a table with it.
+    """
+    (sum_abs, sum_sq, prev_abs, prev_sq, max_err, step_start_k, step_start_y, final, beyond_max,
+     last_out, _, tail, ss_sum, ss_n, tail_min, tail_max, ref_prev) = a  # fmt: skip
+    err = y - ref_value
+    ae = abs(err)
+    if k > 0:
+        sum_abs += prev_abs
+        sum_sq += prev_sq
+    if ae > max_err:
+        max_err = ae
+    if k == 0 or ref_value != ref_prev:
+        # A new step (the last one counts): restart its overshoot and settling.
+        step_start_k = float(k)
+        step_start_y = y
+        final = ref_value
+        beyond_max = -math.inf
+        last_out = -1.0
+    step = final - step_start_y
+    beyond = (y - final) * math.copysign(1.0, step)
+    if beyond > beyond_max:
+        beyond_max = beyond
+    band = SETTLING_BAND * abs(step)
+    band = min_band if min_band > band else band  # max(band, min_band), as a select
+    if ae > band:
+        last_out = float(k)
+    if k >= tail:
+        ss_sum += err
+        ss_n += 1.0
+        if y < tail_min:
+            tail_min = y
+        if y > tail_max:
+            tail_max = y
+    return (sum_abs, sum_sq, ae, err * err, max_err, step_start_k, step_start_y, final,
+            beyond_max, last_out, float(k), tail, ss_sum, ss_n, tail_min, tail_max,
+            ref_value)  # fmt: skip
+
+
+@njit(cache=True, inline="always")
 def observe_at(acc, row, s, k, y, ref_value, dt):
     """Fold sample k of signal s (value y, reference ref_value) into accumulator row ``row``."""
-    err = y - ref_value
-    a = abs(err)
-    if k > 0:
-        acc[row, ACC.sum_abs] += acc[row, ACC.prev_abs]
-        acc[row, ACC.sum_sq] += acc[row, ACC.prev_sq]
-    acc[row, ACC.prev_abs] = a
-    acc[row, ACC.prev_sq] = err * err
-    if a > acc[row, ACC.max_err]:
-        acc[row, ACC.max_err] = a
-    if k == 0 or ref_value != acc[row, ACC.ref_prev]:
-        # A new step (the last one counts): restart its overshoot and settling.
-        acc[row, ACC.step_start_k] = k
-        acc[row, ACC.step_start_y] = y
-        acc[row, ACC.final] = ref_value
-        acc[row, ACC.beyond] = -math.inf
-        acc[row, ACC.last_out] = -1.0
-    acc[row, ACC.ref_prev] = ref_value
-    step = acc[row, ACC.final] - acc[row, ACC.step_start_y]
-    beyond = (y - acc[row, ACC.final]) * math.copysign(1.0, step)
-    if beyond > acc[row, ACC.beyond]:
-        acc[row, ACC.beyond] = beyond
-    band = max(SETTLING_BAND * abs(step), _MIN_BAND[s])
-    if a > band:
-        acc[row, ACC.last_out] = k
-    acc[row, ACC.last_k] = k
-    if k >= acc[row, ACC.tail]:
-        acc[row, ACC.ss_sum] += err
-        acc[row, ACC.ss_n] += 1.0
-        if y < acc[row, ACC.tail_min]:
-            acc[row, ACC.tail_min] = y
-        if y > acc[row, ACC.tail_max]:
-            acc[row, ACC.tail_max] = y
+    a = fold(k, y, ref_value, _MIN_BAND[s], _load_row(acc, row))
+    (acc[row, 0], acc[row, 1], acc[row, 2], acc[row, 3], acc[row, 4], acc[row, 5], acc[row, 6],
+     acc[row, 7], acc[row, 8], acc[row, 9], acc[row, 10], acc[row, 11], acc[row, 12],
+     acc[row, 13], acc[row, 14], acc[row, 15], acc[row, 16]) = a  # fmt: skip
+
+
+@njit(cache=True, inline="always")
+def _load_row(acc, row):
+    return (acc[row, 0], acc[row, 1], acc[row, 2], acc[row, 3], acc[row, 4], acc[row, 5],
+            acc[row, 6], acc[row, 7], acc[row, 8], acc[row, 9], acc[row, 10], acc[row, 11],
+            acc[row, 12], acc[row, 13], acc[row, 14], acc[row, 15], acc[row, 16])  # fmt: skip
+
+
+@njit(cache=True, inline="always")
+def observe_lane(acc, lanes, src, dst, s, ln, k, y, ref_value):
+    """:func:`observe_at` on lane ``ln`` of a lane table, for a loop over lanes that vectorises.
+
+    ``acc`` is 1-D and holds tables at offsets ``src`` and ``dst``: accumulator j of signal s of
+    lane ln at ``offset + (s·ACC.size + j)·lanes + ln`` (:func:`lane_table`). The fold reads the
+    table at ``src`` and writes the one at ``dst``: a caller that alternates two tables, with
+    ``lanes`` and the offsets compile-time constants, gets a vector loop with no conditional
+    store (every store is unconditional; a lane that stopped folds on, unread).
+    ``src == dst`` folds in place.
+    """
+    i = src + s * ACC.size * lanes + ln
+    a = fold(k, y, ref_value, _MIN_BAND[s], (
+        acc[i], acc[i + lanes], acc[i + 2 * lanes], acc[i + 3 * lanes], acc[i + 4 * lanes],
+        acc[i + 5 * lanes], acc[i + 6 * lanes], acc[i + 7 * lanes], acc[i + 8 * lanes],
+        acc[i + 9 * lanes], acc[i + 10 * lanes], acc[i + 11 * lanes], acc[i + 12 * lanes],
+        acc[i + 13 * lanes], acc[i + 14 * lanes], acc[i + 15 * lanes], acc[i + 16 * lanes],
+    ))  # fmt: skip
+    o = dst + s * ACC.size * lanes + ln
+    (acc[o], acc[o + lanes], acc[o + 2 * lanes], acc[o + 3 * lanes], acc[o + 4 * lanes],
+     acc[o + 5 * lanes], acc[o + 6 * lanes], acc[o + 7 * lanes], acc[o + 8 * lanes],
+     acc[o + 9 * lanes], acc[o + 10 * lanes], acc[o + 11 * lanes], acc[o + 12 * lanes],
+     acc[o + 13 * lanes], acc[o + 14 * lanes], acc[o + 15 * lanes],
+     acc[o + 16 * lanes]) = a  # fmt: skip
+
+
+@njit(cache=True, inline="always")
+def lane_table(lanes):
+    """Two lane tables of :func:`observe_lane`, at offsets 0 and ``lane_table_size(lanes)``."""
+    return np.zeros(2 * lane_table_size(lanes))
+
+
+@njit(cache=True, inline="always")
+def lane_table_size(lanes):
+    """Length of one lane table of :func:`observe_lane`."""
+    return 2 * ACC.size * lanes
+
+
+@njit(cache=True, inline="always")
+def lane_to_rows(acc, lanes, src, ln, rows):
+    """Copy lane ``ln`` of the lane table at ``src`` into ``rows`` (2, ACC.size) for finish."""
+    for s in range(2):
+        for j in range(ACC.size):
+            rows[s, j] = acc[src + (s * ACC.size + j) * lanes + ln]
+
+
+@njit(cache=True, inline="always")
+def rows_to_lane(rows, acc, lanes, dst, ln):
+    """Copy ``rows`` (2, ACC.size) of :func:`start_accumulators` into lane ``ln`` at ``dst``."""
+    for s in range(2):
+        for j in range(ACC.size):
+            acc[dst + (s * ACC.size + j) * lanes + ln] = rows[s, j]
 
 
 @njit(cache=True, inline="always")
