@@ -46,9 +46,11 @@ from .streaming import (
     STATUS_FELL,
     STATUS_NONFINITE,
     STATUS_OK,
+    acc_row,
     finish,
-    observe,
+    fold_signal,
     ref_index,
+    set_acc_row,
     start_accumulators,
 )
 
@@ -150,6 +152,8 @@ def _samples(code, params, rig, schedule, noise, p_noise, grid, logs, every, tra
     switches = 0.0
     active_count = 0.0
     prev_active = False
+    acc_r = acc_row(acc, 0)  # the metrics' accumulators, carried in registers
+    acc_th = acc_row(acc, 1)
     for k in range(n + 1):
         t = k * dt
         moved = False
@@ -182,8 +186,8 @@ def _samples(code, params, rig, schedule, noise, p_noise, grid, logs, every, tra
         force = cart_force(x, u, pa_t)
         if n_log:
             controller_logs(code, params, state, 0, log_row)
-        observe(acc, 0, k, x[0], ref[0], dt)
-        observe(acc, 1, k, x[2], ref[2], dt)
+        acc_r = fold_signal(acc_r, 0, k, x[0], ref[0])
+        acc_th = fold_signal(acc_th, 1, k, x[2], ref[2])
         if abs(force) > peak:
             peak = abs(force)
         effort += force * force
@@ -224,8 +228,8 @@ def _samples(code, params, rig, schedule, noise, p_noise, grid, logs, every, tra
             status = STATUS_FELL
             t_stop = t + dt
             ref1 = ref_rows[ref_index(ref_times, (k + 1) * dt)]  # once, at the stop
-            observe(acc, 0, k + 1, x[0], ref1[0], dt)
-            observe(acc, 1, k + 1, x[2], ref1[2], dt)
+            acc_r = fold_signal(acc_r, 0, k + 1, x[0], ref1[0])
+            acc_th = fold_signal(acc_th, 1, k + 1, x[2], ref1[2])
             if abs(x[0]) > max_r:
                 max_r = abs(x[0])
             if abs(x[2]) > max_th:
@@ -236,6 +240,8 @@ def _samples(code, params, rig, schedule, noise, p_noise, grid, logs, every, tra
             break
     if status != STATUS_OK and mode_col >= 0 and prev_active:
         switches += 1.0  # the rows after a stop read as inactive, as in compute_metrics
+    set_acc_row(acc, 0, acc_r)
+    set_acc_row(acc, 1, acc_th)
     finish(
         acc,
         dt,

@@ -183,7 +183,28 @@ def fold(k, y, ref_value, min_band, a):
 @njit(cache=True, inline="always")
 def observe_at(acc, row, s, k, y, ref_value, dt):
     """Fold sample k of signal s (value y, reference ref_value) into accumulator row ``row``."""
-    a = fold(k, y, ref_value, _MIN_BAND[s], _load_row(acc, row))
+    set_acc_row(acc, row, fold(k, y, ref_value, _MIN_BAND[s], _load_row(acc, row)))
+
+
+@njit(cache=True, inline="always")
+def fold_signal(a, s, k, y, ref_value):
+    """:func:`fold` for signal s (0: r, 1: θ): the accumulators ``a`` after sample k.
+
+    For a loop that carries a signal's accumulators as a tuple (in registers, not in memory):
+    :func:`acc_row` before it, :func:`set_acc_row` after it.
+    """
+    return fold(k, y, ref_value, _MIN_BAND[s], a)
+
+
+@njit(cache=True, inline="always")
+def acc_row(acc, row):
+    """Row ``row`` of an accumulator table as the tuple :func:`fold` takes."""
+    return _load_row(acc, row)
+
+
+@njit(cache=True, inline="always")
+def set_acc_row(acc, row, a):
+    """Write the tuple ``a`` of :func:`fold` into row ``row`` of an accumulator table."""
     (acc[row, 0], acc[row, 1], acc[row, 2], acc[row, 3], acc[row, 4], acc[row, 5], acc[row, 6],
      acc[row, 7], acc[row, 8], acc[row, 9], acc[row, 10], acc[row, 11], acc[row, 12],
      acc[row, 13], acc[row, 14], acc[row, 15], acc[row, 16]) = a  # fmt: skip
