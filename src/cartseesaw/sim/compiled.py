@@ -37,7 +37,7 @@ from .streaming import METRIC_NAMES as METRIC_NAMES
 from .streaming import N_METRICS, STATUS_NONFINITE
 from .streaming import STATUS_OK as STATUS_OK
 from .streaming import STATUS_TEXT as STATUS_TEXT
-from .trace import new_trace, result_from_trace, run_info, status_text
+from .trace import nan_after_stop, result_from_trace, run_info, status_text, unfilled_trace
 
 
 def kernel_of(controller: AbstractController) -> AbstractKernelController:
@@ -101,7 +101,7 @@ def simulate_compiled(
     noise = noise_table(seed, n) if uses_noise(model.ps) else np.zeros((1, 2))
     use_pressure = model.is_pneumatic and model.rig.sensors.pressure_sensors
     log_names = tuple(controller.log_names)
-    trace = new_trace(model, log_names, n + 1)
+    trace = unfilled_trace(model, log_names, n + 1)  # the rollout writes every cell it keeps
     out = np.zeros(N_METRICS)
     rollout(
         kernel.family,
@@ -120,6 +120,7 @@ def simulate_compiled(
         out,
     )
     code = int(out[0])
+    nan_after_stop(trace, code, out[1], dt, model.nx)
     if code == STATUS_NONFINITE:
         raise ParameterError(
             f"controller '{controller.name}' returned a non-finite force "

@@ -13,12 +13,35 @@ import numpy as np
 from .model import RigModel
 from .result import SimResult
 from .sample import extra_log_names, trace_offsets, trace_width
-from .streaming import STATUS_OK, STATUS_TEXT
+from .streaming import STATUS_FELL, STATUS_OK, STATUS_TEXT
 
 
 def new_trace(model: RigModel, log_names: tuple[str, ...], rows: int) -> np.ndarray:
     """An empty (NaN) trace of ``rows`` samples for ``model`` and a controller's logs."""
     return np.full((rows, trace_width(model, log_names)), np.nan)
+
+
+def unfilled_trace(model: RigModel, log_names: tuple[str, ...], rows: int) -> np.ndarray:
+    """:func:`new_trace` left unfilled, for a loop that writes every cell of the rows it keeps.
+
+    :func:`nan_after_stop` then marks the rows after a stop, as :func:`new_trace` leaves them.
+    """
+    return np.empty((rows, trace_width(model, log_names)))
+
+
+def nan_after_stop(trace: np.ndarray, code: int, t_stop: float, dt: float, nx: int) -> None:
+    """NaN in the rows of a full trace (every sample) that a run stopped at ``t_stop`` never wrote.
+
+    A run that diverged or met a non-finite command wrote the rows before its stop; one that
+    fell over also wrote the state (``nx`` columns) of the row at its stop.
+    """
+    if code == STATUS_OK:
+        return
+    k = int(round(t_stop / dt))
+    if code == STATUS_FELL:
+        trace[k, nx:] = np.nan
+        k += 1
+    trace[k:] = np.nan
 
 
 def status_text(code: int, t_stop: float) -> str:
