@@ -27,6 +27,7 @@ from ..timing import Timing, check_initial_state, sample_count
 from ..trajectories import SetPoint
 from .compiled import kernel_of, log_layout
 from .fast import LANES, batch_fast
+from .fast_pneumatic_batch import batch_pneumatic
 from .model import PLANT, RigModel, build_model
 from .rollout import batch
 from .sample import (
@@ -297,6 +298,8 @@ def simulate_batch(
         )
     dist_times, dist_values = disturbance.schedule()
     why = fast_unsupported(uniq, pp, every) if kernel == "fast" else ""
+    if kernel == "fast" and not why and first.is_pneumatic:
+        why = _sparse_groups(pa)
     use_fast = kernel == "fast" and not why
     traces = np.full((count, m_rows, ncols), np.nan)  # (N, 0, ncols) without traces
     out = np.zeros((count, N_METRICS))
@@ -327,19 +330,20 @@ def simulate_batch(
             noise = np.stack([noise_table(int(s), n_steps) for s in seeds_arr[a:b]])
         else:
             noise = np.zeros((b - a, 1, N_NOISE))
-        if use_fast:
-            _run_fast(
-                parallel, family, pc[a:b], cs0[a:b], x_full[a:b], (pp[a:b], pa[a:b], ps[a:b]),
-                (ref_times, ref_rows, ref_idx, dist_times, dist_values), noise, grid,
-                timing.delay_steps != 0, period[a:b], logs, out[a:b],
-            )  # fmt: skip
-            continue
         if use_pressure:
             p_noise = np.stack(
                 [pressure_noise_table(int(s), n_steps, True) for s in seeds_arr[a:b]]
             )
         else:
             p_noise = np.zeros((b - a, 1, 2))
+        if use_fast:
+            _run_fast(
+                parallel, family, pc[a:b], cs0[a:b], x_full[a:b],
+                (pp[a:b], pa[a:b], ps[a:b], pw[a:b]),
+                (ref_times, ref_rows, ref_idx, dist_times, dist_values), noise, p_noise, grid,
+                timing.delay_steps != 0, period[a:b], logs, out[a:b],
+            )  # fmt: skip
+            continue
         batch(
             parallel, family, pc[a:b], cs0[a:b], x_full[a:b], (pp[a:b], pa[a:b], ps[a:b], pw[a:b]),
             (ref_times, ref_rows, np.ascontiguousarray(ref_idx), dist_times, dist_values), noise,
@@ -366,12 +370,43 @@ def fallback_note(why: str) -> str:
 
 
 def fast_unsupported(models: Sequence[RigModel], pp: np.ndarray, every: int = 0) -> str:
-    """Why the fast kernel cannot run a batch on ``models`` ('' when it can)."""
+    """Why the fast kernel cannot run a batch on ``models`` ('' when it can).
+
+    It covers the ideal actuator on the rigid nonlinear plant without friction
+    (:func:`~cartseesaw.sim.fast.batch_fast`) and the pneumatic actuator with friction on the
+    nonlinear plant (:func:`~cartseesaw.sim.fast_pneumatic_batch.batch_pneumatic`).
+    """
     rigid = all(m.nx == 4 and not m.is_pneumatic and not m.rig.friction.enabled for m in models)
-    if not rigid or np.any(pp[:, PLANT.linear] != 0.0):
-        return "it runs the ideal actuator on the nonlinear rigid plant without friction"
+    pneumatic = all(m.is_pneumatic and m.rig.friction.enabled for m in models)
+    if not (rigid or pneumatic) or np.any(pp[:, PLANT.linear] != 0.0):
+        return (
+            "it runs the nonlinear plant with the ideal actuator without friction or the "
+            "pneumatic actuator with friction"
+        )
     if every:
         return "it keeps no traces (trace_every = 0)"
+    return ""
+
+
+def _pa_groups(pa: np.ndarray) -> np.ndarray:
+    """The group of each rollout: rollouts with equal actuator vectors share a group."""
+    _, inverse = np.unique(pa, axis=0, return_inverse=True)
+    return np.asarray(inverse, dtype=np.int64).reshape(-1)
+
+
+def _sparse_groups(pa: np.ndarray) -> str:
+    """Why grouping the pneumatic rollouts by actuator vector into lane blocks does not pay.
+
+    Each block of :data:`LANES` lanes shares one actuator vector; a group is padded to whole
+    blocks. When the padding would more than double the work, the exact kernel runs instead.
+    """
+    sizes = np.bincount(_pa_groups(pa))
+    padded = int(np.sum(-(-sizes // LANES) * LANES))
+    if sizes.size > 1 and padded > 2 * max(pa.shape[0], LANES):
+        return (
+            f"its lanes share the actuator parameters, and {sizes.size} different actuator "
+            f"parameter sets in {pa.shape[0]} rollouts leave its blocks mostly empty"
+        )
     return ""
 
 
@@ -381,39 +416,64 @@ def _run_fast(
     pc: np.ndarray,
     cs0: np.ndarray,
     x_full: np.ndarray,
-    rig: tuple[np.ndarray, np.ndarray, np.ndarray],
+    rig: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
     schedule: tuple[np.ndarray, ...],
     noise: np.ndarray,
+    p_noise: np.ndarray,
     grid: tuple[float, int, int],
     delay: bool,
     period: np.ndarray,
     logs: tuple[int, int],
     out: np.ndarray,
 ) -> None:
-    """One block on :func:`batch_fast`, padded to whole lanes with copies of its last rollout."""
+    """One block on the fast kernel, padded to whole lanes with copies of its last rollout.
+
+    The pneumatic rig's rollouts are grouped by actuator vector first (the lanes of a block
+    share it), each group padded with copies of its last rollout; results go back in order.
+    """
     count = x_full.shape[0]
-    padded = -(-count // LANES) * LANES
-    take = np.minimum(np.arange(padded), count - 1)
+    pp, pa, ps, pw = rig
+    pneumatic = bool(pw[0, WIRE.pneumatic] != 0.0)
+    if pneumatic:
+        groups = _pa_groups(pa)
+        order = np.argsort(groups, kind="stable")
+        take_list = []
+        for g in range(int(groups.max()) + 1):
+            members = order[groups[order] == g]
+            padded_g = -(-members.size // LANES) * LANES
+            take_list.append(members[np.minimum(np.arange(padded_g), members.size - 1)])
+        take = np.concatenate(take_list)
+    else:
+        padded_n = -(-count // LANES) * LANES
+        take = np.minimum(np.arange(padded_n), count - 1)
+    padded = take.size
+    identity = padded == count and np.array_equal(take, np.arange(count))
 
     def pad(a: np.ndarray) -> np.ndarray:
         # C-contiguous and writable, padded or not: one numba specialisation
-        return np.require(a if padded == count else a[take], requirements=("C", "W"))
+        return np.require(a if identity else a[take], requirements=("C", "W"))
 
-    pp, pa, ps = rig
     ref_times, ref_rows, ref_idx, dist_times, dist_values = schedule
-    sensed = imperfect(ps)
-    flags = (bool(delay), sensed, bool(has_disturbance(dist_times, dist_values)))
+    has_dist = bool(has_disturbance(dist_times, dist_values))
+    sched = (ref_times, ref_rows, pad(np.asarray(ref_idx, dtype=np.int64)), dist_times,
+             dist_values)  # fmt: skip
     res = np.zeros((padded, N_METRICS))
     threads = numba.get_num_threads()
     if not parallel:
         numba.set_num_threads(1)
     try:
-        batch_fast(
-            family, pad(pc), pad(cs0), pad(x_full), (pad(pp), pad(pa), pad(ps)),
-            (ref_times, ref_rows, pad(np.asarray(ref_idx, dtype=np.int64)), dist_times,
-             dist_values),
-            pad(noise), grid, flags, pad(np.asarray(period, dtype=float)), logs, res,
-        )  # fmt: skip
+        if pneumatic:
+            batch_pneumatic(
+                family, pad(pc), pad(cs0), pad(x_full), (pad(pp), pad(pa), pad(ps), pad(pw)),
+                sched, pad(noise), pad(p_noise), grid, (has_dist,),
+                pad(np.asarray(period, dtype=float)), logs, res,
+            )  # fmt: skip
+        else:
+            flags = (bool(delay), imperfect(ps), has_dist)
+            batch_fast(
+                family, pad(pc), pad(cs0), pad(x_full), (pad(pp), pad(pa), pad(ps)), sched,
+                pad(noise), grid, flags, pad(np.asarray(period, dtype=float)), logs, res,
+            )  # fmt: skip
     finally:
         numba.set_num_threads(threads)
-    out[:] = res[:count]
+    out[take] = res  # a padded copy writes its rollout's own metrics again

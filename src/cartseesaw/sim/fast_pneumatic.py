@@ -21,7 +21,7 @@ from __future__ import annotations
 
 from numba import njit, types
 from numba.core import cgutils
-from numba.extending import intrinsic
+from numba.extending import intrinsic, overload
 
 from ..friction import exp_poly
 from ..plant import SEESAW
@@ -71,16 +71,58 @@ def column_tuple(typingctx, arr, col, length):
     return tuple_type(arr, col, length), codegen
 
 
-@njit(cache=True, inline="always", fastmath={"contract"})
-def _stage(s, w, pat, seesaw, tau, push, d):
-    """dx/dt of every lane of the state table ``s`` into ``d`` (one RK4 stage)."""
+def seesaw_at(seesaw, ln):
+    """Lane ``ln``'s seesaw parameters as :func:`cartseesaw.sim.fast.acc_lane` takes them.
+
+    ``seesaw`` is one tuple shared by all lanes (:func:`seesaw_tuple`) or a table
+    (:data:`N_SEESAW_LANE`, L) of one column per lane (:func:`seesaw_columns`).
+    """
+
+
+@overload(seesaw_at, inline="always")
+def _seesaw_at(seesaw, ln):
+    if isinstance(seesaw, types.BaseTuple):
+        return lambda seesaw, ln: seesaw
+    return lambda seesaw, ln: column_tuple(seesaw, ln, N_SEESAW_LANE)
+
+
+@njit(cache=True, inline="always")
+def seesaw_tuple(pp):
+    """The seesaw parameters of :func:`cartseesaw.sim.fast.acc_lane` from a plant vector ``pp``."""
+    return (
+        pp[SEESAW.cart_mass], pp[SEESAW.gravity], pp[SEESAW.seesaw_inertia],
+        pp[SEESAW.spring_stiffness], pp[SEESAW.seesaw_weight] * pp[SEESAW.pivot_offset],
+        pp[SEESAW.pivot_damping], pp[SEESAW.half_stroke], pp[SEESAW.end_stops],
+        pp[SEESAW.end_stop_stiffness], pp[SEESAW.end_stop_damping],
+    )  # fmt: skip
+
+
+N_SEESAW_LANE = 10
+"""Entries of :func:`seesaw_tuple`: the rows of a per-lane seesaw table."""
+
+
+@njit(cache=True, inline="always")
+def seesaw_columns(pp, table, ln):
+    """Write :func:`seesaw_tuple` of ``pp`` into column ``ln`` of ``table`` (10, L)."""
+    p = seesaw_tuple(pp)
+    for j in range(N_SEESAW_LANE):
+        table[j, ln] = p[j]
+
+
+@njit(cache=True, inline="always")
+def _stage(s, w, pat, seesaw, expf, tau, push, d):
+    """dx/dt of every lane of the state table ``s`` into ``d`` (one RK4 stage).
+
+    ``seesaw``: one tuple for all lanes or a per-lane table (:func:`seesaw_at`); ``expf``
+    LuGre's exponential. Its floating-point flags are its caller's (it is inlined).
+    """
     for ln in range(s.shape[1]):
         xt = column_tuple(s, ln, N_STATES)
         force, t_pivot, dz_seal, dz_pivot, rates = actuator_rates(
-            xt, N_STATES - 2, w[0, ln], w[1, ln], w[2, ln], pat, exp_poly, True, True
+            xt, N_STATES - 2, w[0, ln], w[1, ln], w[2, ln], pat, expf, True, True
         )
         r_ddot, theta_ddot = acc_lane(
-            xt[0], xt[1], xt[2], xt[3], force + push, tau - t_pivot, seesaw
+            xt[0], xt[1], xt[2], xt[3], force + push, tau - t_pivot, seesaw_at(seesaw, ln)
         )
         d[0, ln] = xt[1]
         d[1, ln] = r_ddot
@@ -122,13 +164,20 @@ def advance_lanes(x, w, t0, dt, n_sub, pp, pa, dist_times, dist_values, has_dist
         raise ValueError("advance_lanes covers the pneumatic actuator with friction")
     if pp[PLANT.linear] != 0.0:
         raise ValueError("advance_lanes covers the nonlinear plant")
-    pat = as_tuple(pa, N_ACTUATOR_PARAMS)
-    seesaw = (
-        pp[SEESAW.cart_mass], pp[SEESAW.gravity], pp[SEESAW.seesaw_inertia],
-        pp[SEESAW.spring_stiffness], pp[SEESAW.seesaw_weight] * pp[SEESAW.pivot_offset],
-        pp[SEESAW.pivot_damping], pp[SEESAW.half_stroke], pp[SEESAW.end_stops],
-        pp[SEESAW.end_stop_stiffness], pp[SEESAW.end_stop_damping],
+    rk4_lanes(
+        x, w, t0, dt, n_sub, as_tuple(pa, N_ACTUATOR_PARAMS), seesaw_tuple(pp), exp_poly,
+        dist_times, dist_values, has_dist, work,
     )  # fmt: skip
+
+
+@njit(cache=True, inline="always")
+def rk4_lanes(x, w, t0, dt, n_sub, pat, seesaw, expf, dist_times, dist_values, has_dist, work):
+    """The RK4 of :func:`advance_lanes` on a packed rig: ``pat`` the actuator vector as a tuple
+    (shared by the lanes), ``seesaw`` one :func:`seesaw_tuple` or a per-lane table
+    (:func:`seesaw_columns`), ``expf`` LuGre's exponential. No checks: the caller's rig is the
+    pneumatic one with friction on the nonlinear plant. Inlined, so its floating-point flags
+    are the caller's: :func:`advance_lanes` contracts to FMA, the batch kernel does not.
+    """
     n = x.shape[0]
     lanes = x.shape[1]
     h = dt / n_sub
@@ -155,7 +204,7 @@ def advance_lanes(x, w, t0, dt, n_sub, pp, pa, dist_times, dist_values, has_dist
                 src = xs
                 out = k2 if stage == 1 else (k3 if stage == 2 else k4)
                 tau, push = (tau4, push4) if stage == 3 else (tau2, push2)
-            _stage(src, w, pat, seesaw, tau, push, out)
+            _stage(src, w, pat, seesaw, expf, tau, push, out)
         for i in range(n):
             for ln in range(lanes):
                 x[i, ln] += h / 6.0 * (k1[i, ln] + 2.0 * k2[i, ln] + 2.0 * k3[i, ln] + k4[i, ln])
