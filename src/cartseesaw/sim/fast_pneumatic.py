@@ -172,11 +172,13 @@ def advance_lanes(x, w, t0, dt, n_sub, pp, pa, dist_times, dist_values, has_dist
 
 @njit(cache=True, inline="always")
 def rk4_lanes(x, w, t0, dt, n_sub, pat, seesaw, expf, dist_times, dist_values, has_dist, work):
-    """The RK4 of :func:`advance_lanes` on a packed rig: ``pat`` the actuator vector as a tuple
-    (shared by the lanes), ``seesaw`` one :func:`seesaw_tuple` or a per-lane table
-    (:func:`seesaw_columns`), ``expf`` LuGre's exponential. No checks: the caller's rig is the
-    pneumatic one with friction on the nonlinear plant. Inlined, so its floating-point flags
-    are the caller's: :func:`advance_lanes` contracts to FMA, the batch kernel does not.
+    """The RK4 of :func:`advance_lanes` on a packed rig, without its checks.
+
+    ``pat`` is the actuator vector as a tuple (shared by the lanes), ``seesaw`` one
+    :func:`seesaw_tuple` or a per-lane table (:func:`seesaw_columns`), ``expf`` LuGre's
+    exponential. The caller's rig is the pneumatic one with friction on the nonlinear plant.
+    Inlined, so its floating-point flags are the caller's: :func:`advance_lanes` contracts to
+    FMA, the batch kernel does not.
     """
     n = x.shape[0]
     lanes = x.shape[1]

@@ -79,156 +79,153 @@ def _block(a0, code, params, state0, x0, rig, schedule, noise, p_noise, grid, fl
     n_ref = ref_times.size
     use_noise = noise.shape[1] > 1
     use_p = p_noise.shape[1] > 1
-    if True:
-        prm = params[a0 : a0 + LANES]
-        state = state0[a0 : a0 + LANES].copy()
-        pat = as_tuple(pa[a0], N_ACTUATOR_PARAMS)
-        x = np.empty((N_STATES, LANES))
-        seesaw = np.empty((N_SEESAW_LANE, LANES))
-        w = np.zeros((3, LANES))
-        work = np.empty((5, N_STATES, LANES))
-        acts = np.empty((LANES, initial_actuation(pw[a0]).size))
-        cmd = np.empty(LANES)
-        force = np.zeros(LANES)
-        mode = np.zeros(LANES)
-        refs = np.empty((LANES, 5))
-        ref = np.empty(5)
-        xl = np.empty(N_STATES)
-        y = np.zeros(N_MEAS)
-        noise_row = np.zeros(N_NOISE)
-        p_noise_row = np.zeros(2)
-        x_hat = np.zeros(4)
-        u = np.zeros(3)
-        scratch = np.zeros(8)
-        log_row = np.zeros(max(n_log, 1))
-        alive = np.ones(LANES, dtype=np.bool_)
-        status = np.zeros(LANES)
-        t_stop = np.full(LANES, math.nan)
-        peak = np.zeros(LANES)
-        effort = np.zeros(LANES)
-        max_r = np.zeros(LANES)
-        max_th = np.zeros(LANES)
-        switches = np.zeros(LANES)
-        active_count = np.zeros(LANES)
-        prev_active = np.zeros(LANES, dtype=np.bool_)
-        acc = np.zeros((2 * LANES, ACC.size))
-        tmp = np.zeros((2, ACC.size))
-        for ln in range(LANES):
-            i = a0 + ln
-            for j in range(N_STATES):
-                x[j, ln] = x0[i, j]
-            seesaw_columns(pp[i], seesaw, ln)
-            acts[ln] = initial_actuation(pw[i])
-            for j in range(5):
-                refs[ln, j] = ref_rows[ref_idx[i], 0, j]
-            start_accumulators(tmp, ref_times, ref_rows[ref_idx[i]], n, dt, period[i])
-            for s in range(2):
-                for j in range(ACC.size):
-                    acc[2 * ln + s, j] = tmp[s, j]
-        n_alive = LANES
-        ri = 0
-        for k in range(n + 1):
-            t = k * dt
-            moved = False
-            while ri + 1 < n_ref and ref_times[ri + 1] <= t:
-                ri += 1  # the row np.searchsorted(ref_times, t, "right") - 1 finds
-                moved = True
-            if moved:
-                for ln in range(LANES):
-                    for j in range(5):
-                        refs[ln, j] = ref_rows[ref_idx[a0 + ln], ri, j]
-            # the sample of rollout._samples, lane by lane
+    prm = params[a0 : a0 + LANES]
+    state = state0[a0 : a0 + LANES].copy()
+    pat = as_tuple(pa[a0], N_ACTUATOR_PARAMS)
+    x = np.empty((N_STATES, LANES))
+    seesaw = np.empty((N_SEESAW_LANE, LANES))
+    w = np.zeros((3, LANES))
+    work = np.empty((5, N_STATES, LANES))
+    acts = np.empty((LANES, initial_actuation(pw[a0]).size))
+    mode = np.zeros(LANES)
+    refs = np.empty((LANES, 5))
+    ref = np.empty(5)
+    xl = np.empty(N_STATES)
+    y = np.zeros(N_MEAS)
+    noise_row = np.zeros(N_NOISE)
+    p_noise_row = np.zeros(2)
+    x_hat = np.zeros(4)
+    u = np.zeros(3)
+    scratch = np.zeros(8)
+    log_row = np.zeros(max(n_log, 1))
+    alive = np.ones(LANES, dtype=np.bool_)
+    status = np.zeros(LANES)
+    t_stop = np.full(LANES, math.nan)
+    peak = np.zeros(LANES)
+    effort = np.zeros(LANES)
+    max_r = np.zeros(LANES)
+    max_th = np.zeros(LANES)
+    switches = np.zeros(LANES)
+    active_count = np.zeros(LANES)
+    prev_active = np.zeros(LANES, dtype=np.bool_)
+    acc = np.zeros((2 * LANES, ACC.size))
+    tmp = np.zeros((2, ACC.size))
+    for ln in range(LANES):
+        i = a0 + ln
+        for j in range(N_STATES):
+            x[j, ln] = x0[i, j]
+        seesaw_columns(pp[i], seesaw, ln)
+        acts[ln] = initial_actuation(pw[i])
+        for j in range(5):
+            refs[ln, j] = ref_rows[ref_idx[i], 0, j]
+        start_accumulators(tmp, ref_times, ref_rows[ref_idx[i]], n, dt, period[i])
+        for s in range(2):
+            for j in range(ACC.size):
+                acc[2 * ln + s, j] = tmp[s, j]
+    n_alive = LANES
+    ri = 0
+    for k in range(n + 1):
+        t = k * dt
+        moved = False
+        while ri + 1 < n_ref and ref_times[ri + 1] <= t:
+            ri += 1  # the row np.searchsorted(ref_times, t, "right") - 1 finds
+            moved = True
+        if moved:
             for ln in range(LANES):
-                if not alive[ln]:
-                    continue
-                i = a0 + ln
                 for j in range(5):
-                    ref[j] = refs[ln, j]
-                for j in range(N_STATES):
-                    xl[j] = x[j, ln]
-                if use_noise:
-                    noise_row[0] = noise[i, k, 0]
-                    noise_row[1] = noise[i, k, 1]
-                if use_p:
-                    p_noise_row[0] = p_noise[i, k, 0]
-                    p_noise_row[1] = p_noise[i, k, 1]
-                measure(xl, noise_row, ps[i], y, t)
-                estimate_ideal(y, xl, x_hat)
-                c = controller_step(
-                    code, prm, state, ln, x_hat[0], x_hat[1], x_hat[2], x_hat[3], ref, t
-                )
-                if not math.isfinite(c):
-                    alive[ln] = False
-                    n_alive -= 1
-                    status[ln] = STATUS_NONFINITE
-                    t_stop[ln] = t
-                    continue
-                actuate(
-                    c, x_hat[0], x_hat[1], xl, p_noise_row, ps[i], pw[i], pw[i, WIRE.adapter :],
-                    acts[ln], u, scratch,
-                )  # fmt: skip
-                f = cart_force(xl, u, pat)
-                w[0, ln], w[1, ln], w[2, ln] = stage_inputs(u[0], u[1], u[2], pat)
-                if n_log:
-                    controller_logs(code, prm, state, ln, log_row)
-                    if mode_col >= 0:
-                        mode[ln] = log_row[mode_col]
-                observe_at(acc, 2 * ln, 0, k, xl[0], ref[0], dt)
-                observe_at(acc, 2 * ln + 1, 1, k, xl[2], ref[2], dt)
-                if abs(f) > peak[ln]:
-                    peak[ln] = abs(f)
-                effort[ln] += f * f
-                if abs(xl[0]) > max_r[ln]:
-                    max_r[ln] = abs(xl[0])
-                if abs(xl[2]) > max_th[ln]:
-                    max_th[ln] = abs(xl[2])
-                if mode_col >= 0:
-                    active = mode[ln] > 0.5
-                    if k > 0 and active != prev_active[ln]:
-                        switches[ln] += 1.0
-                    if active and k < n:
-                        active_count[ln] += 1.0
-                    prev_active[ln] = active
-            if k == n or n_alive == 0:
-                break
-            rk4_lanes(
-                x, w, t, dt, n_sub, pat, seesaw, libm_exp, dist_times, dist_values, has_dist, work
-            )  # fmt: skip
-            for ln in range(LANES):
-                if not alive[ln]:
-                    continue
-                finite = True
-                for j in range(N_STATES):
-                    if not math.isfinite(x[j, ln]):
-                        finite = False
-                if not finite:
-                    alive[ln] = False
-                    n_alive -= 1
-                    status[ln] = STATUS_DIVERGED
-                    t_stop[ln] = t + dt
-                elif abs(x[2, ln]) >= MAX_ABS_ANGLE:
-                    alive[ln] = False
-                    n_alive -= 1
-                    status[ln] = STATUS_FELL
-                    t_stop[ln] = t + dt
-                    row = ref_rows[ref_idx[a0 + ln], ref_index(ref_times, (k + 1) * dt)]
-                    observe_at(acc, 2 * ln, 0, k + 1, x[0, ln], row[0], dt)
-                    observe_at(acc, 2 * ln + 1, 1, k + 1, x[2, ln], row[2], dt)
-                    if abs(x[0, ln]) > max_r[ln]:
-                        max_r[ln] = abs(x[0, ln])
-                    if abs(x[2, ln]) > max_th[ln]:
-                        max_th[ln] = abs(x[2, ln])
-            if n_alive == 0:
-                break
+                    refs[ln, j] = ref_rows[ref_idx[a0 + ln], ri, j]
+        # the sample of rollout._samples, lane by lane
         for ln in range(LANES):
+            if not alive[ln]:
+                continue
             i = a0 + ln
-            if status[ln] != STATUS_OK and mode_col >= 0 and prev_active[ln]:
-                switches[ln] += 1.0
-            for s in range(2):
-                for j in range(ACC.size):
-                    tmp[s, j] = acc[2 * ln + s, j]
-            finish(
-                tmp, dt, n, int(status[ln]), t_stop[ln], peak[ln], effort[ln], max_r[ln],
-                max_th[ln], pp[i, SEESAW.half_stroke], switches[ln], active_count[ln] * dt,
-                out[i],
+            for j in range(5):
+                ref[j] = refs[ln, j]
+            for j in range(N_STATES):
+                xl[j] = x[j, ln]
+            if use_noise:
+                noise_row[0] = noise[i, k, 0]
+                noise_row[1] = noise[i, k, 1]
+            if use_p:
+                p_noise_row[0] = p_noise[i, k, 0]
+                p_noise_row[1] = p_noise[i, k, 1]
+            measure(xl, noise_row, ps[i], y, t)
+            estimate_ideal(y, xl, x_hat)
+            c = controller_step(
+                code, prm, state, ln, x_hat[0], x_hat[1], x_hat[2], x_hat[3], ref, t
+            )
+            if not math.isfinite(c):
+                alive[ln] = False
+                n_alive -= 1
+                status[ln] = STATUS_NONFINITE
+                t_stop[ln] = t
+                continue
+            actuate(
+                c, x_hat[0], x_hat[1], xl, p_noise_row, ps[i], pw[i], pw[i, WIRE.adapter :],
+                acts[ln], u, scratch,
             )  # fmt: skip
+            f = cart_force(xl, u, pat)
+            w[0, ln], w[1, ln], w[2, ln] = stage_inputs(u[0], u[1], u[2], pat)
+            if n_log:
+                controller_logs(code, prm, state, ln, log_row)
+                if mode_col >= 0:
+                    mode[ln] = log_row[mode_col]
+            observe_at(acc, 2 * ln, 0, k, xl[0], ref[0], dt)
+            observe_at(acc, 2 * ln + 1, 1, k, xl[2], ref[2], dt)
+            if abs(f) > peak[ln]:
+                peak[ln] = abs(f)
+            effort[ln] += f * f
+            if abs(xl[0]) > max_r[ln]:
+                max_r[ln] = abs(xl[0])
+            if abs(xl[2]) > max_th[ln]:
+                max_th[ln] = abs(xl[2])
+            if mode_col >= 0:
+                active = mode[ln] > 0.5
+                if k > 0 and active != prev_active[ln]:
+                    switches[ln] += 1.0
+                if active and k < n:
+                    active_count[ln] += 1.0
+                prev_active[ln] = active
+        if k == n or n_alive == 0:
+            break
+        rk4_lanes(
+            x, w, t, dt, n_sub, pat, seesaw, libm_exp, dist_times, dist_values, has_dist, work
+        )  # fmt: skip
+        for ln in range(LANES):
+            if not alive[ln]:
+                continue
+            finite = True
+            for j in range(N_STATES):
+                if not math.isfinite(x[j, ln]):
+                    finite = False
+            if not finite:
+                alive[ln] = False
+                n_alive -= 1
+                status[ln] = STATUS_DIVERGED
+                t_stop[ln] = t + dt
+            elif abs(x[2, ln]) >= MAX_ABS_ANGLE:
+                alive[ln] = False
+                n_alive -= 1
+                status[ln] = STATUS_FELL
+                t_stop[ln] = t + dt
+                row = ref_rows[ref_idx[a0 + ln], ref_index(ref_times, (k + 1) * dt)]
+                observe_at(acc, 2 * ln, 0, k + 1, x[0, ln], row[0], dt)
+                observe_at(acc, 2 * ln + 1, 1, k + 1, x[2, ln], row[2], dt)
+                if abs(x[0, ln]) > max_r[ln]:
+                    max_r[ln] = abs(x[0, ln])
+                if abs(x[2, ln]) > max_th[ln]:
+                    max_th[ln] = abs(x[2, ln])
+        if n_alive == 0:
+            break
+    for ln in range(LANES):
+        i = a0 + ln
+        if status[ln] != STATUS_OK and mode_col >= 0 and prev_active[ln]:
+            switches[ln] += 1.0
+        for s in range(2):
+            for j in range(ACC.size):
+                tmp[s, j] = acc[2 * ln + s, j]
+        finish(
+            tmp, dt, n, int(status[ln]), t_stop[ln], peak[ln], effort[ln], max_r[ln],
+            max_th[ln], pp[i, SEESAW.half_stroke], switches[ln], active_count[ln] * dt,
+            out[i],
+        )  # fmt: skip
