@@ -19,6 +19,7 @@ from the lanes' independent work alone, 1.7× per lane-sample over ``advance_int
 
 from __future__ import annotations
 
+import llvmlite.binding as llvm
 from numba import njit, types
 from numba.core import cgutils
 from numba.extending import intrinsic, overload
@@ -38,6 +39,20 @@ from .model import (
     as_tuple,
     disturbance_at,
 )
+
+VECTORIZE_MEMORY_CHECKS = 4096
+"""LLVM's limit on the runtime alias checks the loop vectoriser may emit for one loop.
+
+A stage's loop over lanes reads 16 rows of two tables and writes 13 rows of a third, each row
+a pointer of its own (the row stride is a runtime value), so vectorising it needs over 128
+pairwise checks, LLVM's default (``-vectorize-memory-check-threshold``): it then leaves the
+loop scalar ("loop not vectorized: too many memory checks needed", seen with
+``-pass-remarks-analysis=loop-vectorize``). Raised for the process when this module is
+imported, before numba compiles a lane kernel. The vectorised loop gives the same doubles as
+the scalar one (no reassociation; ``math.exp`` is ``llvm.exp``, which becomes four calls of
+libm's ``exp``).
+"""
+llvm.set_option("", f"-vectorize-memory-check-threshold={VECTORIZE_MEMORY_CHECKS}")
 
 N_STATES = I_PA + N_PNEUMATIC_STATES + 2
 """States of a lane: the mechanical 4, the pneumatic 7, the two bristles."""
