@@ -105,9 +105,24 @@ def test_default_runs_in_process_on_the_fast_kernel_within_round_off_of_exact(tm
             ), name
 
 
-def test_pneumatic_rig_says_in_one_line_that_it_runs_the_exact_kernel(capsys):
-    code, text, err = run_cli(capsys, "montecarlo", "--rig", "pneumatic", "--controller",
-                              "paper-lqr", "--duration", "0.05", "--n", "2", "--json")  # fmt: skip
+def test_pneumatic_rig_runs_the_fast_kernel_and_the_exact_one_on_request(tmp_path, capsys):
+    base = ["montecarlo", "--rig", "pneumatic", "--controller", "paper-lqr", "--duration",
+            "0.05", "--n", "3", "--vary", "cart_mass=10%", "--json"]  # fmt: skip
+    rows = {}
+    for kernel in ("fast", "exact"):
+        out = tmp_path / kernel
+        code, text, err = run_cli(capsys, *base, "--kernel", kernel, "--out", str(out))
+        assert code == 0, err
+        summary = json.loads(text)
+        assert summary["kernel"] == kernel and "kernel_note" not in summary and err == ""
+        rows[kernel] = read_rows(out / "samples.csv")
+    assert rows["fast"] == rows["exact"]  # the pneumatic lane kernel is exact bit for bit
+
+
+def test_a_batch_the_fast_kernel_does_not_cover_says_so_in_one_line(capsys):
+    code, text, err = run_cli(capsys, "montecarlo", "--rig", "pneumatic", "--plant", "linear",
+                              "--controller", "paper-lqr", "--duration", "0.05", "--n", "2",
+                              "--json")  # fmt: skip
     assert code == 0, err
     summary = json.loads(text)
     assert summary["kernel"] == "exact"

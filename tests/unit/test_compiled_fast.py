@@ -10,7 +10,7 @@ from cartseesaw.controllers import make_controller
 from cartseesaw.controllers.base import AbstractController
 from cartseesaw.disturbances import Disturbance, Pulse
 from cartseesaw.errors import CartSeesawError
-from cartseesaw.params import PAPER, PNEUMATIC, with_overrides
+from cartseesaw.params import PAPER, with_overrides
 from cartseesaw.sim import Timing
 from cartseesaw.sim.batch import simulate_batch
 from cartseesaw.sim.compiled import LANES, METRIC_NAMES, compiled_controller_names, fast_sincos
@@ -89,19 +89,6 @@ def test_fast_kernel_agrees_with_exact(name, scenario):
     serial = simulate_batch(rigs, ctl, parallel=False, **kw)
     for key in METRIC_NAMES:
         assert_array_equal(serial.metrics[key], fast.metrics[key], err_msg=key)
-
-
-@pytest.mark.parametrize("name", compiled_controller_names(PNEUMATIC))
-def test_pneumatic_rig_falls_back_to_the_exact_kernel_and_says_so(name):
-    ctl = make_controller(name, PNEUMATIC)
-    kw = dict(x0=[0.02, 0, 0, 0], duration=0.2, n=2, seeds=3)
-    default = simulate_batch(PNEUMATIC, ctl, **kw)
-    exact = simulate_batch(PNEUMATIC, ctl, kernel="exact", **kw)
-    assert default.info["kernel"] == "exact"
-    assert "fast kernel does not cover" in default.info["kernel_note"]
-    assert "\n" not in default.info["kernel_note"]
-    for key in METRIC_NAMES:
-        assert_array_equal(default.metrics[key], exact.metrics[key], err_msg=key)
 
 
 class Scripted(AbstractController):

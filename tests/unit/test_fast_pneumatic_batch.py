@@ -122,7 +122,9 @@ def test_the_exact_kernel_runs_where_the_lanes_do_not_apply_and_says_why(case, w
     elif case == "traces":
         kw["trace_every"] = 10
     else:  # every rollout its own supply pressure: lane blocks of one rollout each
-        rig = [with_overrides(PNEUMATIC, {"supply_pressure_abs": 6.0e5 + 1e3 * i}) for i in range(3)]
+        rig = [
+            with_overrides(PNEUMATIC, {"supply_pressure_abs": 6.0e5 + 1e3 * i}) for i in range(3)
+        ]
         kw.pop("n")
     ctl = make_controller("lqr", PNEUMATIC)
     default = simulate_batch(rig, ctl, **kw)
