@@ -3,9 +3,11 @@
 The exact kernel (:func:`cartseesaw.sim.rollout.batch`) runs :func:`~cartseesaw.sim.rollout
 .rollout` per rollout, so rollout i equals ``simulate(..., engine="compiled")`` with the same
 inputs bit for bit. The fast kernel (:func:`cartseesaw.sim.fast.batch_fast`) advances lanes of
-rollouts together. Inputs are laid out as structure-of-arrays: row i of every table belongs to
-rollout i. Per-rollout tables (pre-drawn noise, sampled references) are made for blocks of
-rollouts, so memory stays bounded whatever N is.
+rollouts together; on the pneumatic rig
+:func:`cartseesaw.sim.fast_pneumatic_batch.batch_pneumatic` does, equal to the exact kernel bit
+for bit. Inputs are laid out as structure-of-arrays: row i of every table belongs to rollout i.
+Per-rollout tables (pre-drawn noise, sampled references) are made for blocks of rollouts, so
+memory stays bounded whatever N is.
 """
 
 from __future__ import annotations
@@ -158,9 +160,13 @@ def simulate_batch(
         structure-of-arrays with a polynomial sin/cos and FMA contraction
         (:func:`~cartseesaw.sim.fast.batch_fast`), for every built-in controller on the ideal
         rigid rig (sensor noise, ADC, offsets, any reference, disturbances, delay); it agrees
-        with ``"exact"`` to round-off (docs/batch.md gives the measured difference). Where it
-        does not cover the batch (the pneumatic rig, friction, the linear plant, traces) the
-        exact kernel runs instead, and ``info["kernel_note"]`` says why in one line.
+        with ``"exact"`` to round-off (docs/batch.md gives the measured difference); and on the
+        pneumatic rig with friction, lanes of rollouts that share the actuator parameters
+        (:func:`~cartseesaw.sim.fast_pneumatic_batch.batch_pneumatic`), equal to ``"exact"``
+        bit for bit. Where it does not cover the batch (friction on the ideal rig, the
+        pneumatic rig without friction, the linear plant, traces, actuator parameters too
+        varied to fill lane blocks) the exact kernel runs instead, and ``info["kernel_note"]``
+        says why in one line.
         ``"exact"``: the loop of :func:`~cartseesaw.sim.rollout.rollout`, equal bit for bit to
         ``simulate``. ``info["kernel"]`` names the kernel that ran.
 

@@ -19,7 +19,7 @@ from the lanes' independent work alone, 1.7× per lane-sample over ``advance_int
 
 from __future__ import annotations
 
-import llvmlite.binding as llvm
+import llvmlite.binding as llvm  # type: ignore[import-untyped]
 from numba import njit, types
 from numba.core import cgutils
 from numba.extending import intrinsic, overload
