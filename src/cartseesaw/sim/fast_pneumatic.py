@@ -11,10 +11,11 @@ polynomial sin/cos) and LuGre with :func:`cartseesaw.friction.exp_poly`. It diff
 ``advance_into`` only by those two functions (within 2 ulp of libm) and FMA contraction.
 
 It covers the pneumatic actuator with friction on the nonlinear plant (13 states), the rig of
-the ``pneumatic`` preset, one rig per block of lanes. The loop does not vectorise yet (no packed
-division in its assembly: which construct stops LLVM is open, docs/pneumatic.md); it gains
-from the lanes' independent work alone, 1.7× per lane-sample over ``advance_into``
-(``bench_pneumatic.py --lanes``). No engine calls it yet.
+the ``pneumatic`` preset, one rig per block of lanes. :func:`rk4_lanes` is its RK4 on packed
+parameters, with the seesaw's per lane if wanted: the batch kernel
+(:mod:`cartseesaw.sim.fast_pneumatic_batch`) calls it with libm's ``exp`` and no contraction,
+equal to ``advance_into`` bit for bit. The stage loop vectorises (AVX2) once LLVM may emit the
+runtime alias checks it needs (:data:`VECTORIZE_MEMORY_CHECKS`).
 """
 
 from __future__ import annotations
