@@ -139,7 +139,7 @@ def rule_tables() -> None:
 
 
 def rollout_rows() -> None:
-    """Compiled single rollout (paper-supervisory, 10 s) and the exact batch, pneumatic rig."""
+    """Compiled single rollout (paper-supervisory, 10 s), exact and fast batches, pneumatic rig."""
     from cartseesaw.controllers import make_controller
     from cartseesaw.sim.batch import simulate_batch
 
@@ -163,15 +163,18 @@ def rollout_rows() -> None:
     for n_sub in (default_n_sub(rig), 10):
         timing = Timing(n_sub=n_sub)
         n = 1000
-        simulate_batch(rig, ctl, x0=x0, duration=0.01, n=2, timing=timing, parallel=True)
-        t0 = time.perf_counter()
-        simulate_batch(rig, ctl, x0=x0, duration=DURATION, n=n, timing=timing, parallel=True)
-        wall = time.perf_counter() - t0
-        samples = n * DURATION / 1e-3
-        print(
-            f'| `simulate_batch(kernel="exact", parallel=True)`, N = {n:,} | {n_sub} | '
-            f"{wall:.2f} s | {samples / wall:.3g} samples/s |"
-        )
+        for kernel in ("exact", "fast"):  # the same doubles: the fast one runs lanes
+            for count, duration in ((2, 0.01), (n, DURATION)):  # compile, then time
+                t0 = time.perf_counter()
+                simulate_batch(
+                    rig, ctl, x0=x0, duration=duration, n=count, timing=timing, kernel=kernel
+                )
+            wall = time.perf_counter() - t0
+            samples = n * DURATION / 1e-3
+            print(
+                f'| `simulate_batch(kernel="{kernel}", parallel=True)`, N = {n:,} | {n_sub} | '
+                f"{wall:.2f} s | {samples / wall:.3g} samples/s |"
+            )
     print()
 
 
