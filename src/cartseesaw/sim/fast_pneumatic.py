@@ -25,7 +25,7 @@ from numba import njit, types
 from numba.core import cgutils
 from numba.extending import intrinsic, overload
 
-from ..friction import exp_poly
+from ..friction import exp_poly, libm_exp
 from ..plant import SEESAW
 from ..pneumatics import N_PNEUMATIC_STATES
 from .fast import acc_lane
@@ -130,7 +130,9 @@ def _stage(s, w, pat, seesaw, expf, tau, push, d):
     """dx/dt of every lane of the state table ``s`` into ``d`` (one RK4 stage).
 
     ``seesaw``: one tuple for all lanes or a per-lane table (:func:`seesaw_at`); ``expf``
-    LuGre's exponential. Its floating-point flags are its caller's (it is inlined).
+    LuGre's exponential. Inlined into :func:`stage_exact` and :func:`stage_fma`, functions of
+    their own: inlined into the RK4, where the tables it reads and writes are picked per
+    stage, LLVM cannot bound its accesses and leaves the loop scalar.
     """
     for ln in range(s.shape[1]):
         xt = column_tuple(s, ln, N_STATES)
@@ -153,6 +155,18 @@ def _stage(s, w, pat, seesaw, expf, tau, push, d):
         d[10, ln] = rates[6]
         d[11, ln] = dz_seal
         d[12, ln] = dz_pivot
+
+
+@njit(cache=True, error_model="numpy")
+def stage_exact(s, w, pat, seesaw, tau, push, d):
+    """:func:`_stage` in IEEE arithmetic as written with libm's ``exp``: the scalar doubles."""
+    _stage(s, w, pat, seesaw, libm_exp, tau, push, d)
+
+
+@njit(cache=True, fastmath={"contract"}, error_model="numpy")
+def stage_fma(s, w, pat, seesaw, tau, push, d):
+    """:func:`_stage` with ``exp_poly`` and multiply-adds contracted (:func:`advance_lanes`)."""
+    _stage(s, w, pat, seesaw, exp_poly, tau, push, d)
 
 
 @njit(cache=True, inline="always")
@@ -181,20 +195,21 @@ def advance_lanes(x, w, t0, dt, n_sub, pp, pa, dist_times, dist_values, has_dist
     if pp[PLANT.linear] != 0.0:
         raise ValueError("advance_lanes covers the nonlinear plant")
     rk4_lanes(
-        x, w, t0, dt, n_sub, as_tuple(pa, N_ACTUATOR_PARAMS), seesaw_tuple(pp), exp_poly,
+        x, w, t0, dt, n_sub, as_tuple(pa, N_ACTUATOR_PARAMS), seesaw_tuple(pp), True,
         dist_times, dist_values, has_dist, work,
     )  # fmt: skip
 
 
 @njit(cache=True, inline="always")
-def rk4_lanes(x, w, t0, dt, n_sub, pat, seesaw, expf, dist_times, dist_values, has_dist, work):
+def rk4_lanes(x, w, t0, dt, n_sub, pat, seesaw, fma, dist_times, dist_values, has_dist, work):
     """The RK4 of :func:`advance_lanes` on a packed rig, without its checks.
 
     ``pat`` is the actuator vector as a tuple (shared by the lanes), ``seesaw`` one
-    :func:`seesaw_tuple` or a per-lane table (:func:`seesaw_columns`), ``expf`` LuGre's
-    exponential. The caller's rig is the pneumatic one with friction on the nonlinear plant.
-    Inlined, so its floating-point flags are the caller's: :func:`advance_lanes` contracts to
-    FMA, the batch kernel does not.
+    :func:`seesaw_tuple` or a per-lane table (:func:`seesaw_columns`), ``fma`` a constant that
+    picks the stage (:func:`stage_fma` or :func:`stage_exact`). The caller's rig is the
+    pneumatic one with friction on the nonlinear plant. Inlined, so the RK4 combination's
+    floating-point flags are the caller's: :func:`advance_lanes` contracts to FMA, the batch
+    kernel does not.
     """
     n = x.shape[0]
     lanes = x.shape[1]
@@ -222,7 +237,10 @@ def rk4_lanes(x, w, t0, dt, n_sub, pat, seesaw, expf, dist_times, dist_values, h
                 src = xs
                 out = k2 if stage == 1 else (k3 if stage == 2 else k4)
                 tau, push = (tau4, push4) if stage == 3 else (tau2, push2)
-            _stage(src, w, pat, seesaw, expf, tau, push, out)
+            if fma:  # a constant: the stages are called as globals, so the callers cache
+                stage_fma(src, w, pat, seesaw, tau, push, out)
+            else:
+                stage_exact(src, w, pat, seesaw, tau, push, out)
         for i in range(n):
             for ln in range(lanes):
                 x[i, ln] += h / 6.0 * (k1[i, ln] + 2.0 * k2[i, ln] + 2.0 * k3[i, ln] + k4[i, ln])

@@ -25,7 +25,6 @@ import numpy as np
 from numba import njit, prange
 
 from ..controllers.kernels import controller_logs, controller_step
-from ..friction import libm_exp
 from ..plant import SEESAW
 from ..sensors import N_MEAS, N_NOISE, measure
 from ..timing import MAX_ABS_ANGLE
@@ -189,7 +188,7 @@ def _block(a0, code, params, state0, x0, rig, schedule, noise, p_noise, grid, fl
         if k == n or n_alive == 0:
             break
         rk4_lanes(
-            x, w, t, dt, n_sub, pat, seesaw, libm_exp, dist_times, dist_values, has_dist, work
+            x, w, t, dt, n_sub, pat, seesaw, False, dist_times, dist_values, has_dist, work
         )  # fmt: skip
         for ln in range(LANES):
             if not alive[ln]:
