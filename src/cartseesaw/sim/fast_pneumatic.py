@@ -11,19 +11,21 @@ polynomial sin/cos) and LuGre with :func:`cartseesaw.friction.exp_poly`. It diff
 ``advance_into`` only by those two functions (within 2 ulp of libm) and FMA contraction.
 
 It covers the pneumatic actuator with friction on the nonlinear plant (13 states), the rig of
-the ``pneumatic`` preset, one rig per block of lanes. The loop does not vectorise yet (no packed
-division in its assembly: which construct stops LLVM is open, docs/pneumatic.md); it gains
-from the lanes' independent work alone, 1.7× per lane-sample over ``advance_into``
-(``bench_pneumatic.py --lanes``). No engine calls it yet.
+the ``pneumatic`` preset, one rig per block of lanes. :func:`rk4_lanes` is its RK4 on packed
+parameters, with the seesaw's per lane if wanted: the batch kernel
+(:mod:`cartseesaw.sim.fast_pneumatic_batch`) calls it with libm's ``exp`` and no contraction,
+equal to ``advance_into`` bit for bit. The stage loop vectorises (AVX2) once LLVM may emit the
+runtime alias checks it needs (:data:`VECTORIZE_MEMORY_CHECKS`).
 """
 
 from __future__ import annotations
 
+import llvmlite.binding as llvm  # type: ignore[import-untyped]
 from numba import njit, types
 from numba.core import cgutils
-from numba.extending import intrinsic
+from numba.extending import intrinsic, overload
 
-from ..friction import exp_poly
+from ..friction import exp_poly, libm_exp
 from ..plant import SEESAW
 from ..pneumatics import N_PNEUMATIC_STATES
 from .fast import acc_lane
@@ -38,6 +40,20 @@ from .model import (
     as_tuple,
     disturbance_at,
 )
+
+VECTORIZE_MEMORY_CHECKS = 4096
+"""LLVM's limit on the runtime alias checks the loop vectoriser may emit for one loop.
+
+A stage's loop over lanes reads 16 rows of two tables and writes 13 rows of a third, each row
+a pointer of its own (the row stride is a runtime value), so vectorising it needs over 128
+pairwise checks, LLVM's default (``-vectorize-memory-check-threshold``): it then leaves the
+loop scalar ("loop not vectorized: too many memory checks needed", seen with
+``-pass-remarks-analysis=loop-vectorize``). Raised for the process when this module is
+imported, before numba compiles a lane kernel. The vectorised loop gives the same doubles as
+the scalar one (no reassociation; ``math.exp`` is ``llvm.exp``, which becomes four calls of
+libm's ``exp``).
+"""
+llvm.set_option("", f"-vectorize-memory-check-threshold={VECTORIZE_MEMORY_CHECKS}")
 
 N_STATES = I_PA + N_PNEUMATIC_STATES + 2
 """States of a lane: the mechanical 4, the pneumatic 7, the two bristles."""
@@ -71,16 +87,60 @@ def column_tuple(typingctx, arr, col, length):
     return tuple_type(arr, col, length), codegen
 
 
-@njit(cache=True, inline="always", fastmath={"contract"})
-def _stage(s, w, pat, seesaw, tau, push, d):
-    """dx/dt of every lane of the state table ``s`` into ``d`` (one RK4 stage)."""
+def seesaw_at(seesaw, ln):
+    """Lane ``ln``'s seesaw parameters as :func:`cartseesaw.sim.fast.acc_lane` takes them.
+
+    ``seesaw`` is one tuple shared by all lanes (:func:`seesaw_tuple`) or a table
+    (:data:`N_SEESAW_LANE`, L) of one column per lane (:func:`seesaw_columns`).
+    """
+
+
+@overload(seesaw_at, inline="always")
+def _seesaw_at(seesaw, ln):
+    if isinstance(seesaw, types.BaseTuple):
+        return lambda seesaw, ln: seesaw
+    return lambda seesaw, ln: column_tuple(seesaw, ln, N_SEESAW_LANE)
+
+
+@njit(cache=True, inline="always")
+def seesaw_tuple(pp):
+    """The seesaw parameters of :func:`cartseesaw.sim.fast.acc_lane` from a plant vector ``pp``."""
+    return (
+        pp[SEESAW.cart_mass], pp[SEESAW.gravity], pp[SEESAW.seesaw_inertia],
+        pp[SEESAW.spring_stiffness], pp[SEESAW.seesaw_weight] * pp[SEESAW.pivot_offset],
+        pp[SEESAW.pivot_damping], pp[SEESAW.half_stroke], pp[SEESAW.end_stops],
+        pp[SEESAW.end_stop_stiffness], pp[SEESAW.end_stop_damping],
+    )  # fmt: skip
+
+
+N_SEESAW_LANE = 10
+"""Entries of :func:`seesaw_tuple`: the rows of a per-lane seesaw table."""
+
+
+@njit(cache=True, inline="always")
+def seesaw_columns(pp, table, ln):
+    """Write :func:`seesaw_tuple` of ``pp`` into column ``ln`` of ``table`` (10, L)."""
+    p = seesaw_tuple(pp)
+    for j in range(N_SEESAW_LANE):
+        table[j, ln] = p[j]
+
+
+@njit(cache=True, inline="always")
+def _stage(s, w, pat, seesaw, expf, tau, push, d):
+    """dx/dt of every lane of the state table ``s`` into ``d`` (one RK4 stage).
+
+    ``seesaw``: one tuple for all lanes or a per-lane table (:func:`seesaw_at`); ``expf``
+    LuGre's exponential. Inlined into :func:`stage_exact` and :func:`stage_fma`, functions of
+    their own: inlined into the RK4, where the tables it reads and writes are picked per
+    stage, LLVM cannot bound its accesses and leaves the loop scalar.
+    """
     for ln in range(s.shape[1]):
         xt = column_tuple(s, ln, N_STATES)
         force, t_pivot, dz_seal, dz_pivot, rates = actuator_rates(
-            xt, N_STATES - 2, w[0, ln], w[1, ln], w[2, ln], pat, exp_poly, True, True
+            xt, N_STATES - 2, w[0, ln], w[1, ln], w[2, ln], pat, expf, True, True
         )
         r_ddot, theta_ddot = acc_lane(
-            xt[0], xt[1], xt[2], xt[3], force + push, tau - t_pivot, seesaw
+            xt[0], xt[1], xt[2], xt[3], force + push, tau - t_pivot, seesaw_at(seesaw, ln)
         )
         d[0, ln] = xt[1]
         d[1, ln] = r_ddot
@@ -95,6 +155,18 @@ def _stage(s, w, pat, seesaw, tau, push, d):
         d[10, ln] = rates[6]
         d[11, ln] = dz_seal
         d[12, ln] = dz_pivot
+
+
+@njit(cache=True, error_model="numpy")
+def stage_exact(s, w, pat, seesaw, tau, push, d):
+    """:func:`_stage` in IEEE arithmetic as written with libm's ``exp``: the scalar doubles."""
+    _stage(s, w, pat, seesaw, libm_exp, tau, push, d)
+
+
+@njit(cache=True, fastmath={"contract"}, error_model="numpy")
+def stage_fma(s, w, pat, seesaw, tau, push, d):
+    """:func:`_stage` with ``exp_poly`` and multiply-adds contracted (:func:`advance_lanes`)."""
+    _stage(s, w, pat, seesaw, exp_poly, tau, push, d)
 
 
 @njit(cache=True, inline="always")
@@ -122,13 +194,23 @@ def advance_lanes(x, w, t0, dt, n_sub, pp, pa, dist_times, dist_values, has_dist
         raise ValueError("advance_lanes covers the pneumatic actuator with friction")
     if pp[PLANT.linear] != 0.0:
         raise ValueError("advance_lanes covers the nonlinear plant")
-    pat = as_tuple(pa, N_ACTUATOR_PARAMS)
-    seesaw = (
-        pp[SEESAW.cart_mass], pp[SEESAW.gravity], pp[SEESAW.seesaw_inertia],
-        pp[SEESAW.spring_stiffness], pp[SEESAW.seesaw_weight] * pp[SEESAW.pivot_offset],
-        pp[SEESAW.pivot_damping], pp[SEESAW.half_stroke], pp[SEESAW.end_stops],
-        pp[SEESAW.end_stop_stiffness], pp[SEESAW.end_stop_damping],
+    rk4_lanes(
+        x, w, t0, dt, n_sub, as_tuple(pa, N_ACTUATOR_PARAMS), seesaw_tuple(pp), True,
+        dist_times, dist_values, has_dist, work,
     )  # fmt: skip
+
+
+@njit(cache=True, inline="always")
+def rk4_lanes(x, w, t0, dt, n_sub, pat, seesaw, fma, dist_times, dist_values, has_dist, work):
+    """The RK4 of :func:`advance_lanes` on a packed rig, without its checks.
+
+    ``pat`` is the actuator vector as a tuple (shared by the lanes), ``seesaw`` one
+    :func:`seesaw_tuple` or a per-lane table (:func:`seesaw_columns`), ``fma`` a constant that
+    picks the stage (:func:`stage_fma` or :func:`stage_exact`). The caller's rig is the
+    pneumatic one with friction on the nonlinear plant. Inlined, so the RK4 combination's
+    floating-point flags are the caller's: :func:`advance_lanes` contracts to FMA, the batch
+    kernel does not.
+    """
     n = x.shape[0]
     lanes = x.shape[1]
     h = dt / n_sub
@@ -155,7 +237,10 @@ def advance_lanes(x, w, t0, dt, n_sub, pp, pa, dist_times, dist_values, has_dist
                 src = xs
                 out = k2 if stage == 1 else (k3 if stage == 2 else k4)
                 tau, push = (tau4, push4) if stage == 3 else (tau2, push2)
-            _stage(src, w, pat, seesaw, tau, push, out)
+            if fma:  # a constant: the stages are called as globals, so the callers cache
+                stage_fma(src, w, pat, seesaw, tau, push, out)
+            else:
+                stage_exact(src, w, pat, seesaw, tau, push, out)
         for i in range(n):
             for ln in range(lanes):
                 x[i, ln] += h / 6.0 * (k1[i, ln] + 2.0 * k2[i, ln] + 2.0 * k3[i, ln] + k4[i, ln])
