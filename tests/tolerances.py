@@ -177,13 +177,7 @@ ENV_FAST_ATOL = 1e-11
 """The envs' ``kernel="fast"`` against ``"exact"`` over 800 random actions [SI observation units]:
 its sin/cos are within 2 ulp of libm and FMA contracts the stages (measured 8e-14). Also an
 episode of either lane kernel against ``simulate``: the ideal rig's, and the pneumatic rig's
-(``advance_lanes``: ``exp_poly`` too), measured 3e-14 with the improved supervisory controller."""
-ENV_PNEUMATIC_FAST_ATOL = 1e-10
-"""The pneumatic envs' lane path (``kernel="fast"``) against ``"exact"`` over 1100 random
-actions [SI observation and reward units]: its state-step ``advance_lanes`` differs from
-``advance_into`` by ``exp_poly`` and ``fast_sincos`` (within 2 ulp of libm) and FMA contraction
-(``LANE_STEP_RTOL``), which the force adapter's closed loop carries on (measured 3e-13 on the
-observations, 3e-8 Pa of ~5e5 Pa on the chamber pressures); 1e-10 keeps a 300x margin."""
+(equal to ``exact`` bit for bit, so within ``ENV_SIMULATE_ATOL`` too)."""
 
 # -- pneumatic state-step speed-up (issue 11) --------------------------------------------------
 STEP_REFERENCE_ATOL = {

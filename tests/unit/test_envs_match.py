@@ -20,7 +20,6 @@ from cartseesaw.params import preset  # noqa: E402
 from cartseesaw.timing import Timing  # noqa: E402
 from tests.tolerances import (  # noqa: E402
     ENV_FAST_ATOL,
-    ENV_PNEUMATIC_FAST_ATOL,
     ENV_SIMULATE_ATOL,
 )
 
@@ -135,7 +134,7 @@ def test_fast_kernel_agrees_with_exact_to_round_off(kw):
         {"action": "valves", "observation": "estimate", "delay_steps": 1},
     ],
 )  # fmt: skip
-def test_pneumatic_lane_path_agrees_with_exact_to_round_off(kw):
+def test_pneumatic_lane_path_equals_exact_bit_for_bit(kw):
     # 70 envs: two full blocks of PNEUMATIC_LANES and a partial one; 0.4 s episodes end by the
     # time limit inside an action repeat of 3, and actions up to ±60 N make some fall over, so
     # resets and lanes that end before their block are covered. (At the rig's n_sub: at fewer
@@ -149,8 +148,8 @@ def test_pneumatic_lane_path_agrees_with_exact_to_round_off(kw):
     ended = truncated = 0
     for a in actions:
         got, want = fast.step(a), exact.step(a)
-        assert_allclose(got[0], want[0], rtol=0, atol=ENV_PNEUMATIC_FAST_ATOL)
-        assert_allclose(got[1], want[1], rtol=0, atol=ENV_PNEUMATIC_FAST_ATOL)
+        assert np.array_equal(got[0], want[0])
+        assert np.array_equal(got[1], want[1])
         assert np.array_equal(got[2], want[2]) and np.array_equal(got[3], want[3])
         ended += int(got[2].sum())
         truncated += int(got[3].sum())

@@ -37,8 +37,8 @@ TASKS = ("stabilise", "track", "load")
 KERNELS = ("auto", "exact", "fast")
 """``exact``: the engine's sample, equal to ``simulate``; ``fast``: the same sample across lanes of
 environments, on the ideal rigid rig (SIMD, the fast batch kernel's sin/cos) and on the pneumatic
-rig (the state-step of :func:`~cartseesaw.sim.fast_pneumatic.advance_lanes`); ``auto``: ``fast``
-where it runs, else ``exact``."""
+rig (the state-step of :func:`~cartseesaw.sim.fast_pneumatic.rk4_lanes`, bit-equal to
+``exact``); ``auto``: ``fast`` where it runs, else ``exact``."""
 ACTIONS = ("force", "valves")
 """Action kinds: the force command, or (pneumatic rig) the two valve voltages."""
 DEFAULT_FORCE_LIMIT = 10.0
@@ -135,9 +135,9 @@ class EnvSettings:
         ``simulate_batch(kernel="fast")`` does: it agrees with ``exact`` to round-off. On the
         pneumatic rig (with friction, one rig, the ``stabilise`` and ``track`` tasks) ``fast``
         advances blocks of environments through
-        :func:`~cartseesaw.sim.fast_pneumatic.advance_lanes` (polynomial exp and sin/cos, FMA),
-        every other part of the sample per env as ``exact`` runs it: it agrees with ``exact``
-        to round-off carried by the closed loop (tests/tolerances.py, ``ENV_PNEUMATIC_FAST``).
+        :func:`~cartseesaw.sim.fast_pneumatic.rk4_lanes` (vectorised, in the per-env
+        arithmetic), every other part of the sample per env as ``exact`` runs it: it equals
+        ``exact`` bit for bit.
         ``auto`` (default): ``fast`` where it runs, ``exact`` elsewhere (domain randomisation
         or the load task on the pneumatic rig, a rig with friction and the ideal actuator).
     threads : bool or None

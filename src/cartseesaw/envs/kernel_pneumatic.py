@@ -7,8 +7,8 @@ the same per-env functions (:func:`~cartseesaw.envs.kernel.command`,
 :func:`~cartseesaw.envs.kernel.drive`, :func:`~cartseesaw.envs.kernel.sense`,
 :func:`~cartseesaw.envs.kernel.finish`); then the :data:`PNEUMATIC_LANES` environments of a block,
 which share one rig, advance over the sample in one call of
-:func:`cartseesaw.sim.fast_pneumatic.advance_lanes` (its polynomial exp and sin/cos and FMA
-contraction: within round-off of ``advance_into``, not bit-equal).
+:func:`cartseesaw.sim.fast_pneumatic.rk4_lanes` in the arithmetic of ``advance_into`` (libm's
+``exp``, no FMA contraction), so the lane path equals the per-env one bit for bit.
 
 It covers the rig :func:`~cartseesaw.sim.fast_pneumatic.advance_lanes` covers (the pneumatic
 actuator with friction on the nonlinear plant), one rig for all environments (no domain
@@ -26,14 +26,14 @@ from numba import njit, prange
 
 from ..plant import SEESAW
 from ..sensors import N_MEAS, N_NOISE
-from ..sim.fast_pneumatic import advance_lanes
-from ..sim.model import stage_inputs
+from ..sim.fast_pneumatic import rk4_lanes, seesaw_tuple
+from ..sim.model import N_ACTUATOR_PARAMS, as_tuple, stage_inputs
 from ..sim.sample import N_INPUTS_MAX, WIRE
 from . import kernel
 from .kernel import ENV, _ref_row, _step_block, command, drive, finish, sense
 
 PNEUMATIC_LANES = 32
-"""Environments one call of ``advance_lanes`` advances (its work tables, 6 × 13 × 32 doubles,
+"""Environments one call of ``rk4_lanes`` advances (its work tables, 6 × 13 × 32 doubles,
 stay in the L1 cache)."""
 LANES_PNEUMATIC = 2.0
 """``cfg[ENV.lanes]`` of this path (1.0 is the ideal rig's lane kernel, 0.0 the per-env one)."""
@@ -44,7 +44,7 @@ def _step_pneumatic_lanes(
     lo, hi, a, x, act, x_hat, y, prev, k, ri, rows, tables, noise, p_noise, sched, cfg, out
 ):
     # The arguments and results of _step_block. A lane that ends inside an action repeat is
-    # written back then and left out of the later samples' per-env work (advance_lanes still
+    # written back then and left out of the later samples' per-env work (rk4_lanes still
     # moves its column, which nothing reads again).
     pp, pa, ps, pw = tables
     ref_t, ref_rows, dist_t, dist_v = sched
@@ -122,7 +122,7 @@ def _step_pneumatic_lanes(
             ended[ln] = False
             cut[ln] = False
         for _ in range(repeat):
-            # the command path per env, then its inputs as advance_lanes' stages read them
+            # the command path per env, then its inputs as rk4_lanes' stages read them
             for ln in range(nl):
                 if not alive[ln]:
                     continue
@@ -142,7 +142,11 @@ def _step_pneumatic_lanes(
                 for j in range(acti.size):
                     act[i, j] = acti[j]
                 w[0, ln], w[1, ln], w[2, ln] = stage_inputs(u[0], u[1], u[2], pai)
-            advance_lanes(s, w, 0.0, dt, n_sub, ppi, pai, dti, dvi, False, work)
+            # advance_into's doubles (libm exp, no FMA: this function does not contract), so the
+            # lane path equals the per-env one bit for bit; the rig is the one advance_lanes
+            # checks, which lanes_unsupported (envs.core) made sure of before picking this path
+            rk4_lanes(s, w, 0.0, dt, n_sub, as_tuple(pai, N_ACTUATOR_PARAMS), seesaw_tuple(ppi),
+                      False, dti, dvi, False, work)  # fmt: skip
             # the measurement, estimate and episode ends per env
             n_live = 0
             for ln in range(nl):
@@ -164,7 +168,7 @@ def _step_pneumatic_lanes(
                     ended[ln] = terminated
                     cut[ln] = truncated
                     alive[ln] = False
-                    for j in range(nx):  # its final state, before advance_lanes moves it on
+                    for j in range(nx):  # its final state, before rk4_lanes moves it on
                         x[i, j] = xi[j]
                 else:
                     n_live += 1
