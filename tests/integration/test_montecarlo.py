@@ -130,6 +130,19 @@ def test_a_batch_the_fast_kernel_does_not_cover_says_so_in_one_line(capsys):
     assert summary["kernel_note"] in err
 
 
+def test_varying_an_actuator_parameter_of_the_pneumatic_rig_is_said_to_run_exact(capsys):
+    # The pneumatic lane kernel's blocks share one actuator vector: three supply pressures in
+    # three rollouts of a chunk leave them mostly empty, so the chunk runs exact, and the summary
+    # says so (one rollout per chunk, the default at n = 3, would run fast)
+    code, text, err = run_cli(capsys, "montecarlo", "--rig", "pneumatic", "--controller",
+                              "paper-lqr", "--duration", "0.05", "--n", "3", "--vary",
+                              "supply_pressure_abs=5%", "--chunk-size", "3", "--json")  # fmt: skip
+    assert code == 0, err
+    summary = json.loads(text)
+    assert summary["kernel"] == "exact"
+    assert err.count("\n") == 1 and "3 different actuator parameter sets" in err
+
+
 def test_sweep_runs_in_process_on_both_kernels_alike(tmp_path, capsys):
     rows = {}
     for kernel in ("fast", "exact"):
@@ -338,8 +351,15 @@ def test_resume_recomputes_a_chunk_copied_over_another(tmp_path, capsys):
     assert read_rows(out / "samples.csv") == full
 
 
-def test_cold_numba_cache_is_detected(tmp_path):
-    code = "from cartseesaw.sweep.tasks import kernels_cached; print(kernels_cached())"
+@pytest.mark.parametrize("rig", ["paper", "pneumatic"])
+def test_cold_numba_cache_is_detected(tmp_path, rig):
+    # The kernel checked is the one the task's rig runs (the pneumatic rig's lane kernel there).
+    code = (
+        "from cartseesaw.scenario import scenario_from_dict; import numpy as np;"
+        "from cartseesaw.sweep.tasks import ChunkTask, kernels_cached;"
+        f"d = scenario_from_dict({{'preset': '{rig}'}}).to_dict();"
+        "print(kernels_cached(ChunkTask(scenario=d, start=0, seeds=np.array([1]))))"
+    )
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "empty-cache")}
     env["PYTHONPATH"] = str(Path(__file__).parents[2] / "src")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
@@ -359,7 +379,7 @@ def test_compiling_message_only_on_a_cold_cache(monkeypatch):
     pool = Pool(lambda: cf.ThreadPoolExecutor(1), lambda: None, "threads")
     try:
         for cached, expected in ((False, 1), (True, 0)):
-            monkeypatch.setattr(tasks_mod, "kernels_cached", lambda kernel="fast", c=cached: c)
+            monkeypatch.setattr(tasks_mod, "kernels_cached", lambda task=None, c=cached: c)
             notes = []
             tasks_mod.run_plan([task], {"k": 1}, pool, label="t", progress=True,
                                notify=notes.append)  # fmt: skip

@@ -305,7 +305,7 @@ def simulate_batch(
     dist_times, dist_values = disturbance.schedule()
     why = fast_unsupported(uniq, pp, every) if kernel == "fast" else ""
     if kernel == "fast" and not why and first.is_pneumatic:
-        why = _sparse_groups(pa)
+        why = sparse_groups(pa)
     use_fast = kernel == "fast" and not why
     traces = np.full((count, m_rows, ncols), np.nan)  # (N, 0, ncols) without traces
     out = np.zeros((count, N_METRICS))
@@ -400,7 +400,7 @@ def _pa_groups(pa: np.ndarray) -> np.ndarray:
     return np.asarray(inverse, dtype=np.int64).reshape(-1)
 
 
-def _sparse_groups(pa: np.ndarray) -> str:
+def sparse_groups(pa: np.ndarray) -> str:
     """Why grouping the pneumatic rollouts by actuator vector into lane blocks does not pay.
 
     Each block of :data:`LANES` lanes shares one actuator vector; a group is padded to whole

@@ -108,9 +108,6 @@ def run_sweep(
     from ..errors import field_error
     from .spec import apply_setting
 
-    used, note = kernel_in_use(plan.scenario, kernel)
-    if note:
-        message(note)
     n = plan.n
     if n > MAX_POINTS:
         raise field_error("--grid", f"{n} points", f"at most {MAX_POINTS} points")
@@ -132,6 +129,9 @@ def run_sweep(
         )
         for s in range(0, n, size)
     ]
+    used, note = kernel_in_use(plan.scenario, kernel, tasks[0].params)
+    if note:
+        message(note)
     metrics = run_plan(
         tasks,
         plan.manifest(size) | {"kernel": kernel},

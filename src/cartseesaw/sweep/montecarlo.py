@@ -90,9 +90,6 @@ def run_montecarlo(
     ``kernel`` is the batch kernel (``"fast"``, or ``"exact"``); where the fast kernel does not
     cover the scenario the exact one runs and one line on stderr says so.
     """
-    used, note = kernel_in_use(plan.scenario, kernel)
-    if note:
-        message(note)
     values = plan.values()
     seeds = plan.seeds()
     size = chunk_size_for(plan.n, workers, chunk_size)
@@ -107,6 +104,9 @@ def run_montecarlo(
         )
         for a in range(0, plan.n, size)
     ]
+    used, note = kernel_in_use(plan.scenario, kernel, tasks[0].params)
+    if note:
+        message(note)
     metrics = run_plan(
         tasks,
         plan.manifest(size) | {"kernel": kernel},

@@ -63,21 +63,37 @@ def check_compiled(scenario: Any) -> None:
     kernel_of(make_controller(scenario.controller, scenario.rig(), scenario.controller_settings))
 
 
-def kernel_in_use(scenario: Any, kernel: str = "fast") -> tuple[str, str]:
+def kernel_in_use(
+    scenario: Any, kernel: str = "fast", params: dict[str, np.ndarray] | None = None
+) -> tuple[str, str]:
     """(the kernel a sweep of ``scenario`` runs on, the one-line note of a fall-back or '').
 
-    Decided on the nominal rig, as :func:`~cartseesaw.sim.batch.simulate_batch` decides it for
-    each chunk.
+    Decided as :func:`~cartseesaw.sim.batch.simulate_batch` decides it for each chunk: on the
+    nominal rig, and on the pneumatic rig also on the rigs of ``params`` (the overrides of the
+    first chunk's rollouts [SI]), whose lane blocks share an actuator vector.
     """
-    from ..sim.batch import KERNELS, fallback_note, fast_unsupported
+    from ..params import with_overrides
+    from ..sim.batch import KERNELS, fallback_note, fast_unsupported, sparse_groups
     from ..sim.model import build_model
 
     if kernel not in KERNELS:
         raise field_error("--kernel", kernel, "'fast' or 'exact'")
     if kernel == "exact":
         return "exact", ""
-    model = build_model(scenario.rig(), scenario.plant, scenario.linearize_at)
+    nominal = scenario.rig()
+    model = build_model(nominal, scenario.plant, scenario.linearize_at)
     why = fast_unsupported([model], model.pp[None, :])
+    if not why and model.is_pneumatic and params:
+        n = len(next(iter(params.values())))
+        pa = [
+            build_model(
+                with_overrides(nominal, {k: float(v[j]) for k, v in params.items()}),
+                scenario.plant,
+                scenario.linearize_at,
+            ).pa
+            for j in range(n)
+        ]
+        why = sparse_groups(np.asarray(pa))
     return ("exact", fallback_note(why)) if why else ("fast", "")
 
 
@@ -161,16 +177,30 @@ def warm_up(task: ChunkTask) -> None:
     run_chunk(one)
 
 
-def kernels_cached(kernel: str = "fast") -> bool | None:
-    """Whether numba's on-disk cache holds the batch kernel for this machine (None: unknown).
+def kernels_cached(task: ChunkTask | None = None) -> bool | None:
+    """Whether numba's on-disk cache holds the batch kernel ``task`` runs (None: unknown).
 
-    False means the first chunk compiles it (about half a minute); later runs load it.
+    The kernel follows the task's rig and ``kernel`` as :func:`kernel_in_use` picks it: the
+    ideal rig's lane kernel, the pneumatic rig's, or the exact one (no task: the ideal rig's
+    lane kernel). False means the first chunk compiles it (half a minute to two); later runs
+    load it.
     """
     from .._numba_cache import is_cached
+    from ..scenario import scenario_from_dict
     from ..sim.fast import batch_fast
+    from ..sim.model import build_model
     from ..sim.rollout import _batch_serial
 
-    return is_cached(batch_fast if kernel == "fast" else _batch_serial)
+    if task is None:
+        return is_cached(batch_fast)
+    scenario = scenario_from_dict(task.scenario)
+    if kernel_in_use(scenario, task.kernel)[0] == "exact":
+        return is_cached(_batch_serial)
+    if build_model(scenario.rig(), scenario.plant, scenario.linearize_at).is_pneumatic:
+        from ..sim.fast_pneumatic_batch import batch_pneumatic
+
+        return is_cached(batch_pneumatic)
+    return is_cached(batch_fast)
 
 
 def message(text: str) -> None:
@@ -211,8 +241,8 @@ def run_plan(
     def warm() -> None:
         if not pool.local:
             return
-        if bar.enabled and kernels_cached(tasks[0].kernel) is False:
-            notify("compiling kernels (first run only, about 30 s) ...")
+        if bar.enabled and kernels_cached(tasks[0]) is False:
+            notify("compiling kernels (first run only, up to two minutes) ...")
         if pool.in_process:
             return  # the first chunk compiles or loads them, in this process
         start = time.perf_counter()
