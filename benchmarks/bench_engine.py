@@ -279,6 +279,7 @@ MC_DRIVER = textwrap.dedent(
     model.build_model = timed("rigs_s", model.build_model)
     registry.make_controller = timed("design_s", registry.make_controller)
     batch.batch_fast = timed("kernel_s", batch.batch_fast, net=True)
+    batch.batch_pneumatic = timed("kernel_s", batch.batch_pneumatic, net=True)
     batch.batch = timed("kernel_s", batch.batch, net=True)
     simulate_batch = batch.simulate_batch
 
