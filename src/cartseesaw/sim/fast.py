@@ -71,11 +71,30 @@ def _observe_lanes(acc, src, dst, k, r, th, r_ref, th_ref):
 
 
 @njit(cache=True, inline="always")
-def _load(t, dist_times, dist_values, has_dist):
-    # (load torque, cart push) at t: rigid.advance_rigid's schedule lookup, shared by all lanes
+def load_at(t, dist_times, dist_values, has_dist):
+    """(load torque, cart push) at ``t``: rigid.advance_rigid's schedule lookup, for all lanes."""
     if not has_dist:
         return 0.0, 0.0
     return disturbance_at(t, dist_times, dist_values)
+
+
+@njit(cache=True, inline="always")
+def lane_refs(t, ri, ref_times, ref_rows, ref_idx, a0, refs):
+    """Move the lanes' reference rows to the one in force at ``t``; (its index, whether it moved).
+
+    The row ``np.searchsorted(ref_times, t, "right") - 1`` finds, walked on from row ``ri``;
+    lane ``ln`` of a block starting at rollout ``a0`` reads ``ref_rows[ref_idx[a0 + ln]]`` into
+    ``refs[ln]`` (5 columns). The lane kernels call it once a sample, with ``t`` increasing.
+    """
+    moved = False
+    while ri + 1 < ref_times.size and ref_times[ri + 1] <= t:
+        ri += 1
+        moved = True
+    if moved:
+        for ln in range(refs.shape[0]):
+            for j in range(5):
+                refs[ln, j] = ref_rows[ref_idx[a0 + ln], ri, j]
+    return ri, moved
 
 
 _N_VEC = 29
@@ -128,7 +147,6 @@ def _block(a0, code, params, x0, rig, schedule, noise, grid, flags, period, logs
     dt, n_sub, n = grid
     delay, sensed, has_dist = flags
     n_log, mode_col = logs
-    n_ref = ref_times.size
     use_noise = noise.shape[1] > 1
     h = dt / n_sub
     (r, rd, th, thd, m, g, jj, kk, wl, cp, rmax, stops, k_stop, c_stop, lim, mode, cmd, force,
@@ -173,14 +191,9 @@ def _block(a0, code, params, x0, rig, schedule, noise, grid, flags, period, logs
         ref[j] = refs[0, j]
     for k in range(n + 1):
         t = k * dt
-        moved = False
-        while ri + 1 < n_ref and ref_times[ri + 1] <= t:
-            ri += 1  # the row np.searchsorted(ref_times, t, "right") - 1 finds
-            moved = True
+        ri, moved = lane_refs(t, ri, ref_times, ref_rows, ref_idx, a0, refs)
         if moved:
             for ln in range(LANES):
-                for j in range(5):
-                    refs[ln, j] = ref_rows[ref_idx[a0 + ln], ri, j]
                 r_ref[ln] = refs[ln, 0]
                 th_ref[ln] = refs[ln, 2]
             for j in range(5):
@@ -262,9 +275,9 @@ def _block(a0, code, params, x0, rig, schedule, noise, grid, flags, period, logs
         # RK4 over lanes (the stages of advance_rigid)
         for sub in range(n_sub):
             ts = t + sub * h
-            tau1, push1 = _load(ts, dist_times, dist_values, has_dist)
-            tau2, push2 = _load(ts + 0.5 * h, dist_times, dist_values, has_dist)
-            tau4, push4 = _load(ts + h, dist_times, dist_values, has_dist)
+            tau1, push1 = load_at(ts, dist_times, dist_values, has_dist)
+            tau2, push2 = load_at(ts + 0.5 * h, dist_times, dist_values, has_dist)
+            tau4, push4 = load_at(ts + h, dist_times, dist_values, has_dist)
             for ln in range(LANES):
                 f = force[ln]
                 p = (m[ln], g[ln], jj[ln], kk[ln], wl[ln], cp[ln], rmax[ln], stops[ln],

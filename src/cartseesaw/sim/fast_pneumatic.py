@@ -28,7 +28,7 @@ from numba.extending import intrinsic, overload
 from ..friction import exp_poly, libm_exp
 from ..plant import SEESAW
 from ..pneumatics import N_PNEUMATIC_STATES
-from .fast import acc_lane
+from .fast import acc_lane, load_at
 from .model import (
     ACTUATOR,
     ACTUATOR_PNEUMATIC,
@@ -38,7 +38,6 @@ from .model import (
     PLANT,
     actuator_rates,
     as_tuple,
-    disturbance_at,
 )
 
 VECTORIZE_MEMORY_CHECKS = 4096
@@ -169,13 +168,6 @@ def stage_fma(s, w, pat, seesaw, tau, push, d):
     _stage(s, w, pat, seesaw, exp_poly, tau, push, d)
 
 
-@njit(cache=True, inline="always")
-def _load(t, dist_times, dist_values, has_dist):
-    if not has_dist:
-        return 0.0, 0.0
-    return disturbance_at(t, dist_times, dist_values)
-
-
 @njit(cache=True, fastmath={"contract"}, error_model="numpy")
 def advance_lanes(x, w, t0, dt, n_sub, pp, pa, dist_times, dist_values, has_dist, work):
     """Advance every lane of ``x`` (:data:`N_STATES`, L) in place over [t0, t0 + dt).
@@ -221,9 +213,9 @@ def rk4_lanes(x, w, t0, dt, n_sub, pat, seesaw, fma, dist_times, dist_values, ha
     xs = work[4]
     for s in range(n_sub):
         t = t0 + s * h
-        tau1, push1 = _load(t, dist_times, dist_values, has_dist)
-        tau2, push2 = _load(t + 0.5 * h, dist_times, dist_values, has_dist)
-        tau4, push4 = _load(t + h, dist_times, dist_values, has_dist)
+        tau1, push1 = load_at(t, dist_times, dist_values, has_dist)
+        tau2, push2 = load_at(t + 0.5 * h, dist_times, dist_values, has_dist)
+        tau4, push4 = load_at(t + h, dist_times, dist_values, has_dist)
         for stage in range(4):
             # one inlined copy of the stage for the four (as advance_into does)
             if stage == 0:

@@ -28,7 +28,7 @@ from ..controllers.kernels import controller_logs, controller_step
 from ..plant import SEESAW
 from ..sensors import N_MEAS, N_NOISE, measure
 from ..timing import MAX_ABS_ANGLE
-from .fast import LANES
+from .fast import LANES, lane_refs
 from .fast_pneumatic import N_SEESAW_LANE, N_STATES, rk4_lanes, seesaw_columns
 from .model import N_ACTUATOR_PARAMS, as_tuple, cart_force, stage_inputs
 from .sample import WIRE, actuate, estimate_ideal, initial_actuation
@@ -75,7 +75,6 @@ def _block(a0, code, params, state0, x0, rig, schedule, noise, p_noise, grid, fl
     dt, n_sub, n = grid
     (has_dist,) = flags
     n_log, mode_col = logs
-    n_ref = ref_times.size
     use_noise = noise.shape[1] > 1
     use_p = p_noise.shape[1] > 1
     prm = params[a0 : a0 + LANES]
@@ -125,14 +124,7 @@ def _block(a0, code, params, state0, x0, rig, schedule, noise, p_noise, grid, fl
     ri = 0
     for k in range(n + 1):
         t = k * dt
-        moved = False
-        while ri + 1 < n_ref and ref_times[ri + 1] <= t:
-            ri += 1  # the row np.searchsorted(ref_times, t, "right") - 1 finds
-            moved = True
-        if moved:
-            for ln in range(LANES):
-                for j in range(5):
-                    refs[ln, j] = ref_rows[ref_idx[a0 + ln], ri, j]
+        ri, _ = lane_refs(t, ri, ref_times, ref_rows, ref_idx, a0, refs)
         # the sample of rollout._samples, lane by lane
         for ln in range(LANES):
             if not alive[ln]:
