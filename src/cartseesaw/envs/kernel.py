@@ -33,7 +33,7 @@ from numba import njit, prange
 from ..layout import declare
 from ..plant import SEESAW
 from ..sensors import N_MEAS, N_NOISE, measure
-from ..sim.fast import acc_lane
+from ..sim.fast import acc_lane, seesaw_tuple
 from ..sim.model import ACTUATOR, ACTUATOR_PNEUMATIC, cart_force, disturbance_at
 from ..sim.rigid import rk4_rigid
 from ..sim.sample import (
@@ -412,16 +412,8 @@ def _step_lanes(
             i = b0 + ln
             if rows[i] != row_of[ln]:
                 row_of[ln] = rows[i]
-                m[ln] = pp[i, SEESAW.cart_mass]
-                g[ln] = pp[i, SEESAW.gravity]
-                jj[ln] = pp[i, SEESAW.seesaw_inertia]
-                ks[ln] = pp[i, SEESAW.spring_stiffness]
-                wl[ln] = pp[i, SEESAW.seesaw_weight] * pp[i, SEESAW.pivot_offset]
-                cp[ln] = pp[i, SEESAW.pivot_damping]
-                rmax[ln] = pp[i, SEESAW.half_stroke]
-                stops[ln] = pp[i, SEESAW.end_stops]
-                k_stop[ln] = pp[i, SEESAW.end_stop_stiffness]
-                c_stop[ln] = pp[i, SEESAW.end_stop_damping]
+                (m[ln], g[ln], jj[ln], ks[ln], wl[ln], cp[ln], rmax[ln], stops[ln], k_stop[ln],
+                 c_stop[ln]) = seesaw_tuple(pp[i])  # fmt: skip
                 lim[ln] = pw[i, WIRE.force_limit]
                 delay[ln] = pw[i, WIRE.delay_steps]
                 if fixed_ref:  # one set point per rig, like the rig's parameters

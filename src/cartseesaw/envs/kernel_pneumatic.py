@@ -26,7 +26,8 @@ from numba import njit, prange
 
 from ..plant import SEESAW
 from ..sensors import N_MEAS, N_NOISE
-from ..sim.fast_pneumatic import rk4_lanes, seesaw_tuple
+from ..sim.fast import seesaw_tuple
+from ..sim.fast_pneumatic import rk4_lanes
 from ..sim.model import N_ACTUATOR_PARAMS, as_tuple, stage_inputs
 from ..sim.sample import N_INPUTS_MAX, WIRE
 from . import kernel

@@ -35,19 +35,39 @@ from .streaming import (
     STATUS_FELL,
     STATUS_NONFINITE,
     STATUS_OK,
+    closing_switches,
+    extent,
     finish,
     lane_table,
     lane_to_rows,
     observe_lane,
     ref_index,
+    ref_walk,
     rows_to_lane,
     start_accumulators,
+    tally,
+    tally_mode,
 )
 
 LANES = 32
 """Rollouts advanced together by one prange task of the fast kernel."""
 _TABLE = 2 * ACC.size * LANES
 """Offset of the second lane table of the metrics (:func:`cartseesaw.sim.streaming.lane_table`)."""
+
+
+@njit(cache=True, inline="always")
+def seesaw_tuple(pp):
+    """The seesaw parameters :func:`acc_lane` takes, from a plant vector ``pp``."""
+    return (
+        pp[SEESAW.cart_mass], pp[SEESAW.gravity], pp[SEESAW.seesaw_inertia],
+        pp[SEESAW.spring_stiffness], pp[SEESAW.seesaw_weight] * pp[SEESAW.pivot_offset],
+        pp[SEESAW.pivot_damping], pp[SEESAW.half_stroke], pp[SEESAW.end_stops],
+        pp[SEESAW.end_stop_stiffness], pp[SEESAW.end_stop_damping],
+    )  # fmt: skip
+
+
+N_SEESAW_LANE = 10
+"""Entries of :func:`seesaw_tuple`: the rows of a per-lane seesaw table."""
 
 
 @njit(cache=True, inline="always", fastmath={"contract"})
@@ -86,15 +106,12 @@ def lane_refs(t, ri, ref_times, ref_rows, ref_idx, a0, refs):
     lane ``ln`` of a block starting at rollout ``a0`` reads ``ref_rows[ref_idx[a0 + ln]]`` into
     ``refs[ln]`` (5 columns). The lane kernels call it once a sample, with ``t`` increasing.
     """
-    moved = False
-    while ri + 1 < ref_times.size and ref_times[ri + 1] <= t:
-        ri += 1
-        moved = True
-    if moved:
+    ri_now = ref_walk(ref_times, ri, t)
+    if ri_now != ri:
         for ln in range(refs.shape[0]):
             for j in range(5):
-                refs[ln, j] = ref_rows[ref_idx[a0 + ln], ri, j]
-    return ri, moved
+                refs[ln, j] = ref_rows[ref_idx[a0 + ln], ri_now, j]
+    return ri_now, ri_now != ri
 
 
 _N_VEC = 29
@@ -164,16 +181,8 @@ def _block(a0, code, params, x0, rig, schedule, noise, grid, flags, period, logs
         rd[ln] = x0[i, 1]
         th[ln] = x0[i, 2]
         thd[ln] = x0[i, 3]
-        m[ln] = pp[i, SEESAW.cart_mass]
-        g[ln] = pp[i, SEESAW.gravity]
-        jj[ln] = pp[i, SEESAW.seesaw_inertia]
-        kk[ln] = pp[i, SEESAW.spring_stiffness]
-        wl[ln] = pp[i, SEESAW.seesaw_weight] * pp[i, SEESAW.pivot_offset]
-        cp[ln] = pp[i, SEESAW.pivot_damping]
-        rmax[ln] = pp[i, SEESAW.half_stroke]
-        stops[ln] = pp[i, SEESAW.end_stops]
-        k_stop[ln] = pp[i, SEESAW.end_stop_stiffness]
-        c_stop[ln] = pp[i, SEESAW.end_stop_damping]
+        (m[ln], g[ln], jj[ln], kk[ln], wl[ln], cp[ln], rmax[ln], stops[ln], k_stop[ln],
+         c_stop[ln]) = seesaw_tuple(pp[i])  # fmt: skip
         lim[ln] = pa[i, ACTUATOR.force_limit]
         for j in range(5):
             refs[ln, j] = ref_rows[ref_idx[i], 0, j]
@@ -259,17 +268,14 @@ def _block(a0, code, params, x0, rig, schedule, noise, grid, flags, period, logs
         else:
             _observe_lanes(acc, _TABLE, 0, k, r, th, r_ref, th_ref)
         for ln in range(LANES):
-            f = force[ln]
-            peak[ln] = max(peak[ln], abs(f))
-            effort[ln] += f * f
-            max_r[ln] = max(max_r[ln], abs(r[ln]))
-            max_th[ln] = max(max_th[ln], abs(th[ln]))
+            peak[ln], effort[ln], max_r[ln], max_th[ln] = tally(
+                (peak[ln], effort[ln], max_r[ln], max_th[ln]), force[ln], r[ln], th[ln]
+            )
         if mode_col >= 0:
             for ln in range(LANES):
-                active = mode[ln] > 0.5
-                switches[ln] += 1.0 if (k > 0) & (active != prev_active[ln]) else 0.0
-                active_count[ln] += 1.0 if active & (k < n) else 0.0
-                prev_active[ln] = active
+                switches[ln], active_count[ln], prev_active[ln] = tally_mode(
+                    switches[ln], active_count[ln], prev_active[ln], k, n, mode[ln] > 0.5
+                )
         if k == n or n_alive == 0:
             break
         # RK4 over lanes (the stages of advance_rigid)
@@ -314,10 +320,7 @@ def _block(a0, code, params, x0, rig, schedule, noise, grid, flags, period, logs
                 latest = _TABLE if k % 2 == 0 else 0  # the table sample k wrote
                 observe_lane(acc, LANES, latest, latest, 0, ln, k + 1, r[ln], row[0])
                 observe_lane(acc, LANES, latest, latest, 1, ln, k + 1, th[ln], row[2])
-                if abs(r[ln]) > max_r[ln]:
-                    max_r[ln] = abs(r[ln])
-                if abs(th[ln]) > max_th[ln]:
-                    max_th[ln] = abs(th[ln])
+                max_r[ln], max_th[ln] = extent(max_r[ln], max_th[ln], r[ln], th[ln])
                 stopped = (status[ln], t_stop[ln], switches[ln], prev_active[ln])
                 _finish_lane(acc, latest, ln, tmp, dt, n, stopped, peak[ln], effort[ln],
                              max_r[ln], max_th[ln], active_count[ln], mode_col, out[a0 + ln],
@@ -338,8 +341,7 @@ def _finish_lane(acc, src, ln, rows, dt, n, stop, peak, effort, max_r, max_th, a
                  mode_col, out, half):  # fmt: skip
     """The metrics row of lane ``ln`` (its lane of the table at ``src``, then :func:`finish`)."""
     status, t_stop, switches, prev_active = stop
-    if status != STATUS_OK and mode_col >= 0 and prev_active:
-        switches += 1.0  # the rows after a stop read as inactive, as in compute_metrics
+    switches = closing_switches(switches, status, mode_col >= 0, prev_active)
     lane_to_rows(acc, LANES, src, ln, rows)
     finish(rows, dt, n, int(status), t_stop, peak, effort, max_r, max_th, half, switches,
            active_count * dt, out)  # fmt: skip

@@ -26,9 +26,8 @@ from numba.core import cgutils
 from numba.extending import intrinsic, overload
 
 from ..friction import exp_poly, libm_exp
-from ..plant import SEESAW
 from ..pneumatics import N_PNEUMATIC_STATES
-from .fast import acc_lane, load_at
+from .fast import N_SEESAW_LANE, acc_lane, load_at, seesaw_tuple
 from .model import (
     ACTUATOR,
     ACTUATOR_PNEUMATIC,
@@ -99,21 +98,6 @@ def _seesaw_at(seesaw, ln):
     if isinstance(seesaw, types.BaseTuple):
         return lambda seesaw, ln: seesaw
     return lambda seesaw, ln: column_tuple(seesaw, ln, N_SEESAW_LANE)
-
-
-@njit(cache=True, inline="always")
-def seesaw_tuple(pp):
-    """The seesaw parameters of :func:`cartseesaw.sim.fast.acc_lane` from a plant vector ``pp``."""
-    return (
-        pp[SEESAW.cart_mass], pp[SEESAW.gravity], pp[SEESAW.seesaw_inertia],
-        pp[SEESAW.spring_stiffness], pp[SEESAW.seesaw_weight] * pp[SEESAW.pivot_offset],
-        pp[SEESAW.pivot_damping], pp[SEESAW.half_stroke], pp[SEESAW.end_stops],
-        pp[SEESAW.end_stop_stiffness], pp[SEESAW.end_stop_damping],
-    )  # fmt: skip
-
-
-N_SEESAW_LANE = 10
-"""Entries of :func:`seesaw_tuple`: the rows of a per-lane seesaw table."""
 
 
 @njit(cache=True, inline="always")

@@ -13,8 +13,8 @@ streaming metrics; then advances the whole block by
 
 The lanes of a block share the actuator vector ``pa`` (the caller groups rollouts by it,
 :func:`cartseesaw.sim.batch.simulate_batch`); the seesaw's parameters (cart mass, spring, ...)
-are per lane. The results differ from the exact kernel's only by ``exp_poly`` in LuGre (within
-1 ulp of libm) and FMA contraction (docs/batch.md).
+are per lane. It computes in the exact kernel's arithmetic (libm's ``exp``, no FMA contraction),
+so its metrics equal the exact kernel's bit for bit (docs/batch.md).
 """
 
 from __future__ import annotations
@@ -28,8 +28,8 @@ from ..controllers.kernels import controller_logs, controller_step
 from ..plant import SEESAW
 from ..sensors import N_MEAS, N_NOISE, measure
 from ..timing import MAX_ABS_ANGLE
-from .fast import LANES, lane_refs
-from .fast_pneumatic import N_SEESAW_LANE, N_STATES, rk4_lanes, seesaw_columns
+from .fast import LANES, N_SEESAW_LANE, lane_refs
+from .fast_pneumatic import N_STATES, rk4_lanes, seesaw_columns
 from .model import N_ACTUATOR_PARAMS, as_tuple, cart_force, stage_inputs
 from .sample import WIRE, actuate, estimate_ideal, initial_actuation
 from .streaming import (
@@ -37,11 +37,14 @@ from .streaming import (
     STATUS_DIVERGED,
     STATUS_FELL,
     STATUS_NONFINITE,
-    STATUS_OK,
+    closing_switches,
+    extent,
     finish,
     observe_at,
     ref_index,
     start_accumulators,
+    tally,
+    tally_mode,
 )
 
 
@@ -163,20 +166,13 @@ def _block(a0, code, params, state0, x0, rig, schedule, noise, p_noise, grid, fl
                     mode[ln] = log_row[mode_col]
             observe_at(acc, 2 * ln, 0, k, xl[0], ref[0], dt)
             observe_at(acc, 2 * ln + 1, 1, k, xl[2], ref[2], dt)
-            if abs(f) > peak[ln]:
-                peak[ln] = abs(f)
-            effort[ln] += f * f
-            if abs(xl[0]) > max_r[ln]:
-                max_r[ln] = abs(xl[0])
-            if abs(xl[2]) > max_th[ln]:
-                max_th[ln] = abs(xl[2])
+            peak[ln], effort[ln], max_r[ln], max_th[ln] = tally(
+                (peak[ln], effort[ln], max_r[ln], max_th[ln]), f, xl[0], xl[2]
+            )
             if mode_col >= 0:
-                active = mode[ln] > 0.5
-                if k > 0 and active != prev_active[ln]:
-                    switches[ln] += 1.0
-                if active and k < n:
-                    active_count[ln] += 1.0
-                prev_active[ln] = active
+                switches[ln], active_count[ln], prev_active[ln] = tally_mode(
+                    switches[ln], active_count[ln], prev_active[ln], k, n, mode[ln] > 0.5
+                )
         if k == n or n_alive == 0:
             break
         rk4_lanes(
@@ -202,16 +198,12 @@ def _block(a0, code, params, state0, x0, rig, schedule, noise, p_noise, grid, fl
                 row = ref_rows[ref_idx[a0 + ln], ref_index(ref_times, (k + 1) * dt)]
                 observe_at(acc, 2 * ln, 0, k + 1, x[0, ln], row[0], dt)
                 observe_at(acc, 2 * ln + 1, 1, k + 1, x[2, ln], row[2], dt)
-                if abs(x[0, ln]) > max_r[ln]:
-                    max_r[ln] = abs(x[0, ln])
-                if abs(x[2, ln]) > max_th[ln]:
-                    max_th[ln] = abs(x[2, ln])
+                max_r[ln], max_th[ln] = extent(max_r[ln], max_th[ln], x[0, ln], x[2, ln])
         if n_alive == 0:
             break
     for ln in range(LANES):
         i = a0 + ln
-        if status[ln] != STATUS_OK and mode_col >= 0 and prev_active[ln]:
-            switches[ln] += 1.0
+        switches[ln] = closing_switches(switches[ln], status[ln], mode_col >= 0, prev_active[ln])
         for s in range(2):
             for j in range(ACC.size):
                 tmp[s, j] = acc[2 * ln + s, j]

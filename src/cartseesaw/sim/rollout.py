@@ -47,11 +47,16 @@ from .streaming import (
     STATUS_NONFINITE,
     STATUS_OK,
     acc_row,
+    closing_switches,
+    extent,
     finish,
     fold_signal,
     ref_index,
+    ref_walk,
     set_acc_row,
     start_accumulators,
+    tally,
+    tally_mode,
 )
 
 
@@ -142,7 +147,6 @@ def _samples(code, params, rig, schedule, noise, p_noise, grid, logs, every, tra
     use_p = p_noise.shape[0] > 1
     friction_on = pa[ACTUATOR.friction_on] != 0.0
     ri = 0
-    n_ref = ref_times.size
     status = STATUS_OK
     t_stop = math.nan
     peak = 0.0
@@ -156,11 +160,9 @@ def _samples(code, params, rig, schedule, noise, p_noise, grid, logs, every, tra
     acc_th = acc_row(acc, 1)
     for k in range(n + 1):
         t = k * dt
-        moved = False
-        while ri + 1 < n_ref and ref_times[ri + 1] <= t:
-            ri += 1  # the row np.searchsorted(ref_times, t, "right") - 1 finds
-            moved = True
-        if moved:
+        ri_now = ref_walk(ref_times, ri, t)
+        if ri_now != ri:
+            ri = ri_now
             for j in range(5):
                 ref[j] = ref_rows[ri, j]
         # Copies, not views: a view per sample costs reference counting in the hot loop.
@@ -188,20 +190,11 @@ def _samples(code, params, rig, schedule, noise, p_noise, grid, logs, every, tra
             controller_logs(code, params, state, 0, log_row)
         acc_r = fold_signal(acc_r, 0, k, x[0], ref[0])
         acc_th = fold_signal(acc_th, 1, k, x[2], ref[2])
-        if abs(force) > peak:
-            peak = abs(force)
-        effort += force * force
-        if abs(x[0]) > max_r:
-            max_r = abs(x[0])
-        if abs(x[2]) > max_th:
-            max_th = abs(x[2])
+        peak, effort, max_r, max_th = tally((peak, effort, max_r, max_th), force, x[0], x[2])
         if mode_col >= 0:
-            active = log_row[mode_col] > 0.5
-            if k > 0 and active != prev_active:
-                switches += 1.0
-            if active and k < n:
-                active_count += 1.0
-            prev_active = active
+            switches, active_count, prev_active = tally_mode(
+                switches, active_count, prev_active, k, n, log_row[mode_col] > 0.5
+            )
         if every > 0 and k % every == 0:
             seal = friction_forces(x, pa)[0] if friction_on else math.nan
             record(
@@ -230,16 +223,12 @@ def _samples(code, params, rig, schedule, noise, p_noise, grid, logs, every, tra
             ref1 = ref_rows[ref_index(ref_times, (k + 1) * dt)]  # once, at the stop
             acc_r = fold_signal(acc_r, 0, k + 1, x[0], ref1[0])
             acc_th = fold_signal(acc_th, 1, k + 1, x[2], ref1[2])
-            if abs(x[0]) > max_r:
-                max_r = abs(x[0])
-            if abs(x[2]) > max_th:
-                max_th = abs(x[2])
+            max_r, max_th = extent(max_r, max_th, x[0], x[2])
             if every > 0 and (k + 1) % every == 0:
                 for j in range(nx):
                     trace[(k + 1) // every, j] = x[j]
             break
-    if status != STATUS_OK and mode_col >= 0 and prev_active:
-        switches += 1.0  # the rows after a stop read as inactive, as in compute_metrics
+    switches = closing_switches(switches, status, mode_col >= 0, prev_active)
     set_acc_row(acc, 0, acc_r)
     set_acc_row(acc, 1, acc_th)
     finish(

@@ -102,6 +102,54 @@ def ref_index(ref_times, t):
     return i if i > 0 else 0
 
 
+@njit(cache=True, inline="always")
+def ref_walk(ref_times, ri, t):
+    """:func:`ref_index` at ``t`` found by walking on from row ``ri`` (for increasing ``t``)."""
+    while ri + 1 < ref_times.size and ref_times[ri + 1] <= t:
+        ri += 1
+    return ri
+
+
+@njit(cache=True, inline="always")
+def extent(max_r, max_th, r, th):
+    """The largest |r| and |θ| so far, after a sample at (``r``, ``th``)."""
+    return max(max_r, abs(r)), max(max_th, abs(th))
+
+
+@njit(cache=True, inline="always")
+def tally(tallies, force, r, th):
+    """``(peak |F|, Σ F², max |r|, max |θ|)`` after a sample with cart force ``force``.
+
+    Branch-free, so a loop over lanes that calls it vectorises; the same doubles as the
+    comparisons it replaces (the values are finite: a rollout stops at a non-finite one).
+    """
+    peak, effort, max_r, max_th = tallies
+    max_r, max_th = extent(max_r, max_th, r, th)
+    return max(peak, abs(force)), effort + force * force, max_r, max_th
+
+
+@njit(cache=True, inline="always")
+def tally_mode(switches, active_count, prev_active, k, n, active):
+    """``(mode switches, samples active, last mode)`` after sample k of n with mode ``active``.
+
+    A switch is a change of mode from one sample to the next; the last sample (k = n) ends the
+    run and is not counted as active time.
+    """
+    switches += 1.0 if (k > 0) & (active != prev_active) else 0.0
+    active_count += 1.0 if active & (k < n) else 0.0
+    return switches, active_count, active
+
+
+@njit(cache=True, inline="always")
+def closing_switches(switches, status, has_mode, prev_active):
+    """The switch count of a run that ended with ``status``.
+
+    The rows after a stop read as inactive (as in ``compute_metrics``), so a stop in the active
+    mode is one more switch.
+    """
+    return switches + (1.0 if status != STATUS_OK and has_mode and prev_active else 0.0)
+
+
 @njit(cache=True)
 def _tail_starts(ref_times, ref_rows, n, dt, period, acc):
     """Index of the last reference change and the start of the steady window, per signal.
@@ -117,8 +165,7 @@ def _tail_starts(ref_times, ref_rows, n, dt, period, acc):
         prev = ref_rows[ri, col]
         for k in range(1, n + 1 if n_ref > 1 else 1):  # one row: nothing changes
             t = k * dt
-            while ri + 1 < n_ref and ref_times[ri + 1] <= t:
-                ri += 1  # ref_index(ref_times, t), stepped as the sample loops step it
+            ri = ref_walk(ref_times, ri, t)  # as the sample loops step it
             v = ref_rows[ri, col]
             if v != prev:
                 i0 = k
